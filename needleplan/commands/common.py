@@ -1,0 +1,78 @@
+"""Argument parsing shared by the subcommands (no numpy at import time)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from needleplan.robot import Robot
+
+
+def numbers(text: str, count: int, what: str, sep: str = ",") -> tuple[float, ...]:
+    """Parse ``count`` finite numbers separated by ``sep`` (e.g. "X,Y,PHI").
+
+    Raises InputError with a one-line message naming ``what``.
+    """
+    from needleplan.errors import InputError
+
+    raw = text.strip()
+    parts = [p.strip() for p in raw.split(sep)]
+    if len(parts) != count:
+        raise InputError(f"{what}: expected {count} numbers separated by '{sep}', got {raw!r}")
+    out = []
+    for p in parts:
+        try:
+            v = float(p)
+        except ValueError:
+            raise InputError(f"{what}: {p!r} is not a number (in {raw!r})") from None
+        if not math.isfinite(v):
+            raise InputError(f"{what}: {p!r} is not a finite number (in {raw!r})")
+        out.append(v)
+    return tuple(out)
+
+
+def pose_arg(text: str, what: str = "pose X,Y,PHI (mm, mm, deg)") -> Any:
+    """'X,Y,PHI' in mm, mm, deg to a Pose (radians inside)."""
+    from needleplan.kinematics import Pose
+
+    x, y, phi = numbers(text, 3, what)
+    if max(abs(x), abs(y)) > 1e6 or abs(phi) > 1e6:
+        from needleplan.errors import InputError
+
+        raise InputError(f"{what}: {text.strip()!r} is out of range (|value| <= 1e6)")
+    return Pose.from_deg(x, y, phi)
+
+
+def add_robot_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--robot", metavar="FILE", help="robot file (TOML); default: the seed robot")
+
+
+def add_json_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print JSON on stdout")
+
+
+def load_robot(path: str | None) -> Robot:
+    from needleplan.robot import Robot
+
+    if path is None:
+        return Robot.default()
+    return Robot.from_toml(path.strip())
+
+
+def print_json(obj: Any) -> None:
+    sys.stdout.write(json.dumps(obj, indent=2, allow_nan=False) + "\n")
+
+
+def mode_arg(text: str, allow_auto: bool = True) -> str | None:
+    """'auto' -> None, else a validated mode string such as '+-+'."""
+    from needleplan.kinematics import parse_mode
+
+    t = text.strip()
+    if allow_auto and t == "auto":
+        return None
+    parse_mode(t)
+    return t

@@ -1,0 +1,16 @@
+"""`needleplan plan` (placeholder until its issue lands)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plan", help="(not yet available)")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from needleplan.errors import InputError
+
+    raise InputError("plan is not available yet")

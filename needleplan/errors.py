@@ -1,0 +1,111 @@
+"""The exception tree of needleplan.
+
+Every error raised on purpose by the library derives from :class:`NeedlePlanError`.
+Two families matter to a caller:
+
+* :class:`InputError` (a :class:`ValueError`): the request is malformed (bad numbers, wrong
+  shapes, unknown keys, unreadable files). The CLI maps it to exit code 2.
+* :class:`InfeasibleError` (a :class:`RuntimeError`): the request is well formed but has no
+  answer (unreachable pose, no assembly, no feasible plan). The CLI maps it to exit code 3.
+
+An infeasible request carries :class:`Violation` records that say which constraint, which
+leg and by how much, so a caller can act on them without parsing the message.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One broken constraint.
+
+    Attributes
+    ----------
+    constraint : str
+        Short name: ``"reach"``, ``"reach_margin"``, ``"type2"``, ``"type2_side"``,
+        ``"joint_position"``, ``"velocity"``, ``"acceleration"``, ``"jerk"``, ...
+    message : str
+        One human-readable sentence.
+    leg : int or None
+        1-based leg (or joint) number, ``None`` when the constraint is not per leg.
+    amount : float
+        How far past the bound, in ``unit`` (positive means violated by that much).
+    unit : str
+        Unit of ``amount`` (``"mm"``, ``""``, ``"deg/s"``, ...).
+    """
+
+    constraint: str
+    message: str
+    leg: int | None = None
+    amount: float = float("nan")
+    unit: str = ""
+
+    def __str__(self) -> str:
+        return self.message
+
+
+class NeedlePlanError(Exception):
+    """Base class of every error raised on purpose by needleplan."""
+
+
+class InputError(NeedlePlanError, ValueError):
+    """Malformed input: bad number, wrong shape, NaN, unknown key, unreadable file."""
+
+
+class RobotFileError(InputError):
+    """A robot description (TOML file or constructor argument) is invalid.
+
+    Attributes
+    ----------
+    key : str
+        The offending key, e.g. ``"geometry.proximal_mm"``.
+    """
+
+    def __init__(self, key: str, message: str) -> None:
+        super().__init__(f"{key}: {message}")
+        self.key = key
+
+
+class InfeasibleError(NeedlePlanError, RuntimeError):
+    """A well-formed request that has no answer.
+
+    Attributes
+    ----------
+    violations : tuple of Violation
+        The constraints that make the request infeasible (may be empty when the reason is
+        not a single constraint, e.g. a solver failure).
+    """
+
+    def __init__(self, message: str, violations: tuple[Violation, ...] = ()) -> None:
+        super().__init__(message)
+        self.violations = tuple(violations)
+
+
+class UnreachableError(InfeasibleError):
+    """A pose that at least one leg cannot reach (outside its annulus)."""
+
+
+class MarginError(InfeasibleError):
+    """A pose that is reachable but inside a planning margin (reach or type-2 index)."""
+
+
+class SingularityError(InfeasibleError):
+    """Start and goal are separated by a type-2 singularity in the chosen working mode."""
+
+
+class NoFeasibleModeError(InfeasibleError):
+    """No working mode is feasible at both ends of a motion."""
+
+
+class PlanningFailedError(InfeasibleError):
+    """The optimiser found no feasible path; the message says what was tried."""
+
+
+class VerificationError(InfeasibleError):
+    """A trajectory failed the independent verifier; ``violations`` lists every reason."""
+
+
+class AssemblyError(InfeasibleError):
+    """Forward kinematics: the active joint angles admit no assembly of the platform."""

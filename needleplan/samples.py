@@ -1,0 +1,63 @@
+"""A trajectory sampled in time: the exchange format between timing, verify, io and plots."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InputError
+
+
+@dataclass(frozen=True)
+class Samples:
+    """Time samples of a platform and joint trajectory (mm, radians, seconds).
+
+    Attributes
+    ----------
+    t_s : ndarray, shape (K,)
+        Sample times, s, strictly increasing, first 0.
+    poses : ndarray, shape (K, 3)
+        Platform pose (x_mm, y_mm, phi_rad).
+    theta_rad : ndarray, shape (K, 3)
+        Active joint angles.
+    dtheta_rad_s : ndarray, shape (K, 3) or None
+        Joint velocities (None when the source did not give them).
+    ddtheta_rad_s2 : ndarray, shape (K, 3) or None
+        Joint accelerations.
+    jerk_rad_s3 : ndarray, shape (K, 3) or None
+        Joint jerks.
+    extra : dict of str to ndarray, shape (K,)
+        More columns (e.g. needle tip and phase), written after the standard ones.
+    """
+
+    t_s: np.ndarray
+    poses: np.ndarray
+    theta_rad: np.ndarray
+    dtheta_rad_s: np.ndarray | None = None
+    ddtheta_rad_s2: np.ndarray | None = None
+    jerk_rad_s3: np.ndarray | None = None
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        k = np.shape(self.t_s)
+        if len(k) != 1 or k[0] < 1:
+            raise InputError(f"t_s must have shape (K,) with K >= 1, got {k}")
+        n = k[0]
+        for name in ("poses", "theta_rad", "dtheta_rad_s", "ddtheta_rad_s2", "jerk_rad_s3"):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            if np.shape(v) != (n, 3):
+                raise InputError(f"{name} must have shape ({n}, 3), got {np.shape(v)}")
+        for name, v in self.extra.items():
+            if np.shape(v) != (n,):
+                raise InputError(f"column {name} must have shape ({n},), got {np.shape(v)}")
+
+    def __len__(self) -> int:
+        return int(np.shape(self.t_s)[0])
+
+    @property
+    def duration_s(self) -> float:
+        """Time of the last sample, s."""
+        return float(self.t_s[-1])
