@@ -18,9 +18,10 @@ COMMANDS = ("ik", "fk", "workspace", "plan", "insert", "verify")
 
 EXIT_OK, EXIT_INPUT, EXIT_INFEASIBLE, EXIT_INTERNAL = 0, 2, 3, 1
 
-# A value such as "-30,20,-10" or "-inf" is data, not an option: argparse would take it for
-# an unknown flag, so it gets a leading space (stripped by the value parsers).
-_NEGATIVE_VALUE = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
+# A value such as "-30,20,-10", "-inf" or the working mode "-+-" is data, not an option:
+# argparse would take it for an unknown flag, so it gets a leading space (stripped by the
+# value parsers).
+_NEGATIVE_VALUE = re.compile(r"^(-(\d|\.\d|inf|nan)|[+-]{3}$)", re.IGNORECASE)
 
 
 class _Parser(argparse.ArgumentParser):

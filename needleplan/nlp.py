@@ -1,0 +1,304 @@
+"""The CasADi NLP that plans a platform path: built once per (robot, size), solved many times.
+
+Decision variables: the interior control points Q[1..n-2] of a clamped cubic B-spline
+(:mod:`needleplan.path`); Q[0] and Q[n-1] are the start and goal (parameters). The analytic
+IK of :mod:`needleplan.kinematics` gives the constraints at ``M`` collocation points per
+knot span (the end points excluded: they are checked before any optimisation):
+
+* reach: ``(|l1 - l2| + m)**2 <= d_i**2 <= (l1 + l2 - m)**2`` per leg, m the reach margin
+  plus a small buffer (the bounds are numbers given at solve time, so margins need no
+  rebuild);
+* working mode: the branch signs sigma_i are parameters; ``sin(psi_i) = sigma_i sqrt(...)``
+  fixes the elbow branch, and with the reach margin > 0 no leg can reach psi = 0 or 180 deg,
+  so the mode cannot change;
+* type-2: ``s * index >= type2_min + buffer`` with s the start's sign (a parameter);
+* joint position limits (only when the robot has them): the angle from the middle of each
+  range, ``atan2(c x u, c . u)``, lies within the half range (continuous inside the range);
+* step: each derivative control point ``3 (Q[j+1] - Q[j])`` has |d(x, y)| <= h_xy and
+  rho |d phi| <= h_rot (numbers at solve time). This bounds how far the platform points
+  travel between collocation points, so the margins between them follow from the
+  margins at them (see :func:`needleplan.planner.check_path`).
+
+No NaN can reach the solver: square roots are of ``max(., eps)`` or of sums of squares
+plus eps, and no division is by a quantity that can vanish.
+
+Objective (all terms in mm**2; the rotation is scaled by rho, the platform radius):
+
+* ``W_LENGTH * sum |dQ|**2``: short paths and evenly spread control points;
+* ``W_SMOOTH * sum |d2Q|**2``: low curvature;
+* ``W_JOINT * sum (l1 |du_theta|)**2`` over collocation points: small joint motion (elbow
+  displacement);
+* ``W_REACH * sum max(0, m_soft - margin)**2`` with m_soft = margin + REACH_SOFT_MM, and
+  ``W_TYPE2 * sum max(0, t_soft - s * index)**2`` with t_soft = type2_min + TYPE2_SOFT:
+  clearance from the reach boundaries and from type-2 singularities where it is cheap.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from . import kinematics as kin
+from .path import DEGREE, basis_matrix, clamped_knots
+from .robot import Robot
+
+W_LENGTH = 1.0
+W_SMOOTH = 2.0
+W_JOINT = 0.5
+W_REACH = 0.2
+REACH_SOFT_MM = 10.0
+W_TYPE2 = 2000.0
+TYPE2_SOFT = 0.3
+
+EPS_SQRT = 1e-9
+
+
+@dataclass(frozen=True)
+class NLPSize:
+    """Discretisation: ``n_ctrl`` control points, ``colloc_per_span`` collocation points per
+    knot span."""
+
+    n_ctrl: int = 14
+    colloc_per_span: int = 3
+
+    @property
+    def spans(self) -> int:
+        return self.n_ctrl - DEGREE
+
+    def collocation_u(self) -> np.ndarray:
+        """Collocation parameters, shape (C,), end points excluded."""
+        m = self.spans * self.colloc_per_span
+        return np.linspace(0.0, self.spans, m + 1)[1:-1]
+
+
+@dataclass(frozen=True)
+class NLPSolution:
+    """Raw solver output.
+
+    Attributes
+    ----------
+    control_points : ndarray, shape (n_ctrl, 3)
+    cost : float
+    success : bool
+        IPOPT converged and every constraint holds to 1e-6.
+    status : str
+        IPOPT return status.
+    iterations : int
+    solve_ms : float
+    max_violation : float
+        Largest constraint violation (in the constraint's units).
+    """
+
+    control_points: np.ndarray
+    cost: float
+    success: bool
+    status: str
+    iterations: int
+    solve_ms: float
+    max_violation: float
+
+
+def _casadi_ops() -> SimpleNamespace:
+    import casadi as ca
+
+    return SimpleNamespace(sin=ca.sin, cos=ca.cos, sqrt=ca.sqrt, atan2=ca.atan2,
+                           fmin=ca.fmin, fmax=ca.fmax, fabs=ca.fabs)
+
+
+class PathNLP:
+    """The path NLP for one robot and one size; thread-safe (one solve at a time).
+
+    Parameters
+    ----------
+    robot : Robot
+    size : NLPSize
+    """
+
+    def __init__(self, robot: Robot, size: NLPSize = NLPSize()) -> None:
+        import casadi as ca
+
+        t0 = time.perf_counter()
+        self.robot = robot
+        self.size = size
+        self._lock = threading.Lock()
+        ops = _casadi_ops()
+        n = size.n_ctrl
+        rho = robot.platform_rho_mm
+        self._rho = rho
+
+        z = ca.SX.sym("z", (n - 2) * 3)
+        par = ca.SX.sym("p", 10)          # start(3), goal(3), sigma(3), type-2 sign(1)
+        start, goal, sigma, t2sign = par[0:3], par[3:6], par[6:9], par[9]
+        rows = [start.T] + [z[3 * j: 3 * j + 3].T for j in range(n - 2)] + [goal.T]
+        q = ca.vertcat(*rows)             # (n, 3)
+
+        u_c = size.collocation_u()
+        bmat = ca.DM(basis_matrix(n, u_c))
+        c = ca.mtimes(bmat, q)            # (C, 3) collocation poses
+        ncol = u_c.size
+
+        g_reach: list[Any] = []
+        g_t2: list[Any] = []
+        g_joint: list[Any] = []
+        cost_joint: Any = 0
+        cost_clear: Any = 0
+        l1, l2 = robot.l1, robot.l2
+        lim = robot.limits
+        joint_mid = None
+        if lim.has_position_limits:
+            joint_mid = (np.asarray(lim.position_min_rad) + np.asarray(lim.position_max_rad)) / 2.0
+        m_soft = robot.planning.reach_margin_mm + REACH_SOFT_MM
+        t_soft = robot.planning.type2_min + TYPE2_SOFT
+        # start, collocation points, goal: the joint-motion term runs over all of them,
+        # the constraints over the collocation points only (the ends are fixed).
+        points = [(start[0], start[1], start[2])] + [(c[k, 0], c[k, 1], c[k, 2]) for k in range(ncol)] \
+            + [(goal[0], goal[1], goal[2])]
+        prev_dir: list[tuple[Any, Any]] | None = None
+        for k, (x, y, phi) in enumerate(points):
+            constrained = 0 < k < len(points) - 1
+            cphi, sphi = ops.cos(phi), ops.sin(phi)
+            u_dist, e_vec, dirs = [], [], []
+            for i in range(3):
+                px, py = kin.platform_point(x, y, cphi, sphi, robot.platform_xy[i, 0], robot.platform_xy[i, 1])
+                tx, ty = px - robot.base_xy[i, 0], py - robot.base_xy[i, 1]
+                d_sq = tx * tx + ty * ty
+                cpsi = kin.elbow_cosine(d_sq, l1[i], l2[i])
+                spsi = sigma[i] * ops.sqrt(ops.fmax(1.0 - cpsi * cpsi, EPS_SQRT))
+                ux, uy = kin.proximal_direction(tx, ty, cpsi, spsi, l1[i], l2[i], d_sq + EPS_SQRT)
+                dirs.append((ux, uy))
+                if not constrained:
+                    continue
+                mx, my = robot.base_xy[i, 0] + l1[i] * ux, robot.base_xy[i, 1] + l1[i] * uy
+                u_dist.append(((px - mx) / l2[i], (py - my) / l2[i]))
+                e_vec.append((px - x, py - y))
+                g_reach.append(d_sq)
+                d = ops.sqrt(d_sq + EPS_SQRT)
+                outer = l1[i] + l2[i] - d
+                inner = d - abs(l1[i] - l2[i])
+                cost_clear += ops.fmax(0, m_soft - outer) ** 2 + ops.fmax(0, m_soft - inner) ** 2
+                if joint_mid is not None:
+                    cm, sm = float(np.cos(joint_mid[i])), float(np.sin(joint_mid[i]))
+                    g_joint.append(ops.atan2(cm * uy - sm * ux, cm * ux + sm * uy))
+            if constrained:
+                idx = kin.type2_determinant(u_dist, e_vec, rho)
+                g_t2.append(t2sign * idx)
+                cost_clear += (W_TYPE2 / W_REACH) * ops.fmax(0, t_soft - t2sign * idx) ** 2
+            if prev_dir is not None:
+                for i in range(3):
+                    cost_joint += (l1[i] ** 2) * ((dirs[i][0] - prev_dir[i][0]) ** 2 + (dirs[i][1] - prev_dir[i][1]) ** 2)
+            prev_dir = dirs
+
+        # Derivative control points 3 (Q[j+1] - Q[j]) / (t[j+4] - t[j+1]): their squares,
+        # summed, favour a path whose speed in u is even (Greville-spaced control points),
+        # and bound the curve's speed (the step constraints).
+        knots = clamped_knots(n)
+        den = ca.DM(knots[4: 4 + n - 1] - knots[1: n])
+        scale = ca.DM([[1.0, 1.0, rho]])
+        dq = (q[1:, :] - q[:-1, :]) * ca.repmat(scale, n - 1, 1) * ca.repmat(DEGREE / den, 1, 3)
+        d2q = dq[1:, :] - dq[:-1, :]
+        cost = (W_LENGTH * ca.sumsqr(dq) + W_SMOOTH * ca.sumsqr(d2q)) / DEGREE ** 2 \
+            + W_JOINT * cost_joint + W_REACH * cost_clear
+        g_step_xy = dq[:, 0] ** 2 + dq[:, 1] ** 2
+        g_step_rot = dq[:, 2] ** 2
+        g = ca.vertcat(*g_reach, *g_t2, *g_joint, g_step_xy, g_step_rot)
+        self._n_reach, self._n_t2, self._n_joint = len(g_reach), len(g_t2), len(g_joint)
+        self._n_step = n - 1
+        opts: dict[str, Any] = {
+            "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+            "ipopt.max_iter": 250, "ipopt.tol": 1e-6, "ipopt.constr_viol_tol": 1e-7,
+            "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
+            "ipopt.mu_strategy": "adaptive",
+        }
+        self._solver = ca.nlpsol("path_nlp", "ipopt", {"x": z, "p": par, "f": cost, "g": g}, opts)
+        self._g_fun = ca.Function("g", [z, par], [g, cost])
+        self.build_ms = (time.perf_counter() - t0) * 1e3
+
+    # -----------------------------------------------------------------------------------
+    def bounds(self, reach_margin_mm: float, reach_buffer_mm: float, type2_min: float,
+               type2_buffer: float, joint_buffer_rad: float, step_xy_mm: float,
+               step_rot_mm: float) -> tuple[np.ndarray, np.ndarray]:
+        """Constraint bounds (lbg, ubg) for given margins; buffers taper to 0 at the ends
+        (the end points themselves are fixed and checked separately)."""
+        r = self.robot
+        u_c = self.size.collocation_u()
+        taper = np.minimum(1.0, np.minimum(u_c, self.size.spans - u_c))    # 0 at ends, 1 a span in
+        m = reach_margin_mm + reach_buffer_mm * taper                        # (C,)
+        lo = (np.abs(r.l1 - r.l2)[None, :] + m[:, None]) ** 2                # (C, 3)
+        hi = np.maximum((r.l1 + r.l2)[None, :] - m[:, None], 0.0) ** 2
+        t2 = type2_min + type2_buffer * taper
+        lbg = [lo.ravel(), t2]
+        ubg = [hi.ravel(), np.full(t2.shape, np.inf)]
+        if self._n_joint:
+            lim = r.limits
+            half = (np.asarray(lim.position_max_rad) - np.asarray(lim.position_min_rad)) / 2.0
+            hw = np.maximum(half[None, :] - joint_buffer_rad * taper[:, None], 0.0)
+            lbg.append(-hw.ravel())
+            ubg.append(hw.ravel())
+        lbg += [np.zeros(self._n_step), np.zeros(self._n_step)]
+        ubg += [np.full(self._n_step, step_xy_mm ** 2), np.full(self._n_step, step_rot_mm ** 2)]
+        return np.concatenate(lbg), np.concatenate(ubg)
+
+    def solve(self, start: np.ndarray, goal: np.ndarray, sigma: np.ndarray, type2_sign: float,
+              initial_control_points: np.ndarray, bounds: tuple[np.ndarray, np.ndarray]) -> NLPSolution:
+        """Solve from an initial guess (shape (n_ctrl, 3); its end rows are ignored)."""
+        par = np.concatenate([start, goal, sigma, [type2_sign]])
+        x0 = np.asarray(initial_control_points, dtype=float)[1:-1].ravel()
+        lbg, ubg = bounds
+        t0 = time.perf_counter()
+        with self._lock:
+            res = self._solver(x0=x0, p=par, lbg=lbg, ubg=ubg)
+            stats = self._solver.stats()
+        ms = (time.perf_counter() - t0) * 1e3
+        z = np.asarray(res["x"]).ravel()
+        g = np.asarray(res["g"]).ravel()
+        viol = float(np.max(np.concatenate([[0.0], lbg - g, g - ubg])))
+        status = str(stats.get("return_status", "unknown"))
+        ok = bool(np.all(np.isfinite(z))) and status in ("Solve_Succeeded", "Solved_To_Acceptable_Level") \
+            and viol <= 1e-6 * max(1.0, float(np.max(np.abs(ubg[np.isfinite(ubg)]), initial=1.0)))
+        q = np.vstack([start, z.reshape(-1, 3), goal])
+        return NLPSolution(q, float(res["f"]), ok, status, int(stats.get("iter_count", -1)), ms, viol)
+
+    def cost_lower_bound(self, start: np.ndarray, goal: np.ndarray, mode: str) -> float:
+        """A lower bound on the objective of any path from start to goal in ``mode``.
+
+        The length term is at least ``|W (goal - start)|**2 / sum(den_j**2)`` (Cauchy-Schwarz
+        over the derivative control points), the joint term at least
+        ``sum_i l1_i**2 |u_i(goal) - u_i(start)|**2 / (C + 1)``; the others are >= 0. Used to
+        skip working modes that cannot beat the best plan found so far.
+        """
+        n = self.size.n_ctrl
+        knots = clamped_knots(n)
+        den = knots[4: 4 + n - 1] - knots[1: n]
+        w = np.array([1.0, 1.0, self._rho])
+        length = W_LENGTH * float(np.sum(((goal - start) * w) ** 2)) / float(np.sum(den ** 2))
+        th = kin.joint_angles(self.robot, np.stack([start, goal]), mode)
+        chord_sq = 2.0 - 2.0 * np.cos(th[1] - th[0])       # |u(goal) - u(start)|**2
+        joint = W_JOINT * float(np.sum(self.robot.l1 ** 2 * chord_sq)) / (self.size.collocation_u().size + 1)
+        return length + joint
+
+    def evaluate(self, control_points: np.ndarray, start: np.ndarray, goal: np.ndarray,
+                 sigma: np.ndarray, type2_sign: float) -> tuple[np.ndarray, float]:
+        """Constraint values and cost at given control points (for tests and diagnosis)."""
+        par = np.concatenate([start, goal, sigma, [type2_sign]])
+        g, f = self._g_fun(np.asarray(control_points, dtype=float)[1:-1].ravel(), par)
+        return np.asarray(g).ravel(), float(f)
+
+
+_CACHE: dict[tuple[Robot, NLPSize], PathNLP] = {}
+_CACHE_LOCK = threading.Lock()
+
+
+def get_nlp(robot: Robot, size: NLPSize = NLPSize()) -> PathNLP:
+    """The cached NLP for (robot, size); built on first use (thread-safe)."""
+    key = (robot, size)
+    with _CACHE_LOCK:
+        nlp = _CACHE.get(key)
+        if nlp is None:
+            nlp = PathNLP(robot, size)
+            _CACHE[key] = nlp
+        return nlp

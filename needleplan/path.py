@@ -1,0 +1,231 @@
+"""The geometric path of the platform: a clamped uniform cubic B-spline in pose space.
+
+A path is C2 (continuous pose, tangent and curvature), starts exactly at its first control
+point and ends exactly at its last. Its parameter ``u`` runs from 0 to ``spans`` (one unit
+per interior knot span). The planner optimises the control points; the time law maps time
+to ``u``.
+
+Why a B-spline: the curve and each of its derivatives is a fixed linear combination of the
+control points, so the planner can put the constraints on curve points (collocation) with
+constant basis matrices, and the derivative's control points ``3 (Q[j+1] - Q[j]) / span``
+bound how fast the curve can move between collocation points (convex-hull property), which
+the dense check in :mod:`needleplan.planner` uses to cover every point between samples.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property, lru_cache
+
+import numpy as np
+
+from .errors import InputError
+
+DEGREE = 3
+
+
+def clamped_knots(n_ctrl: int) -> np.ndarray:
+    """Knot vector of a clamped uniform cubic B-spline with ``n_ctrl`` control points.
+
+    Returns
+    -------
+    ndarray, shape (n_ctrl + 4,): ``[0, 0, 0, 0, 1, ..., S - 1, S, S, S, S]``, S = n_ctrl - 3.
+    """
+    if n_ctrl < DEGREE + 1:
+        raise InputError(f"a cubic B-spline needs at least 4 control points, got {n_ctrl}")
+    spans = n_ctrl - DEGREE
+    inner = np.arange(1, spans, dtype=float)
+    return np.concatenate([np.zeros(DEGREE + 1), inner, np.full(DEGREE + 1, float(spans))])
+
+
+def greville(n_ctrl: int) -> np.ndarray:
+    """Greville abscissae, shape (n_ctrl,): control points placed on a line at these
+    parameters reproduce that line with its parameter (used for straight initial guesses)."""
+    t = clamped_knots(n_ctrl)
+    return np.array([t[j + 1: j + 1 + DEGREE].mean() for j in range(n_ctrl)])
+
+
+def basis_matrix(n_ctrl: int, u: np.ndarray, deriv: int = 0) -> np.ndarray:
+    """B-spline basis (or its ``deriv``-th derivative in u) at parameters ``u``.
+
+    Parameters
+    ----------
+    n_ctrl : int
+    u : ndarray, shape (G,), values in [0, n_ctrl - 3]
+    deriv : int, 0..3
+
+    Returns
+    -------
+    ndarray, shape (G, n_ctrl): curve derivative = basis_matrix(...) @ control_points.
+    """
+    t = clamped_knots(n_ctrl)
+    uu = np.clip(np.asarray(u, dtype=float), t[0], t[-1])
+    # Degree 0: half-open spans, the last non-empty span closed at the end of the curve.
+    n0 = len(t) - 1
+    b = ((t[:n0] <= uu[:, None]) & (uu[:, None] < t[1:])).astype(float)
+    last = np.flatnonzero(t[:n0] < t[1:])[-1]
+    b[uu >= t[-1], last] = 1.0
+    tables = [b]
+    for p in range(1, DEGREE + 1):
+        prev = tables[-1]
+        n = len(t) - p - 1
+        left_den = t[p: p + n] - t[:n]
+        right_den = t[p + 1: p + 1 + n] - t[1: 1 + n]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            left = np.where(left_den > 0, (uu[:, None] - t[:n]) / left_den, 0.0)
+            right = np.where(right_den > 0, (t[p + 1: p + 1 + n] - uu[:, None]) / right_den, 0.0)
+        tables.append(left * prev[:, :n] + right * prev[:, 1: n + 1])
+    return _derivative(t, tables, DEGREE, deriv)
+
+
+def _derivative(t: np.ndarray, tables: list[np.ndarray], p: int, k: int) -> np.ndarray:
+    """k-th derivative of the degree-p basis from the lower-degree tables (de Boor)."""
+    if k == 0:
+        return tables[p]
+    lower = _derivative(t, tables, p - 1, k - 1)
+    n = len(t) - p - 1
+    a = t[p: p + n] - t[:n]
+    b = t[p + 1: p + 1 + n] - t[1: 1 + n]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ca = np.where(a > 0, p / a, 0.0)
+        cb = np.where(b > 0, p / b, 0.0)
+    return ca * lower[:, :n] - cb * lower[:, 1: n + 1]
+
+
+def spline_eval(knots: np.ndarray, ctrl: np.ndarray, u: np.ndarray, deriv: int = 0,
+                degree: int = DEGREE) -> np.ndarray:
+    """Evaluate a B-spline (or its ``deriv``-th derivative) with de Boor's algorithm.
+
+    Local and vectorised (O(G degree**2)), for the hot paths; :func:`basis_matrix` gives the
+    same values as a matrix (used to build the NLP).
+
+    Parameters
+    ----------
+    knots : ndarray, shape (n + degree + 1,)
+    ctrl : ndarray, shape (n, D)
+    u : ndarray, shape (G,)
+    deriv : int
+
+    Returns
+    -------
+    ndarray, shape (G, D)
+    """
+    t = np.asarray(knots, dtype=float)
+    c = np.asarray(ctrl, dtype=float)
+    p = degree
+    for _ in range(deriv):            # hodograph: a B-spline of one degree less
+        if p == 0:
+            return np.zeros((np.size(u), c.shape[1]))
+        den = t[p + 1: p + c.shape[0]] - t[1: c.shape[0]]
+        c = p * np.diff(c, axis=0) / den[:, None]
+        t = t[1:-1]
+        p -= 1
+    x = np.clip(np.asarray(u, dtype=float), t[p], t[c.shape[0]])
+    n = c.shape[0]
+    k = np.clip(np.searchsorted(t, x, side="right") - 1, p, n - 1)
+    d = c[k[:, None] + np.arange(-p, 1)[None, :]]          # (G, p + 1, D)
+    for r in range(1, p + 1):
+        for j in range(p, r - 1, -1):
+            left = t[j + k - p]
+            right = t[j + 1 + k - r]
+            alpha = ((x - left) / (right - left))[:, None]
+            d[:, j] = (1.0 - alpha) * d[:, j - 1] + alpha * d[:, j]
+    return d[:, p]
+
+
+@lru_cache(maxsize=64)
+def _cached_basis(n_ctrl: int, samples: int, deriv: int) -> np.ndarray:
+    u = np.linspace(0.0, n_ctrl - DEGREE, samples)
+    m = basis_matrix(n_ctrl, u, deriv)
+    m.flags.writeable = False
+    return m
+
+
+def uniform_basis(n_ctrl: int, samples: int, deriv: int = 0) -> np.ndarray:
+    """Basis matrix on ``samples`` evenly spaced parameters over the whole curve (cached)."""
+    return _cached_basis(n_ctrl, samples, deriv)
+
+
+@dataclass(frozen=True)
+class Path:
+    """A platform path in pose space.
+
+    Attributes
+    ----------
+    control_points : ndarray, shape (n_ctrl, 3)
+        (x_mm, y_mm, phi_rad) control points; the first is the start pose, the last the goal.
+    """
+
+    control_points: np.ndarray
+
+    def __post_init__(self) -> None:
+        q = np.array(self.control_points, dtype=float)
+        if q.ndim != 2 or q.shape[1] != 3 or q.shape[0] < DEGREE + 1:
+            raise InputError(f"control points must have shape (n >= 4, 3), got {q.shape}")
+        q.flags.writeable = False
+        object.__setattr__(self, "control_points", q)
+
+    @property
+    def spans(self) -> int:
+        """Number of knot spans: the parameter runs over [0, spans]."""
+        return self.control_points.shape[0] - DEGREE
+
+    @property
+    def start(self) -> np.ndarray:
+        """Start pose, shape (3,)."""
+        return self.control_points[0]
+
+    @property
+    def goal(self) -> np.ndarray:
+        """Goal pose, shape (3,)."""
+        return self.control_points[-1]
+
+    def evaluate(self, u: np.ndarray, deriv: int = 0) -> np.ndarray:
+        """Pose (or its ``deriv``-th derivative in u) at parameters ``u``, shape (G, 3)."""
+        return spline_eval(self._knots, self.control_points, np.atleast_1d(u), deriv)
+
+    @cached_property
+    def _knots(self) -> np.ndarray:
+        return clamped_knots(self.control_points.shape[0])
+
+    def derivative_bounds(self, rho_mm: float) -> tuple[float, float]:
+        """Upper bounds on |d(x, y)/du| (mm) and rho * |dphi/du| (mm) over the whole curve.
+
+        The first derivative of a cubic B-spline is a quadratic B-spline whose control
+        points are ``3 (Q[j+1] - Q[j]) / (t[j+4] - t[j+1])``; the curve's derivative lies in
+        their convex hull, so their largest norms bound it.
+        """
+        q = self.control_points
+        t = clamped_knots(q.shape[0])
+        n = q.shape[0] - 1
+        den = t[4: 4 + n] - t[1: 1 + n]
+        dq = DEGREE * np.diff(q, axis=0) / den[:, None]
+        return float(np.max(np.hypot(dq[:, 0], dq[:, 1]))), float(rho_mm * np.max(np.abs(dq[:, 2])))
+
+    def length_mm(self, rho_mm: float, samples: int = 512) -> float:
+        """Length of the path in pose space, mm, rotation counted as rho * |dphi|."""
+        q = uniform_basis(self.control_points.shape[0], samples) @ self.control_points
+        d = np.diff(q, axis=0)
+        return float(np.sum(np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + (rho_mm * d[:, 2]) ** 2)))
+
+    def translation_length_mm(self, samples: int = 512) -> float:
+        """Length of the path of the platform centre, mm."""
+        q = uniform_basis(self.control_points.shape[0], samples) @ self.control_points
+        d = np.diff(q[:, :2], axis=0)
+        return float(np.sum(np.hypot(d[:, 0], d[:, 1])))
+
+
+def straight_control_points(start: np.ndarray, goal: np.ndarray, n_ctrl: int) -> np.ndarray:
+    """Control points of the straight line from start to goal, shape (n_ctrl, 3)."""
+    g = greville(n_ctrl) / (n_ctrl - DEGREE)
+    return start + g[:, None] * (goal - start)
+
+
+def polyline_control_points(points: np.ndarray, n_ctrl: int) -> np.ndarray:
+    """Control points that follow a polyline (shape (P, 3)) proportionally to its length,
+    shape (n_ctrl, 3); used for detour initial guesses."""
+    pts = np.asarray(points, dtype=float)
+    seg = np.linalg.norm(np.diff(pts, axis=0) * [1.0, 1.0, 100.0], axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    g = greville(n_ctrl) / (n_ctrl - DEGREE) * cum[-1]
+    return np.stack([np.interp(g, cum, pts[:, k]) for k in range(3)], axis=1)

@@ -1,0 +1,484 @@
+"""Time parameterisation of a planned path with ruckig, and the resulting trajectory.
+
+The platform follows the path exactly; only its speed along the path is chosen. ruckig
+(offline state-to-state calculation only, never its cloud-backed intermediate waypoints)
+time-parameterises the one-dimensional path parameter u in sections:
+
+1. On a dense grid in u the joint derivatives theta'(u), theta''(u), theta'''(u) are
+   evaluated (:func:`path_joint_derivatives`). With ``theta_dot = theta' u_dot``,
+   ``theta_ddot = theta'' u_dot**2 + theta' u_ddot`` and
+   ``theta_dddot = theta''' u_dot**3 + 3 theta'' u_dot u_ddot + theta' u_dddot``, bounds
+   (V, A, J) on |u_dot|, |u_ddot|, |u_dddot| that respect every joint's velocity,
+   acceleration and jerk limit follow at each grid point (:func:`parameter_limits`).
+2. The grid is cut into sections with the smallest bounds of their points. Section
+   boundaries are crossed at a constant speed (zero path acceleration); a forward and a
+   backward pass choose the largest boundary speeds from which the neighbouring sections
+   can still be reached, and sections whose boundary is not at cruise speed are merged so
+   that no acceleration phase is cut in two.
+3. ruckig computes the time-optimal jerk-limited motion of u through each section.
+4. The sampled joint trajectory is checked against the limits with the exact chain rule;
+   a section that exceeds a limit (possible between grid points) has its bounds scaled down
+   and the time law is recomputed.
+
+Units: radians and seconds; the path parameter u is dimensionless (one unit per knot span).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from . import kinematics as kin
+from .errors import PlanningFailedError
+from .path import DEGREE, Path, basis_matrix, clamped_knots, spline_eval
+from .robot import Robot
+from .samples import Samples
+
+SAFETY = 0.97           # fraction of each joint limit the time law plans for
+GRID_PER_SPAN = 48      # dense grid for the derivative bounds
+_H_U = 1e-4             # finite-difference step in u for theta'' and theta'''
+REPARAM_PER_SPAN = 1
+SMOOTH_MIN_P = 6.0      # exponent of the smooth minimum of the speed caps
+CRUISE_SHARE = 0.8      # share of the acceleration and jerk budgets the cruise speed may use
+
+
+# ---------------------------------------------------------------------------------------
+# Joint derivatives along the path
+# ---------------------------------------------------------------------------------------
+def _theta_prime(robot: Robot, path: Path, u: np.ndarray, mode: str) -> tuple[np.ndarray, np.ndarray]:
+    """theta(u) (G, 3) and d theta / du (G, 3): ``-B^-1 A q'(u)``."""
+    q = path.evaluate(u)
+    dq = path.evaluate(u, 1)
+    a, b = kin.jacobians(robot, q, mode)
+    bd = np.diagonal(b, axis1=-2, axis2=-1)
+    dth = -np.einsum("gij,gj->gi", a, dq) / bd
+    return kin.joint_angles(robot, q, mode), dth
+
+
+def path_joint_derivatives(robot: Robot, path: Path, u: np.ndarray, mode: str) -> tuple[np.ndarray, ...]:
+    """theta, theta', theta'', theta''' (derivatives in u) at parameters u, each (G, 3).
+
+    theta' is exact (Jacobians); theta'' and theta''' are central differences of theta' with
+    step 1e-4 (truncation error ~1e-8 relative; at a knot, where theta''' jumps, the
+    average of its two one-sided values).
+    """
+    u = np.asarray(u, dtype=float)
+    h = _H_U
+    uc = np.clip(u, h, path.spans - h)
+    theta, d1_at_u = _theta_prime(robot, path, u, mode)
+    _, stencil = _theta_prime(robot, path, np.concatenate([uc - h, uc, uc + h]), mode)
+    lo, mid, hi = np.split(stencil, 3)
+    d3 = (hi - 2.0 * mid + lo) / (h * h)
+    d2 = (hi - lo) / (2.0 * h) + d3 * (u - uc)[:, None]
+    return theta, d1_at_u, d2, d3
+
+
+def parameter_limits(robot: Robot, d1: np.ndarray, d2: np.ndarray, d3: np.ndarray,
+                     scale: float = 1.0, velocity_only: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Bounds on |u_dot|, |u_ddot|, |u_dddot| per grid point, each shape (G,).
+
+    Splits each joint's acceleration and jerk budget between the path-curvature terms and
+    the path-acceleration terms (fractions chosen so that every term stays positive).
+    """
+    lim = robot.limits
+    v = SAFETY * scale * np.asarray(lim.max_velocity_rad_s)
+    acc = SAFETY * scale * np.asarray(lim.max_acceleration_rad_s2)
+    jerk = SAFETY * scale * np.asarray(lim.max_jerk_rad_s3)
+    tiny = 1e-12
+    a = np.maximum(np.abs(d1), tiny)
+    b = np.maximum(np.abs(d2), tiny)
+    c = np.maximum(np.abs(d3), tiny)
+    caps = v / a if velocity_only else \
+        np.concatenate([v / a, np.sqrt(CRUISE_SHARE * acc / b), np.cbrt(CRUISE_SHARE * jerk / c)], axis=1)
+    # A smooth minimum (p-norm; below the true minimum): where the binding cap switches,
+    # a kink in the bound would become a jerk spike after reparameterisation.
+    m = np.min(caps, axis=1, keepdims=True)
+    vel = m[:, 0] * np.sum((m / caps) ** SMOOTH_MIN_P, axis=1) ** (-1.0 / SMOOTH_MIN_P)
+    return vel, a, b  # A and J depend on the section's speed: see _section_limits
+
+
+def _section_limits(robot: Robot, vel: float, a: np.ndarray, b: np.ndarray, c: np.ndarray,
+                    scale: float) -> tuple[float, float]:
+    """Largest (A, J) for a section whose speed is at most ``vel`` (a, b, c: (P, 3))."""
+    lim = robot.limits
+    acc = SAFETY * scale * np.asarray(lim.max_acceleration_rad_s2)
+    jerk = SAFETY * scale * np.asarray(lim.max_jerk_rad_s3)
+    spare_jerk = jerk - c * vel ** 3
+    amax = np.min(np.minimum((acc - b * vel ** 2) / a, 0.5 * spare_jerk / (3.0 * b * vel)))
+    jmax = np.min((spare_jerk - 3.0 * b * vel * amax) / a)
+    return float(amax), float(jmax)
+
+
+# ---------------------------------------------------------------------------------------
+# Reparameterisation u(w) that makes the speed bound nearly uniform
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Reparam:
+    """A smooth monotone map w(u) (a clamped cubic B-spline in u) and its inverse.
+
+    w approximates "time along the path at the speed bound": dw/du ~ 1 / V(u). In w the
+    bound on the parameter speed is nearly constant, so one jerk-limited profile in w runs
+    close to every joint's limit along the whole path instead of at the slowest point.
+
+    Attributes
+    ----------
+    ctrl : ndarray, shape (n,)
+        Control values of w(u), increasing, ``ctrl[0] = 0``.
+    u_end : float
+        End of the path parameter.
+    """
+
+    ctrl: np.ndarray
+    u_end: float
+
+    @property
+    def _scale(self) -> float:
+        return (self.ctrl.size - DEGREE) / self.u_end
+
+    def w(self, u: np.ndarray, deriv: int = 0) -> np.ndarray:
+        """w or its ``deriv``-th derivative in u at parameters ``u``."""
+        x = np.atleast_1d(np.asarray(u, dtype=float)) * self._scale
+        return spline_eval(self._knots, self.ctrl[:, None], x, deriv)[:, 0] * self._scale ** deriv
+
+    @cached_property
+    def _knots(self) -> np.ndarray:
+        return clamped_knots(self.ctrl.size)
+
+    @property
+    def w_end(self) -> float:
+        return float(self.ctrl[-1])
+
+    @cached_property
+    def _table(self) -> tuple[np.ndarray, np.ndarray]:
+        u = np.linspace(0.0, self.u_end, 64 * (self.ctrl.size - DEGREE) + 1)
+        return u, self.w(u)
+
+    def invert(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """u(w) and du/dw, d2u/dw2, d3u/dw3 at ``w`` (table lookup, then Newton)."""
+        wq = np.clip(np.asarray(w, dtype=float), 0.0, self.w_end)
+        tu, tw = self._table
+        u = np.interp(wq, tw, tu)
+        for _ in range(3):
+            u = np.clip(u - (self.w(u) - wq) / self.w(u, 1), 0.0, self.u_end)
+        w1, w2, w3 = self.w(u, 1), self.w(u, 2), self.w(u, 3)
+        uw = 1.0 / w1
+        uww = -w2 * uw ** 3
+        uwww = (3.0 * w2 * w2 - w1 * w3) * uw ** 5
+        u = np.where(wq >= self.w_end, self.u_end, np.where(wq <= 0.0, 0.0, u))
+        return u, uw, uww, uwww
+
+
+def fit_reparam(u: np.ndarray, speed_bound: np.ndarray, spans: int) -> Reparam:
+    """Least-squares fit of w(u) to the integral of 1 / speed_bound (grid ``u``)."""
+    inv = 1.0 / speed_bound
+    target = np.concatenate([[0.0], np.cumsum(0.5 * (inv[1:] + inv[:-1]) * np.diff(u))])
+    n = max(int(round(REPARAM_PER_SPAN * spans)), 1) + DEGREE
+    x = u * (n - DEGREE) / u[-1]
+    bm = basis_matrix(n, x)
+    # clamped: ctrl[0] = w(0) = 0 exactly; solve for the rest
+    ctrl_rest, *_ = np.linalg.lstsq(bm[:, 1:], target, rcond=None)
+    ctrl = np.concatenate([[0.0], ctrl_rest])
+    if not np.all(np.diff(ctrl) > 1e-9 * ctrl[-1]):
+        ctrl = np.linspace(0.0, target[-1], n)        # fall back to a linear map
+    return Reparam(ctrl, float(u[-1]))
+
+
+# ---------------------------------------------------------------------------------------
+# Piecewise-constant-jerk time law
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TimeLaw:
+    """w(t) as constant-jerk pieces (from ruckig's profiles); w is the timing parameter.
+
+    Attributes
+    ----------
+    t0_s, u0, v0, a0, jerk : ndarray, shape (P,)
+        Start time, position, velocity, acceleration and the constant jerk of each piece.
+    duration_s : float
+    u_end : float
+        Final parameter value.
+    """
+
+    t0_s: np.ndarray
+    u0: np.ndarray
+    v0: np.ndarray
+    a0: np.ndarray
+    jerk: np.ndarray
+    duration_s: float
+    u_end: float
+
+    def evaluate(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """w, w_dot, w_ddot, w_dddot at times ``t_s`` (clamped to [0, duration])."""
+        t = np.clip(np.asarray(t_s, dtype=float), 0.0, self.duration_s)
+        k = np.clip(np.searchsorted(self.t0_s, t, side="right") - 1, 0, self.t0_s.size - 1)
+        dt = t - self.t0_s[k]
+        j, a, v = self.jerk[k], self.a0[k], self.v0[k]
+        u = self.u0[k] + dt * (v + dt * (a / 2.0 + dt * j / 6.0))
+        ud = v + dt * (a + dt * j / 2.0)
+        udd = a + dt * j
+        u = np.clip(u, 0.0, self.u_end)
+        u = np.where(t >= self.duration_s, self.u_end, np.where(t <= 0.0, 0.0, u))
+        ud = np.where((t >= self.duration_s) | (t <= 0.0), 0.0, ud)
+        udd = np.where((t >= self.duration_s) | (t <= 0.0), 0.0, udd)
+        j = np.where((t >= self.duration_s) | (t <= 0.0), 0.0, j)
+        return u, ud, udd, j.astype(float)
+
+
+def _ruckig_section(u_a: float, u_b: float, v_a: float, v_b: float, vmax: float, amax: float,
+                    jmax: float) -> tuple[list[tuple[float, float, float, float, float]], float]:
+    """Time-optimal jerk-limited motion of u from (u_a, v_a, 0) to (u_b, v_b, 0).
+
+    Returns the constant-jerk pieces (duration, u0, v0, a0, jerk) and the duration.
+    Uses ruckig's offline calculation (no intermediate waypoints).
+    """
+    from ruckig import InputParameter, Result, Ruckig, Trajectory
+
+    otg = Ruckig(1)
+    inp = InputParameter(1)
+    inp.current_position = [u_a]
+    inp.current_velocity = [v_a]
+    inp.current_acceleration = [0.0]
+    inp.target_position = [u_b]
+    inp.target_velocity = [v_b]
+    inp.target_acceleration = [0.0]
+    inp.max_velocity = [vmax]
+    inp.max_acceleration = [amax]
+    inp.max_jerk = [jmax]
+    traj = Trajectory(1)
+    res = otg.calculate(inp, traj)
+    if res not in (Result.Working, Result.Finished):
+        raise PlanningFailedError(f"ruckig could not time the path section [{u_a:.3f}, {u_b:.3f}]: {res}")
+    prof = traj.profiles[0][0]
+    if prof.brake.duration > 0.0:
+        raise PlanningFailedError("ruckig needed a brake pre-trajectory: section start state exceeds its limits")
+    ext = traj.position_extrema[0]
+    span = max(u_b - u_a, 1e-12)
+    if ext.min < u_a - 1e-9 * span or ext.max > u_b + 1e-9 * span:
+        raise _Overshoot()
+    pieces = []
+    for k in range(7):
+        if prof.t[k] > 0.0:
+            pieces.append((prof.t[k], prof.p[k], prof.v[k], prof.a[k], prof.j[k]))
+    return pieces, float(traj.duration)
+
+
+class _Overshoot(Exception):
+    """A section's boundary speeds cannot be met without moving backwards."""
+
+
+def _ramp_distance(v0: float, v1: float, amax: float, jmax: float) -> float:
+    """Distance to change speed from v0 to v1 with zero start/end acceleration (S-curve)."""
+    dv = abs(v1 - v0)
+    t = dv / amax + amax / jmax if dv >= amax * amax / jmax else 2.0 * np.sqrt(dv / jmax)
+    return 0.5 * (v0 + v1) * t
+
+
+def _reachable_speed(v0: float, length: float, vcap: float, amax: float, jmax: float) -> float:
+    """Largest v1 <= vcap reachable from v0 within ``length`` (bisection on the ramp)."""
+    if _ramp_distance(v0, vcap, amax, jmax) <= length:
+        return vcap
+    lo, hi = v0, vcap
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        if _ramp_distance(v0, mid, amax, jmax) <= length:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@dataclass
+class _Section:
+    i0: int      # first grid index
+    i1: int      # last grid index (inclusive)
+    scale: float = 1.0
+
+
+def _plan_sections(robot: Robot, u: np.ndarray, d1: np.ndarray, d2: np.ndarray, d3: np.ndarray,
+                   sections: list[_Section]) -> TimeLaw:
+    """Limits per section, boundary speeds, merging, then ruckig per section."""
+    while True:
+        lims = []
+        for s in sections:
+            sl = slice(max(s.i0 - 1, 0), min(s.i1 + 2, u.size))
+            a = np.max(np.abs(d1[sl]), axis=0, keepdims=True) * 1.02 + 1e-12
+            b = np.max(np.abs(d2[sl]), axis=0, keepdims=True) * 1.02 + 1e-12
+            c = np.max(np.abs(d3[sl]), axis=0, keepdims=True) * 1.02 + 1e-12
+            vel, _, _ = parameter_limits(robot, a, b, c, s.scale)
+            vmax = float(vel[0])
+            amax, jmax = _section_limits(robot, vmax, a, b, c, s.scale)
+            lims.append((vmax, amax, jmax, float(u[s.i1] - u[s.i0])))
+        n = len(sections)
+        cap = [0.0] + [min(lims[k - 1][0], lims[k][0]) for k in range(1, n)] + [0.0]
+        v = list(cap)
+        for k in range(n):                      # forward: what can be reached
+            vm, am, jm, length = lims[k]
+            v[k + 1] = min(v[k + 1], _reachable_speed(v[k], length, vm, am, jm))
+        for k in range(n - 1, -1, -1):          # backward: what can still stop in time
+            vm, am, jm, length = lims[k]
+            v[k] = min(v[k], _reachable_speed(v[k + 1], length, vm, am, jm))
+        # The start and stop phases accelerate hard: a section boundary inside them (where
+        # the boundary speed is below its cap) would force the acceleration back to zero
+        # mid-ramp, so merge those sections. Between them, boundaries below the cap cost
+        # little (the speed cap changes slowly) and are kept.
+        if n > 1 and v[1] < 0.999 * cap[1]:
+            k = 1
+        elif n > 1 and v[n - 1] < 0.999 * cap[n - 1]:
+            k = n - 1
+        else:
+            break
+        a_, b_ = sections[k - 1], sections[k]
+        sections[k - 1:k + 1] = [_Section(a_.i0, b_.i1, min(a_.scale, b_.scale))]
+    pieces: list[tuple[float, float, float, float, float]] = []
+    for k, s in enumerate(sections):
+        vm, am, jm, _ = lims[k]
+        vk, vk1 = min(v[k], vm), min(v[k + 1], vm)
+        for shrink in (1.0, 0.98, 0.9, 0.7, 0.5, 0.0):
+            try:
+                ps, _ = _ruckig_section(float(u[s.i0]), float(u[s.i1]), vk * shrink, vk1 * shrink, vm, am, jm)
+                break
+            except _Overshoot:
+                continue
+        else:  # pragma: no cover - zero boundary speeds always work
+            raise PlanningFailedError("ruckig: no monotone motion through a path section")
+        pieces.extend(ps)
+    dur = np.array([p[0] for p in pieces])
+    t0 = np.concatenate([[0.0], np.cumsum(dur)[:-1]])
+    arr = np.array([p[1:] for p in pieces])
+    return TimeLaw(t0, arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], float(np.sum(dur)), float(u[-1]))
+
+
+# ---------------------------------------------------------------------------------------
+# Trajectory
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Trajectory:
+    """A timed platform and joint trajectory that follows ``path`` exactly.
+
+    Attributes
+    ----------
+    robot : Robot
+    path : Path
+    mode : str
+        Working mode kept throughout.
+    reparam : Reparam
+        w(u), the timing parameter along the path.
+    law : TimeLaw
+        w(t).
+    """
+
+    robot: Robot
+    path: Path
+    mode: str
+    reparam: Reparam
+    law: TimeLaw
+
+    @property
+    def duration_s(self) -> float:
+        """Duration, s."""
+        return self.law.duration_s
+
+    @cached_property
+    def _theta0(self) -> np.ndarray:
+        return kin.joint_angles(self.robot, self.path.start, self.mode)
+
+    def sample(self, t_s: np.ndarray) -> Samples:
+        """Poses, joint angles, velocities, accelerations and jerks at times ``t_s``.
+
+        Parameters
+        ----------
+        t_s : array_like, shape (K,), s (clamped to [0, duration]; must be increasing for
+            the joint angles to be unwrapped continuously).
+
+        Returns
+        -------
+        Samples (radians; joint angles continuous, starting in (-pi, pi]).
+        """
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        u, ud, udd, uddd = self.parameter(t)
+        theta, d1, d2, d3 = path_joint_derivatives(self.robot, self.path, u, self.mode)
+        poses = self.path.evaluate(u)
+        theta = _continuous(theta, self._theta0)
+        vel = d1 * ud[:, None]
+        acc = d2 * (ud ** 2)[:, None] + d1 * udd[:, None]
+        jerk = d3 * (ud ** 3)[:, None] + 3.0 * d2 * (ud * udd)[:, None] + d1 * uddd[:, None]
+        return Samples(t, poses, theta, vel, acc, jerk)
+
+    def parameter(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Path parameter u and its first three time derivatives at times ``t_s``."""
+        w, wd, wdd, wddd = self.law.evaluate(t_s)
+        u, uw, uww, uwww = self.reparam.invert(w)
+        ud = uw * wd
+        udd = uww * wd ** 2 + uw * wdd
+        uddd = uwww * wd ** 3 + 3.0 * uww * wd * wdd + uw * wddd
+        return u, ud, udd, uddd
+
+    def sample_rate(self, rate_hz: float) -> Samples:
+        """Samples at ``rate_hz`` from t = 0, the last sample exactly at the end time."""
+        n = int(np.floor(self.duration_s * rate_hz + 1e-9))
+        t = np.arange(n + 1) / rate_hz
+        if t[-1] < self.duration_s - 1e-12:
+            t = np.append(t, self.duration_s)
+        else:
+            t[-1] = self.duration_s
+        return self.sample(t)
+
+
+def _continuous(theta: np.ndarray, theta0: np.ndarray) -> np.ndarray:
+    """Unwrap joint angles along time, anchored at the start's angles in (-pi, pi]."""
+    if theta.shape[0] == 0:
+        return theta
+    first = theta0 + np.remainder(theta[0] - theta0 + np.pi, 2 * np.pi) - np.pi
+    out = np.unwrap(np.vstack([first, theta]), axis=0)[1:]
+    return out
+
+
+def time_parameterize(robot: Robot, path: Path, mode: str, *, max_rounds: int = 6,
+                      check_rate_hz: float = 1000.0) -> Trajectory:
+    """Time the path under the robot's joint velocity, acceleration and jerk limits.
+
+    Starts and ends at rest. Raises PlanningFailedError when the limits cannot be met.
+    """
+    g = max(GRID_PER_SPAN * path.spans, 16)
+    u = np.linspace(0.0, path.spans, g + 1)
+    _, d1, d2, d3 = path_joint_derivatives(robot, path, u, mode)
+    if not (np.all(np.isfinite(d1)) and np.all(np.isfinite(d2)) and np.all(np.isfinite(d3))):
+        raise PlanningFailedError("the path passes a singular configuration (infinite joint rates)")
+    # The map follows the velocity bound only: the acceleration and jerk caps vary with
+    # the path's curvature, too fast to follow smoothly; the sections take care of them.
+    speed_u, _, _ = parameter_limits(robot, d1, d2, d3, velocity_only=False)
+    reparam = fit_reparam(u, speed_u, path.spans)
+    # joint derivatives in w (chain rule through u(w))
+    w = reparam.w(u)
+    _, uw, uww, uwww = reparam.invert(w)
+    e1 = d1 * uw[:, None]
+    e2 = d2 * (uw ** 2)[:, None] + d1 * uww[:, None]
+    e3 = d3 * (uw ** 3)[:, None] + 3.0 * d2 * (uw * uww)[:, None] + d1 * uwww[:, None]
+    n_sec = max(2 * path.spans, 4)
+    edges = np.searchsorted(w, np.linspace(0.0, w[-1], n_sec + 1)).clip(0, g)
+    edges[0], edges[-1] = 0, g
+    edges = np.unique(edges)
+    sections = [_Section(int(edges[k]), int(edges[k + 1])) for k in range(edges.size - 1)]
+    lim = robot.limits
+    limits = np.stack([lim.max_velocity_rad_s, lim.max_acceleration_rad_s2, lim.max_jerk_rad_s3])
+    for _ in range(max_rounds):
+        law = _plan_sections(robot, w, e1, e2, e3, [_Section(s.i0, s.i1, s.scale) for s in sections])
+        traj = Trajectory(robot, path, mode, reparam, law)
+        t = np.linspace(0.0, law.duration_s, max(int(law.duration_s * check_rate_hz), 2) + 1)
+        smp = traj.sample(t)
+        assert smp.dtheta_rad_s is not None and smp.ddtheta_rad_s2 is not None and smp.jerk_rad_s3 is not None
+        ratio = np.max(np.stack([np.abs(smp.dtheta_rad_s), np.abs(smp.ddtheta_rad_s2),
+                                 np.abs(smp.jerk_rad_s3)], axis=1) / limits[None], axis=(1, 2))  # (K,)
+        if np.max(ratio) <= 1.0:
+            return traj
+        # scale down every section in which a limit was exceeded
+        w_bad = law.evaluate(t[ratio > 1.0])[0]
+        for s in sections:
+            inside = (w_bad >= w[s.i0]) & (w_bad <= w[s.i1])
+            if np.any(inside):
+                worst = float(np.max(ratio[ratio > 1.0][inside]))
+                s.scale *= 0.97 / worst
+    raise PlanningFailedError(
+        f"time parameterisation did not meet the joint limits after {max_rounds} rounds")
