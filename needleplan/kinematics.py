@@ -294,8 +294,13 @@ def unreachable_legs(robot: Robot, pose: Any) -> list[tuple[int, str, float]]:
 def joint_angles(robot: Robot, poses: Any, mode: str) -> np.ndarray:
     """Active joint angles of one working mode, shape (..., 3), rad in (-pi, pi]; NaN where
     a leg cannot reach."""
+    return joint_angles_from_points(robot, platform_points(robot, poses), mode)
+
+
+def joint_angles_from_points(robot: Robot, p: np.ndarray, mode: str) -> np.ndarray:
+    """Joint angles of one working mode from platform points P (..., 3, 2), rad."""
     sign = parse_mode(mode)
-    t = platform_points(robot, poses) - robot.base_xy
+    t = p - robot.base_xy
     th_p, th_m, *_ = leg_ik(t[..., 0], t[..., 1], robot.l1, robot.l2)
     return np.where(sign > 0, th_p, th_m)
 
@@ -341,6 +346,33 @@ def _jacobians_from_points(robot: Robot, p: np.ndarray, m: np.ndarray, q: np.nda
     return a, b
 
 
+def joint_velocities(robot: Robot, poses: Any, pose_rates: Any, mode: str) -> tuple[np.ndarray, np.ndarray]:
+    """Joint angles and the joint rates of a pose motion, ``theta_dot = -B^-1 A x_dot``.
+
+    Parameters
+    ----------
+    poses : array_like, shape (..., 3)
+        (x_mm, y_mm, phi_rad).
+    pose_rates : array_like, shape (..., 3)
+        (x_dot, y_dot, phi_dot) in mm and rad per unit of time (or of any path parameter).
+    mode : str
+
+    Returns
+    -------
+    theta_rad, theta_dot : ndarray, shape (..., 3)
+        One IK evaluation serves both (the Jacobian rows are formed without 3x3 matrices).
+    """
+    q = as_poses(poses)
+    rate = np.asarray(pose_rates, dtype=float)
+    p = platform_points(robot, q)
+    theta = joint_angles_from_points(robot, p, mode)
+    m = elbow_points(robot, theta)
+    d = p - m
+    e = p - q[..., None, :2]
+    num = d[..., 0] * rate[..., None, 0] + d[..., 1] * rate[..., None, 1] + _cross(e, d) * rate[..., None, 2]
+    return theta, num / _cross(m - robot.base_xy, d)
+
+
 def type2_index_from_points(robot: Robot, p: np.ndarray, m: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Type-2 index from platform points P, elbow points M (..., 3, 2) and poses (..., 3)."""
     u = p - m
@@ -351,6 +383,22 @@ def type2_index_from_points(robot: Robot, p: np.ndarray, m: np.ndarray, q: np.nd
         [(e[..., i, 0], e[..., i, 1]) for i in range(3)],
         robot.platform_rho_mm,
     )
+
+
+def type2_indices(robot: Robot, poses: Any) -> np.ndarray:
+    """Type-2 index of every working mode, shape (..., 8), modes in the order of MODES.
+
+    One IK evaluation serves all eight modes.
+    """
+    q = as_poses(poses)
+    p = platform_points(robot, q)
+    t = p - robot.base_xy
+    th_p, th_m, *_ = leg_ik(t[..., 0], t[..., 1], robot.l1, robot.l2)
+    out = []
+    for mode in MODES:
+        th = np.where(parse_mode(mode) > 0, th_p, th_m)
+        out.append(type2_index_from_points(robot, p, elbow_points(robot, th), q))
+    return np.stack(out, axis=-1)
 
 
 def type2_index(robot: Robot, poses: Any, mode: str) -> np.ndarray:

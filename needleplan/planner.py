@@ -46,7 +46,7 @@ from .nlp import NLPSize, NLPSolution, PathNLP, get_nlp
 from .path import Path, polyline_control_points, straight_control_points
 from .robot import Robot
 from .samples import Samples
-from .timing import Trajectory, time_parameterize
+from .timing import Trajectory, timed_samples
 from .verification import VerificationReport, check_samples
 
 
@@ -201,9 +201,9 @@ def normalise_ends(start: Any, goal: Any) -> tuple[np.ndarray, np.ndarray]:
     """Start rotation into (-pi, pi]; goal rotation to its equivalent nearest the start."""
     s = _as_pose_array(start, "start").copy()
     g = _as_pose_array(goal, "goal").copy()
-    s[2] = math.pi - math.fmod(math.pi - s[2], 2 * math.pi) if abs(s[2]) > math.pi else s[2]
+    s[2] = math.remainder(s[2], 2 * math.pi)
     if s[2] <= -math.pi:
-        s[2] += 2 * math.pi
+        s[2] = math.pi
     g[2] = s[2] + math.remainder(g[2] - s[2], 2 * math.pi)
     return s, g
 
@@ -255,7 +255,7 @@ def pose_violations(robot: Robot, q: np.ndarray, what: str, mode: str | None) ->
 
 
 def check_path(robot: Robot, path: Path, mode: str, type2_sign: float,
-               travel_per_sample_mm: float = 0.02) -> PathCheck:
+               travel_per_sample_mm: float = 0.05) -> PathCheck:
     """Check every point of a path, not only samples of it.
 
     The path is sampled so densely that no platform point moves more than
@@ -371,13 +371,19 @@ class Planner:
         and the reason for each mode that is not."""
         ok: list[str] = []
         why: dict[str, str] = {}
-        for mode in MODES:
-            v = pose_violations(self.robot, start, "start", mode) + pose_violations(self.robot, goal, "goal", mode)
-            if v:
-                why[mode] = v[0].message
-                continue
-            i0 = float(kin.type2_index(self.robot, start, mode))
-            i1 = float(kin.type2_index(self.robot, goal, mode))
+        ends = ((start, "start"), (goal, "goal"))
+        common = [v for q, what in ends for v in pose_violations(self.robot, q, what, None)]
+        if common:
+            return [], {m: common[0].message for m in MODES}
+        idx = kin.type2_indices(self.robot, np.stack([start, goal]))          # (2, 8)
+        tmin = self.robot.planning.type2_min
+        for k, mode in enumerate(MODES):
+            i0, i1 = float(idx[0, k]), float(idx[1, k])
+            if min(abs(i0), abs(i1)) < tmin or self.robot.limits.has_position_limits:
+                v = [x for q, what in ends for x in pose_violations(self.robot, q, what, mode)]
+                if v:
+                    why[mode] = v[0].message
+                    continue
             if i0 * i1 < 0:
                 why[mode] = _opposite_sides_message(mode, i0, i1)
                 continue
@@ -404,34 +410,50 @@ class Planner:
                             polyline_control_points(np.stack([start, h, goal]), n)))
         return out
 
-    def _solve_mode(self, start: np.ndarray, goal: np.ndarray, mode: str,
-                    initial: Path | None, attempts: list[Attempt]) -> tuple[NLPSolution, PathCheck] | None:
-        nlp = self.nlp
+    def _bounds(self, start: np.ndarray, goal: np.ndarray, grow: float) -> tuple[np.ndarray, np.ndarray]:
         opt = self.options
-        sigma = kin.parse_mode(mode)
-        sign = float(np.sign(kin.type2_index(self.robot, start, mode)))
         w = np.array([1.0, 1.0, self.robot.platform_rho_mm])
-        spans = opt.size.spans
         straight = np.abs(goal - start) * w
+        spans = opt.size.spans
         step_xy = max(opt.step_factor * 3.0 * float(np.hypot(straight[0], straight[1])) / spans, 60.0)
         step_rot = max(opt.step_factor * 3.0 * float(straight[2]) / spans, 60.0)
+        return self.nlp.bounds(self.robot.planning.reach_margin_mm, opt.reach_buffer_mm * grow,
+                               self.robot.planning.type2_min, opt.type2_buffer * grow,
+                               math.radians(opt.joint_buffer_deg) * grow, step_xy, step_rot)
+
+    def _solve_mode(self, start: np.ndarray, goal: np.ndarray, mode: str,
+                    initial: Path | None, attempts: list[Attempt]) -> NLPSolution | None:
+        """First converged NLP solution over the initial guesses (not yet densely checked)."""
+        sigma = kin.parse_mode(mode)
+        sign = float(np.sign(kin.type2_index(self.robot, start, mode)))
+        bounds = self._bounds(start, goal, 1.0)
         for guess_name, guess in self._guesses(start, goal, mode, sign, initial):
-            for grow in (1.0, 3.0):
-                bounds = nlp.bounds(self.robot.planning.reach_margin_mm, opt.reach_buffer_mm * grow,
-                                    self.robot.planning.type2_min, opt.type2_buffer * grow,
-                                    math.radians(opt.joint_buffer_deg) * grow, step_xy, step_rot)
-                sol = nlp.solve(start, goal, sigma, sign, guess, bounds)
-                if not sol.success:
-                    attempts.append(Attempt(mode, guess_name, False, sol.status, sol.cost, sol.iterations,
-                                            sol.solve_ms, f"constraint violation {sol.max_violation:.3g}"))
-                    break
-                chk = check_path(self.robot, Path(sol.control_points), mode, sign)
-                attempts.append(Attempt(mode, guess_name, chk.ok, sol.status, sol.cost, sol.iterations,
-                                        sol.solve_ms, "" if chk.ok else "dense check: " + chk.violations[0].message))
-                if chk.ok:
-                    return sol, chk
-                guess = sol.control_points          # retry from here with larger buffers
+            sol = self.nlp.solve(start, goal, sigma, sign, guess, bounds)
+            attempts.append(Attempt(mode, guess_name, sol.success, sol.status, sol.cost, sol.iterations,
+                                    sol.solve_ms, "" if sol.success else
+                                    f"constraint violation {sol.max_violation:.3g}"))
+            if sol.success:
+                return sol
         return None
+
+    def _checked(self, start: np.ndarray, goal: np.ndarray, mode: str, sol: NLPSolution,
+                 attempts: list[Attempt]) -> tuple[NLPSolution, PathCheck] | None:
+        """Dense check of a solution; on failure re-solve from it with larger buffers."""
+        sigma = kin.parse_mode(mode)
+        sign = float(np.sign(kin.type2_index(self.robot, start, mode)))
+        for grow in (3.0, 10.0):
+            chk = check_path(self.robot, Path(sol.control_points), mode, sign)
+            if chk.ok:
+                return sol, chk
+            attempts.append(Attempt(mode, "dense check", False, "rejected", sol.cost, 0, 0.0,
+                                    chk.violations[0].message))
+            sol = self.nlp.solve(start, goal, sigma, sign, sol.control_points, self._bounds(start, goal, grow))
+            attempts.append(Attempt(mode, f"previous with {grow:g}x buffers", sol.success, sol.status, sol.cost,
+                                    sol.iterations, sol.solve_ms, ""))
+            if not sol.success:
+                return None
+        chk = check_path(self.robot, Path(sol.control_points), mode, sign)
+        return (sol, chk) if chk.ok else None
 
     # -----------------------------------------------------------------------------------
     def plan(self, start: Any, goal: Any, mode: str | None = None, *,
@@ -496,41 +518,58 @@ class Planner:
                 msg = "no working mode is feasible at both start and goal: " + \
                     "; ".join(f"{m}: {r}" for m, r in why.items())
                 raise NoFeasibleModeError(msg, tuple(Violation("mode", f"{m}: {r}") for m, r in why.items()))
+        if float(np.max(np.abs(g - s))) < 1e-12:
+            candidates = [max(candidates, key=lambda m: abs(float(kin.type2_index(robot, s, m))))]
+            return self._finish(s, g, candidates[0], np.tile(s, (self.options.size.n_ctrl, 1)), 0.0, {},
+                                [], None, t0)
         nlp = self.nlp
         bounds_lb = sorted((nlp.cost_lower_bound(s, g, m), m) for m in candidates)
         attempts: list[Attempt] = []
-        best: tuple[float, str, NLPSolution, PathCheck] | None = None
-        mode_costs: dict[str, float] = {}
+        solved: list[tuple[float, str, NLPSolution]] = []
         for lb, m in bounds_lb:
-            if best is not None and lb >= best[0]:
+            best_cost = min((c for c, _, _ in solved), default=math.inf)
+            if lb >= best_cost:
                 attempts.append(Attempt(m, "-", False, "skipped", lb, 0, 0.0,
-                                        f"lower bound {lb:.1f} >= best objective {best[0]:.1f}"))
+                                        f"lower bound {lb:.1f} >= best objective {best_cost:.1f}"))
                 continue
-            res = self._solve_mode(s, g, m, initial_path, attempts)
-            if res is None:
-                continue
-            mode_costs[m] = res[0].cost
-            if best is None or res[0].cost < best[0]:
-                best = (res[0].cost, m, res[0], res[1])
+            sol = self._solve_mode(s, g, m, initial_path, attempts)
+            if sol is not None:
+                solved.append((sol.cost, m, sol))
+        mode_costs = {m: c for c, m, _ in solved}
+        best: tuple[float, str, NLPSolution, PathCheck] | None = None
+        for _, m, sol in sorted(solved, key=lambda item: item[0]):
+            checked = self._checked(s, g, m, sol, attempts)
+            if checked is not None:
+                best = (checked[0].cost, m, checked[0], checked[1])
+                break
         if best is None:
             tried = "; ".join(f"{a.mode} from {a.guess}: {a.status}{' (' + a.note + ')' if a.note else ''}"
                               for a in attempts)
             raise PlanningFailedError(f"no feasible path found in working mode(s) {', '.join(candidates)}; "
                                       f"tried: {tried}")
         cost, m, sol, chk = best
-        path = Path(sol.control_points)
-        traj = time_parameterize(robot, path, m)
-        smp = traj.sample_rate(max(self.options.verify_rate_hz, 1000.0))
-        report = check_samples(robot, smp, mode=m, start=s, goal=g)
-        nlp_ms = sum(a.solve_ms for a in attempts)
+        return self._finish(s, g, m, sol.control_points, cost, mode_costs, attempts, chk, t0)
+
+    def _finish(self, s: np.ndarray, g: np.ndarray, mode: str, control_points: np.ndarray, cost: float,
+                mode_costs: dict[str, float], attempts: list[Attempt], chk: PathCheck | None,
+                t0: float) -> PlanResult:
+        """Time, verify and package a checked path."""
+        robot = self.robot
+        path = Path(control_points)
+        if chk is None:
+            chk = check_path(robot, path, mode, float(np.sign(kin.type2_index(robot, s, mode))))
+            if not chk.ok:  # pragma: no cover - a still path at a feasible pose always passes
+                raise PlanningFailedError("; ".join(v.message for v in chk.violations))
+        traj, smp = timed_samples(robot, path, mode, check_rate_hz=max(self.options.verify_rate_hz, 1000.0))
+        report = check_samples(robot, smp, mode=mode, start=s, goal=g)
         return PlanResult(
-            robot=robot, start=Pose(*s), goal=Pose(*g), mode=m, path=path, trajectory=traj,
+            robot=robot, start=Pose(*s), goal=Pose(*g), mode=mode, path=path, trajectory=traj,
             cost=cost, mode_costs=mode_costs,
             min_reach_margin_mm=np.minimum(chk.min_reach_margin_mm, report.min_reach_margin_mm),
             min_type2_index=min(chk.min_abs_type2, report.min_abs_type2_index),
             path_length_mm=path.translation_length_mm(),
-            plan_ms=(time.perf_counter() - t0) * 1e3, nlp_ms=nlp_ms, attempts=tuple(attempts),
-            verification=report,
+            plan_ms=(time.perf_counter() - t0) * 1e3, nlp_ms=sum(a.solve_ms for a in attempts),
+            attempts=tuple(attempts), verification=report,
         )
 
 

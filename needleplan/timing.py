@@ -25,6 +25,7 @@ Units: radians and seconds; the path parameter u is dimensionless (one unit per 
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -47,45 +48,82 @@ CRUISE_SHARE = 0.8      # share of the acceleration and jerk budgets the cruise 
 # ---------------------------------------------------------------------------------------
 # Joint derivatives along the path
 # ---------------------------------------------------------------------------------------
-def _theta_prime(robot: Robot, path: Path, u: np.ndarray, mode: str) -> tuple[np.ndarray, np.ndarray]:
-    """theta(u) (G, 3) and d theta / du (G, 3): ``-B^-1 A q'(u)``."""
-    q = path.evaluate(u)
-    dq = path.evaluate(u, 1)
-    a, b = kin.jacobians(robot, q, mode)
-    bd = np.diagonal(b, axis1=-2, axis2=-1)
-    dth = -np.einsum("gij,gj->gi", a, dq) / bd
-    return kin.joint_angles(robot, q, mode), dth
-
-
 def path_joint_derivatives(robot: Robot, path: Path, u: np.ndarray, mode: str) -> tuple[np.ndarray, ...]:
-    """theta, theta', theta'', theta''' (derivatives in u) at parameters u, each (G, 3).
+    """theta and its first three derivatives in u at parameters u, each (G, 3).
 
-    theta' is exact (Jacobians); theta'' and theta''' are central differences of theta' with
-    step 1e-4 (truncation error ~1e-8 relative; at a knot, where theta''' jumps, the
-    average of its two one-sided values).
+    The first derivative is exact, ``-B^-1 A q'(u)``; the second and third are central
+    differences of it with step 1e-4 (truncation error ~1e-8 relative; at a knot, where the
+    third derivative jumps, the average of its two one-sided values).
     """
     u = np.asarray(u, dtype=float)
     h = _H_U
     uc = np.clip(u, h, path.spans - h)
-    theta, d1_at_u = _theta_prime(robot, path, u, mode)
-    _, stencil = _theta_prime(robot, path, np.concatenate([uc - h, uc, uc + h]), mode)
-    lo, mid, hi = np.split(stencil, 3)
+    uu = np.concatenate([u, uc - h, uc, uc + h])
+    theta, d1 = kin.joint_velocities(robot, path.evaluate(uu), path.evaluate(uu, 1), mode)
+    at_u, lo, mid, hi = np.split(d1, 4)
     d3 = (hi - 2.0 * mid + lo) / (h * h)
     d2 = (hi - lo) / (2.0 * h) + d3 * (u - uc)[:, None]
-    return theta, d1_at_u, d2, d3
+    return theta[: u.size], at_u, d2, d3
 
 
-def parameter_limits(robot: Robot, d1: np.ndarray, d2: np.ndarray, d3: np.ndarray,
-                     scale: float = 1.0, velocity_only: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Bounds on |u_dot|, |u_ddot|, |u_dddot| per grid point, each shape (G,).
+@dataclass(frozen=True)
+class Limits:
+    """Symmetric bounds on the first three time derivatives of m coordinates.
 
-    Splits each joint's acceleration and jerk budget between the path-curvature terms and
-    the path-acceleration terms (fractions chosen so that every term stays positive).
+    Attributes
+    ----------
+    velocity, acceleration, jerk : ndarray, shape (m,)
     """
-    lim = robot.limits
-    v = SAFETY * scale * np.asarray(lim.max_velocity_rad_s)
-    acc = SAFETY * scale * np.asarray(lim.max_acceleration_rad_s2)
-    jerk = SAFETY * scale * np.asarray(lim.max_jerk_rad_s3)
+
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+
+    @classmethod
+    def of_joints(cls, robot: Robot) -> Limits:
+        """The robot's active-joint limits (rad/s, rad/s**2, rad/s**3)."""
+        lim = robot.limits
+        return cls(np.asarray(lim.max_velocity_rad_s), np.asarray(lim.max_acceleration_rad_s2),
+                   np.asarray(lim.max_jerk_rad_s3))
+
+    def concat(self, other: Limits) -> Limits:
+        return Limits(np.concatenate([self.velocity, other.velocity]),
+                      np.concatenate([self.acceleration, other.acceleration]),
+                      np.concatenate([self.jerk, other.jerk]))
+
+    def stacked(self) -> np.ndarray:
+        """Shape (3, m): velocity, acceleration, jerk rows."""
+        return np.stack([self.velocity, self.acceleration, self.jerk])
+
+
+@dataclass(frozen=True)
+class ExtraCoordinate:
+    """A coordinate along the path with limits of its own (e.g. the needle tip's travel).
+
+    Attributes
+    ----------
+    name : str
+    derivatives : callable
+        ``u (G,) -> (d1, d2, d3)``: first three derivatives in u, each shape (G,).
+    limits : Limits
+        Bounds with m = 1 (units of the coordinate per s, s**2, s**3).
+    """
+
+    name: str
+    derivatives: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+    limits: Limits
+
+
+def parameter_limits(limits: Limits, d1: np.ndarray, d2: np.ndarray, d3: np.ndarray,
+                     scale: float = 1.0, velocity_only: bool = False) -> np.ndarray:
+    """Bound on |u_dot| per grid point, shape (G,), from coordinate derivatives (G, m).
+
+    The cruise speed may use ``CRUISE_SHARE`` of each acceleration and jerk budget for the
+    path-curvature terms; the rest is left for speeding up and slowing down.
+    """
+    v = SAFETY * scale * limits.velocity
+    acc = SAFETY * scale * limits.acceleration
+    jerk = SAFETY * scale * limits.jerk
     tiny = 1e-12
     a = np.maximum(np.abs(d1), tiny)
     b = np.maximum(np.abs(d2), tiny)
@@ -95,16 +133,14 @@ def parameter_limits(robot: Robot, d1: np.ndarray, d2: np.ndarray, d3: np.ndarra
     # A smooth minimum (p-norm; below the true minimum): where the binding cap switches,
     # a kink in the bound would become a jerk spike after reparameterisation.
     m = np.min(caps, axis=1, keepdims=True)
-    vel = m[:, 0] * np.sum((m / caps) ** SMOOTH_MIN_P, axis=1) ** (-1.0 / SMOOTH_MIN_P)
-    return vel, a, b  # A and J depend on the section's speed: see _section_limits
+    return m[:, 0] * np.sum((m / caps) ** SMOOTH_MIN_P, axis=1) ** (-1.0 / SMOOTH_MIN_P)
 
 
-def _section_limits(robot: Robot, vel: float, a: np.ndarray, b: np.ndarray, c: np.ndarray,
+def _section_limits(limits: Limits, vel: float, a: np.ndarray, b: np.ndarray, c: np.ndarray,
                     scale: float) -> tuple[float, float]:
-    """Largest (A, J) for a section whose speed is at most ``vel`` (a, b, c: (P, 3))."""
-    lim = robot.limits
-    acc = SAFETY * scale * np.asarray(lim.max_acceleration_rad_s2)
-    jerk = SAFETY * scale * np.asarray(lim.max_jerk_rad_s3)
+    """Largest (A, J) for a section whose speed is at most ``vel`` (a, b, c: (P, m))."""
+    acc = SAFETY * scale * limits.acceleration
+    jerk = SAFETY * scale * limits.jerk
     spare_jerk = jerk - c * vel ** 3
     amax = np.min(np.minimum((acc - b * vel ** 2) / a, 0.5 * spare_jerk / (3.0 * b * vel)))
     jmax = np.min((spare_jerk - 3.0 * b * vel * amax) / a)
@@ -264,6 +300,9 @@ def _ruckig_section(u_a: float, u_b: float, v_a: float, v_b: float, vmax: float,
     return pieces, float(traj.duration)
 
 
+_SLACK = 1.0 - 1e-6     # the speed passes plan for slightly shorter sections than they are
+
+
 class _Overshoot(Exception):
     """A section's boundary speeds cannot be met without moving backwards."""
 
@@ -276,17 +315,25 @@ def _ramp_distance(v0: float, v1: float, amax: float, jmax: float) -> float:
 
 
 def _reachable_speed(v0: float, length: float, vcap: float, amax: float, jmax: float) -> float:
-    """Largest v1 <= vcap reachable from v0 within ``length`` (bisection on the ramp)."""
+    """Largest v1 <= vcap reachable from v0 within ``length`` (closed form of the ramp).
+
+    Short ramps (dv < A**2 / J) never reach full acceleration: with x = sqrt(dv / J) the
+    distance is (2 v0 + J x**2) x, a cubic with one real root. Longer ramps add a phase at
+    full acceleration: the distance is quadratic in dv.
+    """
     if _ramp_distance(v0, vcap, amax, jmax) <= length:
         return vcap
-    lo, hi = v0, vcap
-    for _ in range(50):
-        mid = 0.5 * (lo + hi)
-        if _ramp_distance(v0, mid, amax, jmax) <= length:
-            lo = mid
-        else:
-            hi = mid
-    return lo
+    knee = amax * amax / jmax
+    if length <= _ramp_distance(v0, v0 + knee, amax, jmax):
+        p, q = 2.0 * v0 / jmax, -length / jmax
+        r = np.sqrt(q * q / 4.0 + p ** 3 / 27.0)
+        x = float(np.cbrt(-q / 2.0 + r) + np.cbrt(-q / 2.0 - r))
+        dv = jmax * x * x
+    else:
+        b = 2.0 * v0 + knee
+        c = 2.0 * v0 * knee - 2.0 * amax * length
+        dv = 0.5 * (-b + np.sqrt(b * b - 4.0 * c))
+    return float(min(v0 + max(dv, 0.0), vcap))
 
 
 @dataclass
@@ -296,29 +343,37 @@ class _Section:
     scale: float = 1.0
 
 
-def _plan_sections(robot: Robot, u: np.ndarray, d1: np.ndarray, d2: np.ndarray, d3: np.ndarray,
+def _plan_sections(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.ndarray, d3: np.ndarray,
                    sections: list[_Section]) -> TimeLaw:
     """Limits per section, boundary speeds, merging, then ruckig per section."""
-    while True:
-        lims = []
-        for s in sections:
-            sl = slice(max(s.i0 - 1, 0), min(s.i1 + 2, u.size))
+    cache: dict[tuple[int, int, float], tuple[float, float, float, float]] = {}
+
+    def section_limits(s: _Section) -> tuple[float, float, float, float]:
+        key = (s.i0, s.i1, s.scale)
+        if key not in cache:
+            sl = slice(max(s.i0 - 1, 0), min(s.i1 + 2, u.size))    # and the neighbouring points
             a = np.max(np.abs(d1[sl]), axis=0, keepdims=True) * 1.02 + 1e-12
             b = np.max(np.abs(d2[sl]), axis=0, keepdims=True) * 1.02 + 1e-12
             c = np.max(np.abs(d3[sl]), axis=0, keepdims=True) * 1.02 + 1e-12
-            vel, _, _ = parameter_limits(robot, a, b, c, s.scale)
-            vmax = float(vel[0])
-            amax, jmax = _section_limits(robot, vmax, a, b, c, s.scale)
-            lims.append((vmax, amax, jmax, float(u[s.i1] - u[s.i0])))
+            vmax = float(parameter_limits(limits, a, b, c, s.scale)[0])
+            amax, jmax = _section_limits(limits, vmax, a, b, c, s.scale)
+            cache[key] = (vmax, amax, jmax, float(u[s.i1] - u[s.i0]))
+        return cache[key]
+
+    while True:
+        lims = [section_limits(s) for s in sections]
         n = len(sections)
         cap = [0.0] + [min(lims[k - 1][0], lims[k][0]) for k in range(1, n)] + [0.0]
         v = list(cap)
-        for k in range(n):                      # forward: what can be reached
+        # Backward first (what can still slow down in time), then forward (what can be
+        # reached): the ramp distance is symmetric in its two speeds, so after this order
+        # every section can go from its start speed to its end speed.
+        for k in range(n - 1, -1, -1):
             vm, am, jm, length = lims[k]
-            v[k + 1] = min(v[k + 1], _reachable_speed(v[k], length, vm, am, jm))
-        for k in range(n - 1, -1, -1):          # backward: what can still stop in time
+            v[k] = min(v[k], _reachable_speed(v[k + 1], length * _SLACK, vm, am, jm))
+        for k in range(n):
             vm, am, jm, length = lims[k]
-            v[k] = min(v[k], _reachable_speed(v[k + 1], length, vm, am, jm))
+            v[k + 1] = min(v[k + 1], _reachable_speed(v[k], length * _SLACK, vm, am, jm))
         # The start and stop phases accelerate hard: a section boundary inside them (where
         # the boundary speed is below its cap) would force the acceleration back to zero
         # mid-ramp, so merge those sections. Between them, boundaries below the cap cost
@@ -332,17 +387,23 @@ def _plan_sections(robot: Robot, u: np.ndarray, d1: np.ndarray, d2: np.ndarray, 
         a_, b_ = sections[k - 1], sections[k]
         sections[k - 1:k + 1] = [_Section(a_.i0, b_.i1, min(a_.scale, b_.scale))]
     pieces: list[tuple[float, float, float, float, float]] = []
+    v_start = 0.0
     for k, s in enumerate(sections):
         vm, am, jm, _ = lims[k]
-        vk, vk1 = min(v[k], vm), min(v[k + 1], vm)
-        for shrink in (1.0, 0.98, 0.9, 0.7, 0.5, 0.0):
+        target = min(v[k + 1], vm)
+        # The passes leave a little slack, so ruckig meets every target; should rounding
+        # still ask for a hair too much, the target is moved a little towards the start
+        # speed (less change in speed needs less distance).
+        for shrink in (0.0, 1e-3, 1e-2, 0.1, 0.5, 1.0):
+            end = target + shrink * (min(v_start, vm) - target)
             try:
-                ps, _ = _ruckig_section(float(u[s.i0]), float(u[s.i1]), vk * shrink, vk1 * shrink, vm, am, jm)
+                ps, _ = _ruckig_section(float(u[s.i0]), float(u[s.i1]), min(v_start, vm), end, vm, am, jm)
                 break
             except _Overshoot:
                 continue
-        else:  # pragma: no cover - zero boundary speeds always work
+        else:
             raise PlanningFailedError("ruckig: no monotone motion through a path section")
+        v_start = end
         pieces.extend(ps)
     dur = np.array([p[0] for p in pieces])
     t0 = np.concatenate([[0.0], np.cumsum(dur)[:-1]])
@@ -435,22 +496,46 @@ def _continuous(theta: np.ndarray, theta0: np.ndarray) -> np.ndarray:
     return out
 
 
-def time_parameterize(robot: Robot, path: Path, mode: str, *, max_rounds: int = 6,
-                      check_rate_hz: float = 1000.0) -> Trajectory:
-    """Time the path under the robot's joint velocity, acceleration and jerk limits.
+def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraCoordinate] = (),
+                      max_rounds: int = 6, check_rate_hz: float = 1000.0) -> Trajectory:
+    """Time the path under the joints' velocity, acceleration and jerk limits.
+
+    Parameters
+    ----------
+    robot, path, mode :
+        The path is followed exactly in ``mode``.
+    extra : sequence of ExtraCoordinate
+        More coordinates with limits of their own (e.g. the needle tip speed).
+    check_rate_hz : float
+        Rate at which the result is checked against the limits (exact chain rule).
 
     Starts and ends at rest. Raises PlanningFailedError when the limits cannot be met.
     """
+    return timed_samples(robot, path, mode, extra=extra, max_rounds=max_rounds,
+                         check_rate_hz=check_rate_hz)[0]
+
+
+def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraCoordinate] = (),
+                  max_rounds: int = 6, check_rate_hz: float = 1000.0) -> tuple[Trajectory, Samples]:
+    """:func:`time_parameterize`, also returning the samples (at ``check_rate_hz``, as
+    :meth:`Trajectory.sample_rate`) on which the limits were checked."""
+    if float(np.max(np.ptp(path.control_points, axis=0))) < 1e-12:
+        # start equals goal: the robot holds still (zero duration, one sample)
+        still = TimeLaw(np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1), 0.0, float(path.spans))
+        traj = Trajectory(robot, path, mode, Reparam(np.linspace(0.0, 1.0, DEGREE + 1), float(path.spans)), still)
+        return traj, traj.sample_rate(check_rate_hz)
     g = max(GRID_PER_SPAN * path.spans, 16)
     u = np.linspace(0.0, path.spans, g + 1)
     _, d1, d2, d3 = path_joint_derivatives(robot, path, u, mode)
+    limits = Limits.of_joints(robot)
+    for ex in extra:
+        x1, x2, x3 = ex.derivatives(u)
+        d1, d2, d3 = (np.column_stack([d, x]) for d, x in ((d1, x1), (d2, x2), (d3, x3)))
+        limits = limits.concat(ex.limits)
     if not (np.all(np.isfinite(d1)) and np.all(np.isfinite(d2)) and np.all(np.isfinite(d3))):
         raise PlanningFailedError("the path passes a singular configuration (infinite joint rates)")
-    # The map follows the velocity bound only: the acceleration and jerk caps vary with
-    # the path's curvature, too fast to follow smoothly; the sections take care of them.
-    speed_u, _, _ = parameter_limits(robot, d1, d2, d3, velocity_only=False)
-    reparam = fit_reparam(u, speed_u, path.spans)
-    # joint derivatives in w (chain rule through u(w))
+    reparam = fit_reparam(u, parameter_limits(limits, d1, d2, d3), path.spans)
+    # coordinate derivatives in w (chain rule through u(w))
     w = reparam.w(u)
     _, uw, uww, uwww = reparam.invert(w)
     e1 = d1 * uw[:, None]
@@ -461,18 +546,15 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, max_rounds: int = 
     edges[0], edges[-1] = 0, g
     edges = np.unique(edges)
     sections = [_Section(int(edges[k]), int(edges[k + 1])) for k in range(edges.size - 1)]
-    lim = robot.limits
-    limits = np.stack([lim.max_velocity_rad_s, lim.max_acceleration_rad_s2, lim.max_jerk_rad_s3])
+    bound = limits.stacked()                                              # (3, m)
     for _ in range(max_rounds):
-        law = _plan_sections(robot, w, e1, e2, e3, [_Section(s.i0, s.i1, s.scale) for s in sections])
+        law = _plan_sections(limits, w, e1, e2, e3, [_Section(s.i0, s.i1, s.scale) for s in sections])
         traj = Trajectory(robot, path, mode, reparam, law)
-        t = np.linspace(0.0, law.duration_s, max(int(law.duration_s * check_rate_hz), 2) + 1)
-        smp = traj.sample(t)
-        assert smp.dtheta_rad_s is not None and smp.ddtheta_rad_s2 is not None and smp.jerk_rad_s3 is not None
-        ratio = np.max(np.stack([np.abs(smp.dtheta_rad_s), np.abs(smp.ddtheta_rad_s2),
-                                 np.abs(smp.jerk_rad_s3)], axis=1) / limits[None], axis=(1, 2))  # (K,)
+        smp = traj.sample_rate(check_rate_hz)
+        t = smp.t_s
+        ratio = _limit_ratio(traj, smp, extra, bound)                      # (K,)
         if np.max(ratio) <= 1.0:
-            return traj
+            return traj, smp
         # scale down every section in which a limit was exceeded
         w_bad = law.evaluate(t[ratio > 1.0])[0]
         for s in sections:
@@ -482,3 +564,22 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, max_rounds: int = 
                 s.scale *= 0.97 / worst
     raise PlanningFailedError(
         f"time parameterisation did not meet the joint limits after {max_rounds} rounds")
+
+
+def _limit_ratio(traj: Trajectory, smp: Samples, extra: Sequence[ExtraCoordinate],
+                 bound: np.ndarray) -> np.ndarray:
+    """Largest |derivative| / limit over all coordinates at each sample, shape (K,)."""
+    t = smp.t_s
+    assert smp.dtheta_rad_s is not None and smp.ddtheta_rad_s2 is not None and smp.jerk_rad_s3 is not None
+    vel, acc, jerk = [smp.dtheta_rad_s], [smp.ddtheta_rad_s2], [smp.jerk_rad_s3]
+    if extra:
+        u, ud, udd, uddd = traj.parameter(t)
+        for ex in extra:
+            x1, x2, x3 = ex.derivatives(u)
+            vel.append((x1 * ud)[:, None])
+            acc.append((x2 * ud ** 2 + x1 * udd)[:, None])
+            jerk.append((x3 * ud ** 3 + 3.0 * x2 * ud * udd + x1 * uddd)[:, None])
+    v = np.abs(np.hstack(vel)) / bound[0]
+    a = np.abs(np.hstack(acc)) / bound[1]
+    j = np.abs(np.hstack(jerk)) / bound[2]
+    return np.max(np.maximum(np.maximum(v, a), j), axis=1)

@@ -1,16 +1,278 @@
-"""`needleplan plan` (placeholder until its issue lands)."""
+"""`needleplan plan --from X,Y,PHI --to X,Y,PHI`: plan, time and verify one platform motion.
+
+Poses in mm, mm, deg. The plan keeps one working mode (``--mode``, default ``auto``: the
+best of the modes feasible at both ends), every leg's reach margin and the type-2 index
+margin, and the joints' velocity, acceleration and jerk limits; it starts and ends at rest.
+
+Outputs (each written atomically, only after the plan succeeded):
+
+* a readable summary on stdout (or ``--json``);
+* ``--out FILE.csv``: the trajectory sampled at ``--rate`` Hz (mm, degrees, seconds);
+* ``--trajectory-json FILE.json``: JointTrajectory-like (radians, seconds);
+* ``--plot-joints / --plot-margins / --plot-path FILE.png``: figures.
+
+Exit codes: 0 planned; 2 malformed input (nothing planned, nothing written); 3 refused
+(unreachable end pose, inside a margin, a type-2 singularity between start and goal, no
+feasible mode, solver failed): the reason on stderr, no file written or changed. Under
+``--json`` a refusal also prints ``{"status": "refused", "reason": ...}`` on stdout.
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
+from typing import TYPE_CHECKING, Any
+
+from needleplan.commands import common
+
+if TYPE_CHECKING:
+    from needleplan.planner import PlanResult
+    from needleplan.robot import Robot
+    from needleplan.samples import Samples
+
+#: Largest accepted --rate, Hz.
+MAX_RATE_HZ = 100_000.0
+#: Sampling rate of the figures (smooth curves), Hz.
+PLOT_RATE_HZ = 500.0
+
+#: option -> (attribute, required extension)
+_OUTPUTS = (
+    ("--out", "out", ".csv"),
+    ("--trajectory-json", "trajectory_json", ".json"),
+    ("--plot-joints", "plot_joints", ".png"),
+    ("--plot-margins", "plot_margins", ".png"),
+    ("--plot-path", "plot_path", ".png"),
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("plan", help="(not yet available)")
+    p = sub.add_parser(
+        "plan",
+        help="plan a time-optimal, verified platform motion between two poses",
+        description=(
+            "Plan a platform motion from one pose to another (X,Y,PHI in mm, mm, deg) in one working "
+            "mode, keeping the reach and type-2 margins and the joint velocity, acceleration and "
+            "jerk limits; starts and ends at rest. Prints a summary (or --json) and optionally "
+            "writes the sampled trajectory (CSV, JointTrajectory JSON) and figures. "
+            "Exit 0 planned, 2 malformed input, 3 refused (the reason on stderr; no file written)."
+        ),
+    )
+    p.add_argument("--from", dest="start", metavar="X,Y,PHI", required=True,
+                   help="start pose x_mm,y_mm,phi_deg (e.g. --from -30,0,-10 or --from=-30,0,-10)")
+    p.add_argument("--to", dest="goal", metavar="X,Y,PHI", required=True,
+                   help="goal pose x_mm,y_mm,phi_deg")
+    p.add_argument("--mode", metavar="MODE", default="auto",
+                   help="working mode such as '+-+' (branch of legs 1, 2, 3), or 'auto' (default): "
+                   "the best mode feasible at both ends")
+    common.add_robot_option(p)
+    p.add_argument("--rate", metavar="HZ", default="100",
+                   help=f"sampling rate of --out and --trajectory-json, Hz (default 100, at most {MAX_RATE_HZ:g})")
+    p.add_argument("--out", metavar="FILE.csv", help="write the trajectory CSV (mm, deg, s) sampled at --rate")
+    p.add_argument("--trajectory-json", metavar="FILE.json",
+                   help="write a JointTrajectory-like JSON (rad, s) sampled at --rate")
+    common.add_json_option(p)
+    p.add_argument("--plot-joints", metavar="FILE.png",
+                   help="figure: joint angle, velocity, acceleration and jerk over time with the limits")
+    p.add_argument("--plot-margins", metavar="FILE.png",
+                   help="figure: reach margins, type-2 index and joint-limit usage over time")
+    p.add_argument("--plot-path", metavar="FILE.png",
+                   help="figure: the platform path over the workspace, the robot at start and goal")
     p.set_defaults(run=run)
 
 
-def run(args: argparse.Namespace) -> int:
+def rate_arg(text: str) -> float:
+    """'--rate' text to a finite rate in (0, MAX_RATE_HZ] Hz (InputError otherwise)."""
     from needleplan.errors import InputError
 
-    raise InputError("plan is not available yet")
+    t = text.strip()
+    try:
+        r = float(t)
+    except ValueError:
+        raise InputError(f"--rate: {t!r} is not a number (Hz)") from None
+    if not (math.isfinite(r) and 0.0 < r <= MAX_RATE_HZ):
+        raise InputError(f"--rate: must be a finite number in (0, {MAX_RATE_HZ:g}] Hz, got {t!r}")
+    return r
+
+
+def output_paths(args: argparse.Namespace) -> dict[str, str]:
+    """Validated output paths by attribute name, before anything is planned.
+
+    Each must end in its extension, its folder must exist and be writable, it must not be a
+    folder itself, and no two outputs may share a file.
+    """
+    from needleplan.errors import InputError
+
+    out: dict[str, str] = {}
+    seen: dict[str, str] = {}
+    for flag, attr, ext in _OUTPUTS:
+        value = getattr(args, attr)
+        if value is None:
+            continue
+        path = value.strip()
+        if not path.lower().endswith(ext) or len(os.path.basename(path)) <= len(ext):
+            raise InputError(f"{flag}: the file name must end in {ext}, got {path!r}")
+        folder = os.path.dirname(path) or "."
+        if not os.path.isdir(folder):
+            raise InputError(f"{flag}: cannot write {path!r}: folder {folder!r} does not exist")
+        if not os.access(folder, os.W_OK):
+            raise InputError(f"{flag}: cannot write {path!r}: folder {folder!r} is not writable")
+        if os.path.isdir(path):
+            raise InputError(f"{flag}: {path!r} is a folder, not a file")
+        key = os.path.realpath(path)
+        if key in seen:
+            raise InputError(f"{flag}: {path!r} is also the file of {seen[key]}")
+        seen[key] = flag
+        out[attr] = path
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    from needleplan.errors import InfeasibleError
+    from needleplan.planner import plan
+
+    start = common.pose_arg(args.start, "--from X,Y,PHI (mm, mm, deg)")
+    goal = common.pose_arg(args.goal, "--to X,Y,PHI (mm, mm, deg)")
+    mode = common.mode_arg(args.mode)
+    rate = rate_arg(args.rate)
+    paths = output_paths(args)
+    robot = common.load_robot(args.robot)
+    try:
+        result = plan(robot, start, goal, mode)
+    except InfeasibleError as exc:
+        if args.json:
+            common.print_json({"status": "refused", "error": type(exc).__name__,
+                               "reason": " ".join(str(exc).split()),
+                               "violations": [_violation(v) for v in exc.violations]})
+        raise
+
+    samples = result.sample_rate(rate)
+    figures = _figures(result, paths)                 # render everything before writing
+    _write(paths, samples, figures)
+    if args.json:
+        common.print_json(report(result, samples, rate, auto=mode is None, files=paths))
+    else:
+        print(summary(result, samples, rate, auto=mode is None, files=paths))
+    return 0
+
+
+def _violation(v: Any) -> dict[str, Any]:
+    amount = float(v.amount)
+    return {"constraint": v.constraint, "leg": v.leg, "amount": amount if math.isfinite(amount) else None,
+            "unit": v.unit, "message": v.message}
+
+
+def _figures(result: PlanResult, paths: dict[str, str]) -> dict[str, Any]:
+    if not any(k.startswith("plot_") for k in paths):
+        return {}
+    from needleplan.plots import trajectory as tp
+
+    makers = {"plot_joints": tp.plot_joints, "plot_margins": tp.plot_margins, "plot_path": tp.plot_path}
+    smooth = None
+    figs: dict[str, Any] = {}
+    for attr, make in makers.items():
+        if attr not in paths:
+            continue
+        if attr == "plot_path":
+            figs[attr] = make(result)
+        else:
+            if smooth is None:
+                smooth = result.sample_rate(max(PLOT_RATE_HZ, 1.0))
+            figs[attr] = make(smooth, result.robot, mode=result.mode)
+    return figs
+
+
+def _write(paths: dict[str, str], samples: Samples, figures: dict[str, Any]) -> None:
+    from needleplan.io import write_csv, write_trajectory_json
+    from needleplan.plots._mpl import save_figure
+
+    if "out" in paths:
+        write_csv(paths["out"], samples)
+    if "trajectory_json" in paths:
+        write_trajectory_json(paths["trajectory_json"], samples)
+    for attr, fig in figures.items():
+        save_figure(fig, paths[attr])
+
+
+def _pose_dict(q: Any) -> dict[str, float]:
+    return {"x_mm": float(q[0]), "y_mm": float(q[1]), "phi_deg": math.degrees(float(q[2]))}
+
+
+def report(result: PlanResult, samples: Samples, rate_hz: float, *, auto: bool,
+           files: dict[str, str]) -> dict[str, Any]:
+    """The ``--json`` document (mm, degrees, seconds)."""
+    import numpy as np
+
+    v = result.verification
+    margins = [float(m) for m in result.min_reach_margin_mm]
+    return {
+        "status": "ok",
+        "mode": result.mode,
+        "mode_chosen": "auto" if auto else "given",
+        "duration_s": float(result.duration_s),
+        "path_length_mm": float(result.path_length_mm),
+        "min_reach_margin_mm": min(margins),
+        "min_reach_margin_per_leg_mm": margins,
+        "min_type2_index": float(result.min_type2_index),
+        "plan_ms": float(result.plan_ms),
+        "nlp_ms": float(result.nlp_ms),
+        "samples": len(samples),
+        "rate_hz": rate_hz,
+        "start": _pose_dict(result.start.as_array()),
+        "goal": _pose_dict(result.goal.as_array()),
+        "start_theta_deg": [float(x) for x in np.degrees(samples.theta_rad[0])],
+        "end_theta_deg": [float(x) for x in np.degrees(samples.theta_rad[-1])],
+        "peak_velocity_ratio": [float(x) for x in v.peak_velocity_ratio],
+        "peak_acceleration_ratio": [float(x) for x in v.peak_acceleration_ratio],
+        "peak_jerk_ratio": [float(x) for x in v.peak_jerk_ratio],
+        "mode_costs": {m: float(c) for m, c in result.mode_costs.items()},
+        "files": dict(files),
+    }
+
+
+def _deg3(a: Any) -> str:
+    import numpy as np
+
+    return ", ".join(f"{float(x):.2f}" for x in np.degrees(a))
+
+
+def _pose_text(q: Any) -> str:
+    return f"x = {q[0]:.2f} mm, y = {q[1]:.2f} mm, phi = {math.degrees(q[2]):.2f} deg"
+
+
+def summary(result: PlanResult, samples: Samples, rate_hz: float, *, auto: bool,
+            files: dict[str, str]) -> str:
+    """The readable summary printed without ``--json``."""
+    robot: Robot = result.robot
+    v = result.verification
+
+    def pct(r: Any) -> str:
+        return "/".join(f"{100 * float(x):.0f}" for x in r)
+
+    how = "given"
+    if auto:
+        solved = ", ".join(f"{m} {c:.1f}" for m, c in sorted(result.mode_costs.items(), key=lambda kv: kv[1]))
+        how = f"auto; objective (mm^2) of the modes solved: {solved}"
+    margins = ", ".join(f"{m:.2f}" for m in result.min_reach_margin_mm)
+    solves = sum(1 for a in result.attempts if a.status != "skipped")
+    lines = [
+        f"planned: mode {result.mode} ({how})",
+        f"  start: {_pose_text(result.start.as_array())}",
+        f"  goal:  {_pose_text(result.goal.as_array())}",
+        f"  duration: {result.duration_s:.3f} s, path length: {result.path_length_mm:.2f} mm",
+        f"  smallest reach margin per leg: {margins} mm (required {robot.planning.reach_margin_mm:g} mm)",
+        f"  smallest |type-2 index|: {result.min_type2_index:.4f} (required {robot.planning.type2_min:g})",
+        f"  peak % of limit (joints 1/2/3): velocity {pct(v.peak_velocity_ratio)}, acceleration "
+        f"{pct(v.peak_acceleration_ratio)}, jerk {pct(v.peak_jerk_ratio)}",
+        f"  start joint angles: theta = ({_deg3(samples.theta_rad[0])}) deg",
+        f"  end joint angles:   theta = ({_deg3(samples.theta_rad[-1])}) deg",
+        f"  plan time: {result.plan_ms:.1f} ms ({solves} NLP solve{'s' if solves != 1 else ''}, "
+        f"{result.nlp_ms:.1f} ms)",
+    ]
+    names = {"out": f"trajectory CSV, {len(samples)} rows at {rate_hz:g} Hz",
+             "trajectory_json": f"JointTrajectory JSON, {len(samples)} points at {rate_hz:g} Hz",
+             "plot_joints": "joint profiles figure", "plot_margins": "margins figure",
+             "plot_path": "path figure"}
+    for attr, path in files.items():
+        lines.append(f"  wrote {path} ({names[attr]})")
+    return "\n".join(lines)
