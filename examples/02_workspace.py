@@ -11,7 +11,9 @@ type2_ppp_phi30.png.
 from __future__ import annotations
 
 import math
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -64,4 +66,5 @@ def main(out: Path) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path("."))
+    # output folder: first argument, else $NEEDLEPLAN_OUT, else a new temporary folder
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path(os.environ.get("NEEDLEPLAN_OUT") or tempfile.mkdtemp()))

@@ -61,7 +61,14 @@ from .errors import (
 )
 from .kinematics import MODES, Pose
 from .path import Path, straight_control_points
-from .planner import PlanOptions, PlanResult, check_path, get_planner, normalise_ends, pose_violations
+from .planner import (
+    PlanOptions,
+    PlanResult,
+    check_path,
+    get_planner,
+    normalise_ends,
+    pose_violations,
+)
 from .robot import Robot
 from .samples import Samples
 from .timing import ExtraCoordinate, Limits, Trajectory, time_parameterize
@@ -636,15 +643,26 @@ def _line_refusal(robot: Robot, line: InsertionLine, modes: Sequence[tuple[str, 
         return MarginError(f"{prefix}{where} leaves the margins: " + "; ".join(parts), v)
     t2 = [(m, s, _type2_ranges(robot, line, m, s)) for m, s in modes]
     if t2 and all(r is not None for _, _, r in t2):
-        parts = []
+        parts, sides = [], []
         for m, s, r in t2:
             assert r is not None
             a, b, worst, at = r
+            i_pre = float(kin.type2_index(robot, line.pre_pose, m))
+            if s * i_pre < 0:
+                sides.append(m)
+                parts.append(f"mode {m}: the start (type-2 index sign {'+' if s > 0 else '-'}) and the pre-insertion "
+                             f"pose (index {i_pre:+.3f}) are on opposite sides of a type-2 singularity")
+                continue
             parts.append(f"mode {m}: type-2 index {worst * s:+.3f} at depth {_depth_txt(at)} (|index| must stay >= "
                          f"{robot.planning.type2_min:g} with sign {'+' if s > 0 else '-'}; bad from depth "
                          f"{_depth_txt(a)} to {_depth_txt(b)})")
+        viol = tuple(Violation("type2_side" if m in sides else "type2", p) for (m, _, _), p in zip(t2, parts, strict=True))
+        if len(sides) == len(t2):
+            return SingularityError(f"{prefix}no continuous approach exists to the pre-insertion pose "
+                                    f"({line.pre_pose[0]:.2f}, {line.pre_pose[1]:.2f}, "
+                                    f"{math.degrees(line.pre_pose[2]):.2f} deg) of {where}: " + "; ".join(parts), viol)
         return MarginError(f"{prefix}{where} comes too near a parallel singularity in every candidate mode: "
-                           + "; ".join(parts), tuple(Violation("type2", p) for p in parts))
+                           + "; ".join(parts), viol)
     return None
 
 
@@ -920,7 +938,7 @@ def _start_modes(robot: Robot, start: np.ndarray, mode: str | None) -> list[tupl
 def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: Any = None,
                    avoid: Sequence[Any] = (), start: Any = None, *, standoff_mm: float = DEFAULT_STANDOFF_MM,
                    clearance_mm: float = DEFAULT_CLEARANCE_MM, retract: bool = False, mode: str | None = None,
-                   verify_rate_hz: float = 1000.0, options: PlanOptions | None = None) -> InsertionResult:
+                   verify_rate_hz: float = 250.0, options: PlanOptions | None = None) -> InsertionResult:
     """Plan, time and verify a needle insertion: approach, insertion and (optionally) retraction.
 
     Parameters
@@ -950,7 +968,9 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
         the approach *and* the insertion line, the one whose approach has the best
         objective.
     verify_rate_hz : float
-        Rate of the final verification of the whole task (and of the line-error check).
+        Rate of the final verification of the whole task and of the line-error check
+        (default 250 Hz: the approach has been verified at 1 kHz by the planner already,
+        and during insertion and retraction the tip moves at most 0.02 mm per sample).
     options : PlanOptions, optional
         Planner options of the approach.
 
@@ -1008,6 +1028,7 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
     else:
         choice = choose_entry(robot, tgt, entry_segment, **kw)
         seg = choice.segment_mm
+        assert seg is not None
         line = insertion_line(robot, choice.chosen.entry_mm, tgt, s_mm)
         prefix = "every entry on the segment is refused; the best one: "
         if choice.chosen.margin_mm < 0:
@@ -1083,11 +1104,11 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
         ins = time_parameterize(robot, ins_path, m, extra=extra)
     travel = line.depth_mm + line.standoff_mm
     nd = robot.needle
-    peak = _tip_motion(ins, travel, 1000.0)
+    peak = _tip_motion(ins, travel, verify_rate_hz)
     if peak[0] > nd.insertion_speed_mm_s * (1 + 1e-9) or peak[1] > nd.insertion_acceleration_mm_s2 * (1 + 1e-9) \
             or peak[2] > nd.insertion_jerk_mm_s3 * (1 + 1e-9):
         ins = time_parameterize(robot, ins_path, m, extra=extra)
-        peak = _tip_motion(ins, travel, 1000.0)
+        peak = _tip_motion(ins, travel, verify_rate_hz)
     ret = ReversedTrajectory(ins) if retract else None
 
     # -- the whole task, verified ---------------------------------------------------------
@@ -1143,9 +1164,9 @@ def _segment_refusal(robot: Robot, target: np.ndarray, seg: np.ndarray, kw: dict
         parts = []
         for i, c in enumerate(circles):
             d = _segment_distance(np.asarray(c.centre_mm), e, np.broadcast_to(target, e.shape)) - c.radius_mm - clearance_mm
-            blocked = d < 0
-            if blocked.any():
-                k = np.flatnonzero(blocked)
+            hit = d < 0
+            if hit.any():
+                k = np.flatnonzero(hit)
                 parts.append(f"{c.describe(i)} blocks the entries from {100 * lam[k[0]]:.0f}% to {100 * lam[k[-1]]:.0f}% "
                              f"of the segment (short of the {clearance_mm:g} mm clearance by up to {-np.min(d):.2f} mm)")
         kbest = int(np.argmax(sc.clearance_mm))
@@ -1155,10 +1176,10 @@ def _segment_refusal(robot: Robot, target: np.ndarray, seg: np.ndarray, kw: dict
                              tuple(Violation("keep_out", p) for p in parts))
     best = insertion_line(robot, choice.chosen.entry_mm, target, kw["standoff_mm"])
     if np.max(sc.reach_mm + robot.planning.reach_margin_mm) < 0:
-        k = int(np.argmax(sc.reach_mm))
-        best = insertion_line(robot, e[k], target, kw["standoff_mm"])
+        kr = int(np.argmax(sc.reach_mm))
+        best = insertion_line(robot, e[kr], target, kw["standoff_mm"])
         ref = _line_refusal(robot, best, kw["modes"], f"{what}: the target is unreachable along every insertion line; "
-                            "the best line, ")
+                            "the best one: ")
     else:
         blocked = _blocked_refusal(best, circles, clearance_mm, f"{what}; the best entry: ")
         if blocked is not None:

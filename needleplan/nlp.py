@@ -63,8 +63,8 @@ class NLPSize:
     """Discretisation: ``n_ctrl`` control points, ``colloc_per_span`` collocation points per
     knot span."""
 
-    n_ctrl: int = 14
-    colloc_per_span: int = 3
+    n_ctrl: int = 12
+    colloc_per_span: int = 2
 
     @property
     def spans(self) -> int:
@@ -101,6 +101,15 @@ class NLPSolution:
     iterations: int
     solve_ms: float
     max_violation: float
+
+
+def _soft_hinge_sq(x: Any, width: float, ops: Any) -> Any:
+    """A smooth ``max(0, x)**2``: ``((x + sqrt(x**2 + width**2)) / 2)**2``.
+
+    A plain squared hinge has a jump in its second derivative, which stalls IPOPT's
+    Newton steps on long detours; this one is smooth and differs by at most width**2 / 4.
+    """
+    return ((x + ops.sqrt(x * x + width * width)) / 2.0) ** 2
 
 
 def _casadi_ops() -> SimpleNamespace:
@@ -180,14 +189,14 @@ class PathNLP:
                 d = ops.sqrt(d_sq + EPS_SQRT)
                 outer = l1[i] + l2[i] - d
                 inner = d - abs(l1[i] - l2[i])
-                cost_clear += ops.fmax(0, m_soft - outer) ** 2 + ops.fmax(0, m_soft - inner) ** 2
+                cost_clear += _soft_hinge_sq(m_soft - outer, 1.0, ops) + _soft_hinge_sq(m_soft - inner, 1.0, ops)
                 if joint_mid is not None:
                     cm, sm = float(np.cos(joint_mid[i])), float(np.sin(joint_mid[i]))
                     g_joint.append(ops.atan2(cm * uy - sm * ux, cm * ux + sm * uy))
             if constrained:
                 idx = kin.type2_determinant(u_dist, e_vec, rho)
                 g_t2.append(t2sign * idx)
-                cost_clear += (W_TYPE2 / W_REACH) * ops.fmax(0, t_soft - t2sign * idx) ** 2
+                cost_clear += (W_TYPE2 / W_REACH) * _soft_hinge_sq(t_soft - t2sign * idx, 0.02, ops)
             if prev_dir is not None:
                 for i in range(3):
                     cost_joint += (l1[i] ** 2) * ((dirs[i][0] - prev_dir[i][0]) ** 2 + (dirs[i][1] - prev_dir[i][1]) ** 2)
@@ -239,7 +248,7 @@ class PathNLP:
             hw = np.maximum(half[None, :] - joint_buffer_rad * taper[:, None], 0.0)
             lbg.append(-hw.ravel())
             ubg.append(hw.ravel())
-        lbg += [np.zeros(self._n_step), np.zeros(self._n_step)]
+        lbg += [np.full(self._n_step, -np.inf), np.full(self._n_step, -np.inf)]   # one-sided: 0 is degenerate
         ubg += [np.full(self._n_step, step_xy_mm ** 2), np.full(self._n_step, step_rot_mm ** 2)]
         return np.concatenate(lbg), np.concatenate(ubg)
 
@@ -258,8 +267,10 @@ class PathNLP:
         g = np.asarray(res["g"]).ravel()
         viol = float(np.max(np.concatenate([[0.0], lbg - g, g - ubg])))
         status = str(stats.get("return_status", "unknown"))
-        ok = bool(np.all(np.isfinite(z))) and status in ("Solve_Succeeded", "Solved_To_Acceptable_Level") \
-            and viol <= 1e-6 * max(1.0, float(np.max(np.abs(ubg[np.isfinite(ubg)]), initial=1.0)))
+        # A primal-feasible last iterate is a usable path even when IPOPT stopped before
+        # proving optimality (iteration limit, tiny steps): the dense check decides.
+        ok = bool(np.all(np.isfinite(z))) and \
+            viol <= 1e-6 * max(1.0, float(np.max(np.abs(ubg[np.isfinite(ubg)]), initial=1.0)))
         q = np.vstack([start, z.reshape(-1, 3), goal])
         return NLPSolution(q, float(res["f"]), ok, status, int(stats.get("iter_count", -1)), ms, viol)
 

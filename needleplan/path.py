@@ -15,7 +15,7 @@ the dense check in :mod:`needleplan.planner` uses to cover every point between s
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import lru_cache
 
 import numpy as np
 
@@ -92,45 +92,61 @@ def _derivative(t: np.ndarray, tables: list[np.ndarray], p: int, k: int) -> np.n
     return ca * lower[:, :n] - cb * lower[:, 1: n + 1]
 
 
-def spline_eval(knots: np.ndarray, ctrl: np.ndarray, u: np.ndarray, deriv: int = 0,
-                degree: int = DEGREE) -> np.ndarray:
-    """Evaluate a B-spline (or its ``deriv``-th derivative) with de Boor's algorithm.
+@lru_cache(maxsize=64)
+def _span_polynomials(n_ctrl: int) -> np.ndarray:
+    """Power-basis coefficients of the four basis functions alive on each knot span.
 
-    Local and vectorised (O(G degree**2)), for the hot paths; :func:`basis_matrix` gives the
-    same values as a matrix (used to build the NLP).
+    Returns
+    -------
+    ndarray, shape (spans, 4, 4): ``[k, b, p]`` is the coefficient of ``(u - k)**p`` in
+    basis function ``k + b`` on span k (exact: a cubic through four of its values).
+    """
+    spans = n_ctrl - DEGREE
+    local = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0])
+    vander = np.vander(local, 4, increasing=True)                     # (4 points, 4 powers)
+    out = np.empty((spans, 4, 4))
+    for k in range(spans):
+        b = basis_matrix(n_ctrl, k + local)[:, k: k + 4]                # (4 points, 4 functions)
+        out[k] = np.linalg.solve(vander, b).T
+    out.flags.writeable = False
+    return out
+
+
+def spline_eval(ctrl: np.ndarray, u: np.ndarray, deriv: int = 0) -> np.ndarray:
+    """A clamped uniform cubic B-spline (or its ``deriv``-th derivative) at parameters u.
+
+    Vectorised through the per-span polynomials (:func:`_span_polynomials`), for the hot
+    paths; :func:`basis_matrix` gives the same values as a matrix (used to build the NLP).
 
     Parameters
     ----------
-    knots : ndarray, shape (n + degree + 1,)
     ctrl : ndarray, shape (n, D)
-    u : ndarray, shape (G,)
-    deriv : int
+    u : ndarray, shape (G,), values in [0, n - 3] (clamped)
+    deriv : int, 0..3
 
     Returns
     -------
     ndarray, shape (G, D)
     """
-    t = np.asarray(knots, dtype=float)
     c = np.asarray(ctrl, dtype=float)
-    p = degree
-    for _ in range(deriv):            # hodograph: a B-spline of one degree less
-        if p == 0:
-            return np.zeros((np.size(u), c.shape[1]))
-        den = t[p + 1: p + c.shape[0]] - t[1: c.shape[0]]
-        c = p * np.diff(c, axis=0) / den[:, None]
-        t = t[1:-1]
-        p -= 1
-    x = np.clip(np.asarray(u, dtype=float), t[p], t[c.shape[0]])
-    n = c.shape[0]
-    k = np.clip(np.searchsorted(t, x, side="right") - 1, p, n - 1)
-    d = c[k[:, None] + np.arange(-p, 1)[None, :]]          # (G, p + 1, D)
-    for r in range(1, p + 1):
-        for j in range(p, r - 1, -1):
-            left = t[j + k - p]
-            right = t[j + 1 + k - r]
-            alpha = ((x - left) / (right - left))[:, None]
-            d[:, j] = (1.0 - alpha) * d[:, j - 1] + alpha * d[:, j]
-    return d[:, p]
+    poly = _span_polynomials(c.shape[0])
+    spans = poly.shape[0]
+    x = np.clip(np.asarray(u, dtype=float), 0.0, float(spans))
+    k = np.minimum(x.astype(np.intp), spans - 1)
+    t = x - k
+    if deriv == 0:
+        powers = np.stack([np.ones_like(t), t, t * t, t * t * t], axis=1)
+    elif deriv == 1:
+        powers = np.stack([np.zeros_like(t), np.ones_like(t), 2.0 * t, 3.0 * t * t], axis=1)
+    elif deriv == 2:
+        powers = np.stack([np.zeros_like(t), np.zeros_like(t), np.full_like(t, 2.0), 6.0 * t], axis=1)
+    elif deriv == 3:
+        powers = np.stack([np.zeros_like(t), np.zeros_like(t), np.zeros_like(t), np.full_like(t, 6.0)], axis=1)
+    else:
+        return np.zeros((x.size, c.shape[1]))
+    weights = np.einsum("gp,gbp->gb", powers, poly[k])               # (G, 4)
+    idx = k[:, None] + np.arange(4)[None, :]
+    return np.einsum("gb,gbd->gd", weights, c[idx])
 
 
 @lru_cache(maxsize=64)
@@ -182,11 +198,7 @@ class Path:
 
     def evaluate(self, u: np.ndarray, deriv: int = 0) -> np.ndarray:
         """Pose (or its ``deriv``-th derivative in u) at parameters ``u``, shape (G, 3)."""
-        return spline_eval(self._knots, self.control_points, np.atleast_1d(u), deriv)
-
-    @cached_property
-    def _knots(self) -> np.ndarray:
-        return clamped_knots(self.control_points.shape[0])
+        return spline_eval(self.control_points, np.atleast_1d(u), deriv)
 
     def derivative_bounds(self, rho_mm: float) -> tuple[float, float]:
         """Upper bounds on |d(x, y)/du| (mm) and rho * |dphi/du| (mm) over the whole curve.

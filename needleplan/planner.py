@@ -26,12 +26,14 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from . import kinematics as kin
+from . import roadmap
 from .errors import (
     InputError,
     MarginError,
@@ -391,32 +393,51 @@ class Planner:
         return ok, why
 
     def _guesses(self, start: np.ndarray, goal: np.ndarray, mode: str, sign: float,
-                 initial: Path | None) -> list[tuple[str, np.ndarray]]:
+                 initial: Path | None) -> Iterator[tuple[str, np.ndarray]]:
+        """Initial guesses in the order they are tried (made only when needed).
+
+        A given previous solution comes first. The straight line comes next when it is
+        nearly feasible; when it crosses a type-2 singularity or leaves the reach by more
+        than a few mm, a shortest path over the feasibility grid (:mod:`needleplan.roadmap`)
+        goes first instead. Detours via well-conditioned hub poses come last.
+        """
         n = self.options.size.n_ctrl
-        out: list[tuple[str, np.ndarray]] = []
         if initial is not None and initial.control_points.shape[0] == n:
             q = initial.control_points.copy()
             g = np.linspace(0.0, 1.0, n)[:, None]
-            q = q + (1 - g) * (start - q[0]) + g * (goal - q[-1])
-            out.append(("previous solution", q))
-        out.append(("straight line", straight_control_points(start, goal, n)))
+            yield "previous solution", q + (1 - g) * (start - q[0]) + g * (goal - q[-1])
+        straight = straight_control_points(start, goal, n)
+        line = check_path(self.robot, Path(straight), mode, sign, travel_per_sample_mm=1.0)
+        nearly = all(v.constraint == "reach_margin" and v.amount < 5.0 for v in line.violations)
+        if nearly:
+            yield "straight line", straight
+        grid = roadmap.grid_path(roadmap.cached_grid(self.robot, mode, sign), start, goal)
+        if grid is not None:
+            yield "grid search", polyline_control_points(grid, n)
+        if not nearly:
+            yield "straight line", straight
         hubs = self.hubs(mode, sign)
         if hubs.size:
             w = np.array([1.0, 1.0, self.robot.platform_rho_mm])
             detour = np.linalg.norm((hubs - start) * w, axis=1) + np.linalg.norm((goal - hubs) * w, axis=1)
             for k in np.argsort(detour)[: self.options.max_hubs]:
                 h = hubs[k]
-                out.append((f"detour via ({h[0]:.0f}, {h[1]:.0f}, {math.degrees(h[2]):.0f} deg)",
-                            polyline_control_points(np.stack([start, h, goal]), n)))
-        return out
+                yield (f"detour via ({h[0]:.0f}, {h[1]:.0f}, {math.degrees(h[2]):.0f} deg)",
+                       polyline_control_points(np.stack([start, h, goal]), n))
 
-    def _bounds(self, start: np.ndarray, goal: np.ndarray, grow: float) -> tuple[np.ndarray, np.ndarray]:
+    def _bounds(self, start: np.ndarray, goal: np.ndarray, grow: float,
+                guess: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """NLP constraint bounds: margins plus buffers, and a step bound per knot span
+        (``step_factor`` times the straight line's, or the guess's, whichever is larger)."""
         opt = self.options
         w = np.array([1.0, 1.0, self.robot.platform_rho_mm])
         straight = np.abs(goal - start) * w
         spans = opt.size.spans
         step_xy = max(opt.step_factor * 3.0 * float(np.hypot(straight[0], straight[1])) / spans, 60.0)
         step_rot = max(opt.step_factor * 3.0 * float(straight[2]) / spans, 60.0)
+        if guess is not None:
+            gxy, grot = Path(guess).derivative_bounds(self.robot.platform_rho_mm)
+            step_xy, step_rot = max(step_xy, opt.step_factor * gxy), max(step_rot, opt.step_factor * grot)
         return self.nlp.bounds(self.robot.planning.reach_margin_mm, opt.reach_buffer_mm * grow,
                                self.robot.planning.type2_min, opt.type2_buffer * grow,
                                math.radians(opt.joint_buffer_deg) * grow, step_xy, step_rot)
@@ -426,9 +447,8 @@ class Planner:
         """First converged NLP solution over the initial guesses (not yet densely checked)."""
         sigma = kin.parse_mode(mode)
         sign = float(np.sign(kin.type2_index(self.robot, start, mode)))
-        bounds = self._bounds(start, goal, 1.0)
         for guess_name, guess in self._guesses(start, goal, mode, sign, initial):
-            sol = self.nlp.solve(start, goal, sigma, sign, guess, bounds)
+            sol = self.nlp.solve(start, goal, sigma, sign, guess, self._bounds(start, goal, 1.0, guess))
             attempts.append(Attempt(mode, guess_name, sol.success, sol.status, sol.cost, sol.iterations,
                                     sol.solve_ms, "" if sol.success else
                                     f"constraint violation {sol.max_violation:.3g}"))
@@ -576,7 +596,7 @@ class Planner:
 def _opposite_sides_message(mode: str, i0: float, i1: float) -> str:
     return (f"start and goal are on opposite sides of a type-2 singularity in working mode {mode} "
             f"(type-2 index {i0:+.4f} at the start, {i1:+.4f} at the goal): no continuous motion "
-            f"exists between them in this mode")
+            f"exists between them in this mode.")
 
 
 _PLANNERS: dict[tuple[Robot, PlanOptions], Planner] = {}

@@ -33,7 +33,7 @@ import numpy as np
 
 from . import kinematics as kin
 from .errors import PlanningFailedError
-from .path import DEGREE, Path, basis_matrix, clamped_knots, spline_eval
+from .path import DEGREE, Path, basis_matrix, spline_eval
 from .robot import Robot
 from .samples import Samples
 
@@ -176,11 +176,7 @@ class Reparam:
     def w(self, u: np.ndarray, deriv: int = 0) -> np.ndarray:
         """w or its ``deriv``-th derivative in u at parameters ``u``."""
         x = np.atleast_1d(np.asarray(u, dtype=float)) * self._scale
-        return spline_eval(self._knots, self.ctrl[:, None], x, deriv)[:, 0] * self._scale ** deriv
-
-    @cached_property
-    def _knots(self) -> np.ndarray:
-        return clamped_knots(self.ctrl.size)
+        return spline_eval(self.ctrl[:, None], x, deriv)[:, 0] * self._scale ** deriv
 
     @property
     def w_end(self) -> float:

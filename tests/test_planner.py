@@ -23,7 +23,7 @@ from needleplan.errors import (
 )
 from needleplan.nlp import get_nlp
 from needleplan.path import straight_control_points
-from needleplan.planner import PlanOptions, Planner, check_path, get_planner, plan
+from needleplan.planner import Planner, PlanOptions, check_path, get_planner, plan
 from needleplan.robot import JointLimits, Robot
 from needleplan.verification import verify
 

@@ -167,18 +167,15 @@ def _figures(result: PlanResult, paths: dict[str, str]) -> dict[str, Any]:
         return {}
     from needleplan.plots import trajectory as tp
 
-    makers = {"plot_joints": tp.plot_joints, "plot_margins": tp.plot_margins, "plot_path": tp.plot_path}
-    smooth = None
     figs: dict[str, Any] = {}
-    for attr, make in makers.items():
-        if attr not in paths:
-            continue
-        if attr == "plot_path":
-            figs[attr] = make(result)
-        else:
-            if smooth is None:
-                smooth = result.sample_rate(max(PLOT_RATE_HZ, 1.0))
-            figs[attr] = make(smooth, result.robot, mode=result.mode)
+    if "plot_path" in paths:
+        figs["plot_path"] = tp.plot_path(result)
+    if "plot_joints" in paths or "plot_margins" in paths:
+        smooth = result.sample_rate(PLOT_RATE_HZ)           # one sampling for both figures
+        if "plot_joints" in paths:
+            figs["plot_joints"] = tp.plot_joints(smooth, result.robot, mode=result.mode)
+        if "plot_margins" in paths:
+            figs["plot_margins"] = tp.plot_margins(smooth, result.robot, mode=result.mode)
     return figs
 
 
@@ -195,7 +192,9 @@ def _write(paths: dict[str, str], samples: Samples, figures: dict[str, Any]) -> 
 
 
 def _pose_dict(q: Any) -> dict[str, float]:
-    return {"x_mm": float(q[0]), "y_mm": float(q[1]), "phi_deg": math.degrees(float(q[2]))}
+    # rounded to 1e-9 so that the degree -> radian -> degree round trip prints as typed
+    return {"x_mm": round(float(q[0]), 9), "y_mm": round(float(q[1]), 9),
+            "phi_deg": round(math.degrees(float(q[2])), 9)}
 
 
 def report(result: PlanResult, samples: Samples, rate_hz: float, *, auto: bool,
@@ -252,7 +251,7 @@ def summary(result: PlanResult, samples: Samples, rate_hz: float, *, auto: bool,
     how = "given"
     if auto:
         solved = ", ".join(f"{m} {c:.1f}" for m, c in sorted(result.mode_costs.items(), key=lambda kv: kv[1]))
-        how = f"auto; objective (mm^2) of the modes solved: {solved}"
+        how = f"auto; objective (mm^2) of the modes solved: {solved}" if solved else "auto"
     margins = ", ".join(f"{m:.2f}" for m in result.min_reach_margin_mm)
     solves = sum(1 for a in result.attempts if a.status != "skipped")
     lines = [

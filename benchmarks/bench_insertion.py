@@ -1,0 +1,104 @@
+"""Insertion benchmark: warm time of a full insertion plan (approach, insertion, retraction).
+
+Run:  python benchmarks/bench_insertion.py [--repeats 15]
+
+Cases (seed robot, start (0, 0, 0)):
+
+* ``single``: target (10, 40) mm through entry (0, 0) mm, with retraction, auto mode;
+* ``single, mode +++``: the same in a fixed working mode (one approach solve set);
+* ``segment``: target (10, 40) mm, entry chosen on (-40, 0)-(40, -10) mm, one keep-out circle;
+* ``entry choice only``: :func:`needleplan.needle.choose_entry` of the segment case.
+
+Each case is run once cold (the first builds the NLP), then ``--repeats`` times; the median
+and the best warm wall times are printed with the parts of the plan: the approach
+(``PlanResult.plan_ms``), and the rest (insertion timing, sampling at the verification
+rate, verification, line checks). Baseline in the same process: ``npl.plan`` of the same
+approach alone, so the ratio says what the insertion adds. Goal: <= 100 ms warm.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+import needleplan as npl
+from needleplan import kinematics as kin
+from needleplan import needle
+
+GOAL_MS = 100.0
+
+
+def machine() -> str:
+    cpu = platform.processor() or ""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return f"{cpu or 'unknown CPU'}, Python {platform.python_version()}, numpy {np.__version__}"
+
+
+def timed(fn: Callable[[], Any], repeats: int) -> tuple[float, list[float], Any]:
+    """Cold time (ms), warm times (ms) and the last result."""
+    t0 = time.perf_counter()
+    out = fn()
+    cold = (time.perf_counter() - t0) * 1e3
+    warm = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        warm.append((time.perf_counter() - t0) * 1e3)
+    return cold, warm, out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeats", type=int, default=15, help="warm repetitions (default 15)")
+    args = ap.parse_args()
+    robot = npl.Robot.default()
+    print(f"machine: {machine()}")
+    segment = ((-40.0, 0.0), (40.0, -10.0))
+    avoid = [(0.0, 20.0, 5.0)]
+    modes = [(m, float(np.sign(kin.type2_index(robot, (0, 0, 0), m)))) for m in kin.MODES]
+    cases: list[tuple[str, Callable[[], Any]]] = [
+        ("single", lambda: npl.plan_insertion(robot, (10.0, 40.0), entry=(0.0, 0.0), retract=True)),
+        ("single, mode +++", lambda: npl.plan_insertion(robot, (10.0, 40.0), entry=(0.0, 0.0), retract=True,
+                                                         mode="+++")),
+        ("segment", lambda: npl.plan_insertion(robot, (10.0, 40.0), entry_segment=segment, avoid=avoid,
+                                               retract=True)),
+        ("entry choice only", lambda: needle.choose_entry(robot, (10.0, 40.0), segment, avoid=avoid, modes=modes)),
+    ]
+    print(f"{'case':<20} {'cold ms':>8} {'median ms':>10} {'best ms':>8} {'approach ms':>12} {'rest ms':>8} "
+          f"{'goal':>6}")
+    for name, fn in cases:
+        cold, warm, res = timed(fn, args.repeats)
+        med = statistics.median(warm)
+        if isinstance(res, needle.InsertionResult):
+            appr = res.approach.plan_ms
+            rest = res.plan_ms - appr
+            parts = f"{appr:12.1f} {rest:8.1f}"
+            ok = "met" if med <= GOAL_MS else "missed"
+        else:
+            parts = f"{'-':>12} {'-':>8}"
+            ok = "-"
+        print(f"{name:<20} {cold:8.1f} {med:10.1f} {min(warm):8.1f} {parts} {ok:>6}")
+    line = needle.insertion_line(robot, (0.0, 0.0), (10.0, 40.0), 10.0)
+    _, warm, _ = timed(lambda: npl.plan(robot, (0.0, 0.0, 0.0), line.pre_pose), args.repeats)
+    base = statistics.median(warm)
+    _, warm_ins, _ = timed(lambda: npl.plan_insertion(robot, (10.0, 40.0), entry=(0.0, 0.0), retract=True),
+                           args.repeats)
+    print(f"baseline npl.plan of the same approach alone: median {base:.1f} ms; the whole insertion task takes "
+          f"{statistics.median(warm_ins) / base:.2f}x that (goal {GOAL_MS:g} ms for the whole task)")
+
+
+if __name__ == "__main__":
+    main()

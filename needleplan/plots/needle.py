@@ -1,0 +1,227 @@
+"""Figures of a needle insertion task.
+
+* :func:`plot_insertion_path`: the skin segment (or entry point), keep-out circles with
+  their clearance rings, the needle line (standoff dashed, shaft solid), entry and target,
+  the platform-centre path coloured by phase and the robot at the start and at the final
+  pose; a full view of the robot and a close-up of the needle.
+* :func:`plot_insertion_joints`, :func:`plot_insertion_margins`: the joint profiles and the
+  margins over time of :mod:`needleplan.plots.trajectory`, with the phases shaded.
+
+Every function takes ``ax=``/``fig=`` or draws on a new headless figure, returns the figure
+and never calls ``show()``; matplotlib is imported lazily. Units on the axes: mm, s, deg.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ._mpl import new_axes
+
+if TYPE_CHECKING:
+    from ..needle import InsertionResult
+    from ..samples import Samples
+
+#: Colour of each phase (path lines and the time shading).
+PHASE_COLORS = {"approach": "tab:blue", "insert": "tab:red", "retract": "tab:green"}
+#: Line widths of the phases (the retraction runs over the insertion: drawn thinner, on top).
+_PHASE_WIDTH = {"approach": 2.0, "insert": 5.0, "retract": 2.2}
+SKIN_COLOR = "#8c510a"
+KEEP_OUT_COLOR = "#d62728"
+START_COLOR, FINAL_COLOR = "tab:blue", "tab:purple"
+PLOT_RATE_HZ = 50.0
+
+
+def _draw_scene(ax: Any, res: InsertionResult, s: Samples, *, robots: bool) -> list[Any]:
+    """Everything but the backdrop on one axes; returns the legend handles."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Circle, Patch
+
+    from ..needle import tip_position
+    from .robot import draw_robot
+
+    handles: list[Any] = []
+    robot = res.robot
+    if robots:
+        draw_robot(robot, res.start, ax=ax, modes=res.mode, color=START_COLOR, alpha=0.55, draw_base=True,
+                   legend=False, title="", label="robot at start")
+        draw_robot(robot, res.final_pose, ax=ax, modes=res.mode, color=FINAL_COLOR, alpha=0.8, draw_base=False,
+                   legend=False, title="", label="robot at the target")
+        handles += [Line2D([], [], color=START_COLOR, lw=2, alpha=0.55, label="robot at start"),
+                    Line2D([], [], color=FINAL_COLOR, lw=2, label=f"robot at the target (mode {res.mode})")]
+    seg = res.entry_choice.segment_mm
+    if seg is not None:
+        ax.plot(seg[:, 0], seg[:, 1], color=SKIN_COLOR, lw=4, solid_capstyle="round", zorder=6)
+        handles.append(Line2D([], [], color=SKIN_COLOR, lw=4, label="accessible skin (entry segment)"))
+        ru = res.entry_choice.runner_up
+        if ru is not None:
+            ax.plot([ru.entry_mm[0]], [ru.entry_mm[1]], ls="none", marker="D", ms=7, mfc="white", mec=SKIN_COLOR,
+                    mew=1.5, zorder=9)
+            handles.append(Line2D([], [], ls="none", marker="D", mfc="white", mec=SKIN_COLOR,
+                                  label=f"runner-up entry (margin {ru.margin_mm:.1f} mm)"))
+    for i, c in enumerate(res.avoid):
+        ax.add_patch(Circle(c.centre_mm, c.radius_mm, fc=KEEP_OUT_COLOR, ec=KEEP_OUT_COLOR, alpha=0.35, zorder=5))
+        ax.add_patch(Circle(c.centre_mm, c.radius_mm + res.clearance_mm, fc="none", ec=KEEP_OUT_COLOR, ls="--",
+                            lw=1.0, zorder=5))
+        ax.annotate(f"{i + 1}", c.centre_mm, ha="center", va="center", fontsize=8, zorder=6)
+    if res.avoid:
+        handles += [Patch(fc=KEEP_OUT_COLOR, alpha=0.35, label="keep-out circle"),
+                    Line2D([], [], color=KEEP_OUT_COLOR, ls="--", lw=1.0,
+                           label=f"clearance {res.clearance_mm:g} mm")]
+    e, t, d = res.entry_mm, res.target_mm, res.direction
+    pre_tip = e - res.standoff_mm * d
+    ax.plot([pre_tip[0], e[0]], [pre_tip[1], e[1]], color="black", lw=1.0, ls="--", zorder=9)
+    ax.plot([e[0], t[0]], [e[1], t[1]], color="black", lw=1.2, zorder=9)
+    handles.append(Line2D([], [], color="black", lw=1.2,
+                          label=f"needle line, depth {res.depth_mm:.1f} mm (standoff {res.standoff_mm:g} mm dashed)"))
+    q = np.asarray(s.poses, dtype=float)
+    phase = s.extra["phase"]
+    tip = tip_position(robot, q)
+    for name, col in PHASE_COLORS.items():
+        k = np.flatnonzero(phase == name)
+        if k.size == 0:
+            continue
+        k = np.concatenate([[max(k[0] - 1, 0)], k])           # join to the previous phase
+        lw = _PHASE_WIDTH[name]
+        ls = "--" if name == "retract" else "-"
+        ax.plot(q[k, 0], q[k, 1], color=col, lw=lw, ls=ls, zorder=9.5 if name == "retract" else 8,
+                solid_capstyle="butt")
+        handles.append(Line2D([], [], color=col, lw=lw, ls=ls, label=f"platform centre: {name}"))
+    if np.max(np.abs(np.asarray(robot.needle.tip_mm))) > 0:
+        ax.plot(tip[:, 0], tip[:, 1], color="0.3", lw=1.0, ls=":", zorder=8)
+        handles.append(Line2D([], [], color="0.3", lw=1.0, ls=":", label="needle tip"))
+    ax.plot([e[0]], [e[1]], ls="none", marker="o", ms=9, mfc="white", mec="black", mew=2, zorder=10)
+    ax.plot([t[0]], [t[1]], ls="none", marker="*", ms=16, mfc="gold", mec="black", zorder=10)
+    ax.plot([res.start.x_mm], [res.start.y_mm], ls="none", marker="s", ms=7, mfc=START_COLOR, mec="black", zorder=10)
+    handles += [Line2D([], [], ls="none", marker="o", mfc="white", mec="black", mew=2,
+                       label=f"entry ({e[0]:.1f}, {e[1]:.1f}) mm"),
+                Line2D([], [], ls="none", marker="*", ms=12, mfc="gold", mec="black",
+                       label=f"target ({t[0]:.1f}, {t[1]:.1f}) mm"),
+                Line2D([], [], ls="none", marker="s", mfc=START_COLOR, mec="black",
+                       label=f"start ({res.start.x_mm:.0f}, {res.start.y_mm:.0f}, {res.start.phi_deg:.0f} deg)")]
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    return handles
+
+
+def plot_insertion_path(result: InsertionResult, ax: Any = None, *, backdrop: bool = True,
+                        grid: tuple[float, float, float] = (-180.0, 180.0, 2.0), rate_hz: float = PLOT_RATE_HZ,
+                        title: str | None = None) -> Any:
+    """The insertion over the workspace at the insertion's rotation.
+
+    With ``ax=None`` the figure has two panels: the whole robot (workspace backdrop, robot
+    at the start and at the target) and a close-up of the needle region. With an ``ax`` the
+    full view is drawn on it.
+
+    Parameters
+    ----------
+    result : InsertionResult
+    ax : matplotlib Axes, optional
+    backdrop : bool
+        Draw the reachable region at the insertion's rotation (light blue).
+    grid : (min_mm, max_mm, step_mm)
+        Grid of the backdrop.
+    rate_hz : float
+        Sampling rate of the drawn path, Hz.
+    title : str, optional
+
+    Returns
+    -------
+    matplotlib Figure
+    """
+    from matplotlib.patches import Patch
+
+    from .workspace import _REACH_FILL, plot_orientation
+
+    s = result.samples(rate_hz)
+    phi = float(result.final_pose.phi_rad)
+    if ax is None:
+        fig, axes = new_axes(None, nrows=1, ncols=2, figsize=(14.0, 7.4), layout="constrained")
+        full, zoom = axes
+    else:
+        fig, full = new_axes(ax)
+        zoom = None
+    handles: list[Any] = []
+    if backdrop:
+        plot_orientation(result.robot, phi_rad=phi, ax=full, grid=grid, legend=False, colorbar=False,
+                         show_base=False, zorder=0.0, alpha=0.7)
+        handles.append(Patch(fc=_REACH_FILL, label=f"reachable at phi = {math.degrees(phi):.1f} deg"))
+    handles += _draw_scene(full, result, s, robots=True)
+    head = title if title is not None else (
+        f"Needle insertion, mode {result.mode}, {result.duration_s:.2f} s "
+        f"({', '.join(f'{k} {v:.2f} s' for k, v in result.phase_durations_s.items())})")
+    full.set_title(head if zoom is None else "whole robot", fontsize=10)
+    if zoom is not None:
+        _draw_scene(zoom, result, s, robots=False)
+        pts = [result.entry_mm, result.target_mm, result.entry_mm - result.standoff_mm * result.direction]
+        pts += [np.asarray(c.centre_mm) + r * np.array([sx, sy]) for c in result.avoid
+                for r in (c.radius_mm + result.clearance_mm,) for sx in (-1, 1) for sy in (-1, 1)]
+        if result.entry_choice.segment_mm is not None:
+            pts += list(result.entry_choice.segment_mm)
+        pts_a = np.array(pts)
+        lo, hi = pts_a.min(axis=0), pts_a.max(axis=0)
+        pad = 0.15 * float(np.max(hi - lo)) + 5.0
+        zoom.set_xlim(lo[0] - pad, hi[0] + pad)
+        zoom.set_ylim(lo[1] - pad, hi[1] + pad)
+        zoom.grid(True, alpha=0.3)
+        zoom.set_title("close-up of the needle", fontsize=10)
+        fig.suptitle(head, fontsize=11)
+        fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=8, frameon=False)
+    else:
+        full.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2, fontsize=8,
+                    frameon=False)
+    return fig
+
+
+def shade_phases(fig: Any, samples: Samples) -> None:
+    """Shade the phases of an insertion (``samples.extra["phase"]``) on every axes of ``fig``."""
+    phase = samples.extra.get("phase")
+    if phase is None:
+        return
+    t = np.asarray(samples.t_s, dtype=float)
+    spans = []
+    for name in PHASE_COLORS:
+        k = np.flatnonzero(phase == name)
+        if k.size:
+            spans.append((name, t[max(k[0] - 1, 0)], t[k[-1]]))
+    for ax in fig.axes:
+        if not ax.has_data():
+            continue
+        for name, a, b in spans:
+            ax.axvspan(a, b, color=PHASE_COLORS[name], alpha=0.07, zorder=0, lw=0)
+    ax0 = fig.axes[0]
+    for name, a, b in spans:
+        ax0.annotate(name, ((a + b) / 2, 1.0), xycoords=("data", "axes fraction"), ha="center", va="bottom",
+                     fontsize=8, color=PHASE_COLORS[name])
+
+
+def plot_insertion_joints(result: InsertionResult, samples: Samples | None = None, *, fig: Any = None,
+                          rate_hz: float = 200.0) -> Any:
+    """Joint angle, velocity, acceleration and jerk over the task, phases shaded
+    (:func:`needleplan.plots.trajectory.plot_joints`)."""
+    from .trajectory import plot_joints
+
+    s = samples if samples is not None else result.samples(rate_hz)
+    out = plot_joints(s, result.robot, fig=fig, mode=result.mode,
+                      title=f"Needle insertion: joints, mode {result.mode}, {result.duration_s:.2f} s")
+    shade_phases(out, s)
+    return out
+
+
+def plot_insertion_margins(result: InsertionResult, samples: Samples | None = None, *, fig: Any = None,
+                           rate_hz: float = 200.0) -> Any:
+    """Reach margins, |type-2 index| and limit use over the task, phases shaded
+    (:func:`needleplan.plots.trajectory.plot_margins`)."""
+    from .trajectory import plot_margins
+
+    s = samples if samples is not None else result.samples(rate_hz)
+    out = plot_margins(s, result.robot, fig=fig, mode=result.mode,
+                       title=f"Needle insertion: margins, mode {result.mode}, {result.duration_s:.2f} s")
+    shade_phases(out, s)
+    return out
+
+
+__all__ = ["plot_insertion_joints", "plot_insertion_margins", "plot_insertion_path", "shade_phases"]
