@@ -202,15 +202,18 @@ class PathNLP:
                     cost_joint += (l1[i] ** 2) * ((dirs[i][0] - prev_dir[i][0]) ** 2 + (dirs[i][1] - prev_dir[i][1]) ** 2)
             prev_dir = dirs
 
-        # Derivative control points 3 (Q[j+1] - Q[j]) / (t[j+4] - t[j+1]): their squares,
-        # summed, favour a path whose speed in u is even (Greville-spaced control points),
-        # and bound the curve's speed (the step constraints).
+        # Derivative control points dq_j = 3 (Q[j+1] - Q[j]) / den_j, den_j = t[j+4] - t[j+1],
+        # bound the curve's speed (the step constraints). The length term weighs them by
+        # den_j: its minimum spaces the control points in proportion to den_j (Greville
+        # spacing), i.e. a path whose speed in u is even, ends included.
         knots = clamped_knots(n)
-        den = ca.DM(knots[4: 4 + n - 1] - knots[1: n])
+        den_np = knots[4: 4 + n - 1] - knots[1: n]
+        den = ca.DM(den_np)
         scale = ca.DM([[1.0, 1.0, rho]])
         dq = (q[1:, :] - q[:-1, :]) * ca.repmat(scale, n - 1, 1) * ca.repmat(DEGREE / den, 1, 3)
         d2q = dq[1:, :] - dq[:-1, :]
-        cost = (W_LENGTH * ca.sumsqr(dq) + W_SMOOTH * ca.sumsqr(d2q)) / DEGREE ** 2 \
+        length = ca.sum1(ca.sum2(dq * dq) * den)
+        cost = (W_LENGTH * length + W_SMOOTH * ca.sumsqr(d2q)) / DEGREE ** 2 \
             + W_JOINT * cost_joint + W_REACH * cost_clear
         g_step_xy = dq[:, 0] ** 2 + dq[:, 1] ** 2
         g_step_rot = dq[:, 2] ** 2
@@ -277,7 +280,7 @@ class PathNLP:
     def cost_lower_bound(self, start: np.ndarray, goal: np.ndarray, mode: str) -> float:
         """A lower bound on the objective of any path from start to goal in ``mode``.
 
-        The length term is at least ``|W (goal - start)|**2 / sum(den_j**2)`` (Cauchy-Schwarz
+        The length term is at least ``|W (goal - start)|**2 / sum(den_j)`` (Cauchy-Schwarz
         over the derivative control points), the joint term at least
         ``sum_i l1_i**2 |u_i(goal) - u_i(start)|**2 / (C + 1)``; the others are >= 0. Used to
         skip working modes that cannot beat the best plan found so far.
@@ -286,7 +289,7 @@ class PathNLP:
         knots = clamped_knots(n)
         den = knots[4: 4 + n - 1] - knots[1: n]
         w = np.array([1.0, 1.0, self._rho])
-        length = W_LENGTH * float(np.sum(((goal - start) * w) ** 2)) / float(np.sum(den ** 2))
+        length = W_LENGTH * float(np.sum(((goal - start) * w) ** 2)) / float(np.sum(den))
         th = kin.joint_angles(self.robot, np.stack([start, goal]), mode)
         chord_sq = 2.0 - 2.0 * np.cos(th[1] - th[0])       # |u(goal) - u(start)|**2
         joint = W_JOINT * float(np.sum(self.robot.l1 ** 2 * chord_sq)) / (self.size.collocation_u().size + 1)

@@ -521,14 +521,14 @@ class Planner:
                 raise cls("; ".join(x.message for x in v), tuple(v))
         if mode is not None:
             v = pose_violations(robot, s, "start", mode) + pose_violations(robot, g, "goal", mode)
-            if v:
-                raise MarginError("; ".join(x.message for x in v), tuple(v))
             i0 = float(kin.type2_index(robot, s, mode))
             i1 = float(kin.type2_index(robot, g, mode))
-            if i0 * i1 < 0:
+            if v or i0 * i1 < 0:
                 others, _ = self.feasible_modes(s, g)
-                hint = f" Working modes in which it exists: {', '.join(others)}." if others else \
-                    " No working mode connects them."
+                hint = f" Working modes in which both ends are feasible: {', '.join(others)}." if others else \
+                    " No working mode has both ends feasible."
+                if v:
+                    raise MarginError("; ".join(x.message for x in v) + "." + hint, tuple(v))
                 raise SingularityError(_opposite_sides_message(mode, i0, i1) + hint,
                                        (Violation("type2_side", _opposite_sides_message(mode, i0, i1)),))
             candidates = [mode]

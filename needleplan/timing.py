@@ -42,7 +42,10 @@ GRID_PER_SPAN = 48      # dense grid for the derivative bounds
 _H_U = 1e-4             # finite-difference step in u for theta'' and theta'''
 REPARAM_PER_SPAN = 1
 SMOOTH_MIN_P = 6.0      # exponent of the smooth minimum of the speed caps
-CRUISE_SHARE = 0.8      # share of the acceleration and jerk budgets the cruise speed may use
+SPEED_FRACTIONS = (1.0, 0.8, 0.6, 0.45, 0.3)  # speed bounds tried per section (of the largest)
+SECTIONS_PER_SPAN = 1.0     # timing sections per knot span of the path
+REPARAM_ACCEL_SHARE = 0.2  # share of the acceleration budget the map w(u) may use
+CRUISE_SHARE = 0.5      # share of the acceleration and jerk budgets the cruise speed may use
 
 
 # ---------------------------------------------------------------------------------------
@@ -115,7 +118,7 @@ class ExtraCoordinate:
 
 
 def parameter_limits(limits: Limits, d1: np.ndarray, d2: np.ndarray, d3: np.ndarray,
-                     scale: float = 1.0, velocity_only: bool = False) -> np.ndarray:
+                     scale: float = 1.0, velocity_only: bool = False, smooth: bool = True) -> np.ndarray:
     """Bound on |u_dot| per grid point, shape (G,), from coordinate derivatives (G, m).
 
     The cruise speed may use ``CRUISE_SHARE`` of each acceleration and jerk budget for the
@@ -133,6 +136,8 @@ def parameter_limits(limits: Limits, d1: np.ndarray, d2: np.ndarray, d3: np.ndar
     # A smooth minimum (p-norm; below the true minimum): where the binding cap switches,
     # a kink in the bound would become a jerk spike after reparameterisation.
     m = np.min(caps, axis=1, keepdims=True)
+    if not smooth:
+        return m[:, 0]
     return m[:, 0] * np.sum((m / caps) ** SMOOTH_MIN_P, axis=1) ** (-1.0 / SMOOTH_MIN_P)
 
 
@@ -200,6 +205,22 @@ class Reparam:
         uwww = (3.0 * w2 * w2 - w1 * w3) * uw ** 5
         u = np.where(wq >= self.w_end, self.u_end, np.where(wq <= 0.0, 0.0, u))
         return u, uw, uww, uwww
+
+
+def acceleration_feasible(u: np.ndarray, speed_cap: np.ndarray, accel_cap: np.ndarray) -> np.ndarray:
+    """The largest speed profile under ``speed_cap`` whose changes ``accel_cap`` allows.
+
+    Forward and backward passes on ``v**2`` (``d(v**2)/du <= 2 a``), without stopping at
+    the ends (ruckig starts and stops the motion): where the cap dips, the profile slows
+    down ahead of the dip and speeds up after it, as a time-optimal motion would.
+    """
+    v2 = speed_cap ** 2
+    du = np.diff(u)
+    for k in range(1, u.size):
+        v2[k] = min(v2[k], v2[k - 1] + 2.0 * accel_cap[k - 1] * du[k - 1])
+    for k in range(u.size - 2, -1, -1):
+        v2[k] = min(v2[k], v2[k + 1] + 2.0 * accel_cap[k] * du[k])
+    return np.sqrt(v2)
 
 
 def fit_reparam(u: np.ndarray, speed_bound: np.ndarray, spans: int) -> Reparam:
@@ -303,6 +324,24 @@ class _Overshoot(Exception):
     """A section's boundary speeds cannot be met without moving backwards."""
 
 
+def _monotone_section(u_a: float, u_b: float, v0: float, target: float, vmax: float, amax: float,
+                      jmax: float) -> tuple[list[tuple[float, float, float, float, float]], float, float] | None:
+    """ruckig through a section, moving forwards only: (pieces, duration, end speed) or None.
+
+    The speed passes leave a little slack, so ruckig meets every target; should rounding
+    still ask for a hair too much, the target moves a little towards the start speed (less
+    change in speed needs less distance).
+    """
+    for shrink in (0.0, 1e-3, 1e-2, 0.1, 0.5, 1.0):
+        end = target + shrink * (v0 - target)
+        try:
+            ps, d = _ruckig_section(u_a, u_b, v0, end, vmax, amax, jmax)
+        except _Overshoot:
+            continue
+        return ps, d, end
+    return None
+
+
 def _ramp_distance(v0: float, v1: float, amax: float, jmax: float) -> float:
     """Distance to change speed from v0 to v1 with zero start/end acceleration (S-curve)."""
     dv = abs(v1 - v0)
@@ -340,18 +379,21 @@ class _Section:
 
 
 def _plan_sections(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.ndarray, d3: np.ndarray,
-                   sections: list[_Section]) -> TimeLaw:
+                   sections: list[_Section], merge_ends: bool = True) -> TimeLaw:
     """Limits per section, boundary speeds, merging, then ruckig per section."""
     cache: dict[tuple[int, int, float], tuple[float, float, float, float]] = {}
+
+    def section_arrays(s: _Section) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Largest |first, second, third derivative| per coordinate, shape (1, m)."""
+        sl = slice(max(s.i0 - 1, 0), min(s.i1 + 2, u.size))        # and the neighbouring points
+        return tuple(np.max(np.abs(d[sl]), axis=0, keepdims=True) * 1.02 + 1e-12  # type: ignore[return-value]
+                     for d in (d1, d2, d3))
 
     def section_limits(s: _Section) -> tuple[float, float, float, float]:
         key = (s.i0, s.i1, s.scale)
         if key not in cache:
-            sl = slice(max(s.i0 - 1, 0), min(s.i1 + 2, u.size))    # and the neighbouring points
-            a = np.max(np.abs(d1[sl]), axis=0, keepdims=True) * 1.02 + 1e-12
-            b = np.max(np.abs(d2[sl]), axis=0, keepdims=True) * 1.02 + 1e-12
-            c = np.max(np.abs(d3[sl]), axis=0, keepdims=True) * 1.02 + 1e-12
-            vmax = float(parameter_limits(limits, a, b, c, s.scale)[0])
+            a, b, c = section_arrays(s)
+            vmax = float(parameter_limits(limits, a, b, c, s.scale, smooth=False)[0])
             amax, jmax = _section_limits(limits, vmax, a, b, c, s.scale)
             cache[key] = (vmax, amax, jmax, float(u[s.i1] - u[s.i0]))
         return cache[key]
@@ -374,9 +416,9 @@ def _plan_sections(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.ndarray
         # the boundary speed is below its cap) would force the acceleration back to zero
         # mid-ramp, so merge those sections. Between them, boundaries below the cap cost
         # little (the speed cap changes slowly) and are kept.
-        if n > 1 and v[1] < 0.999 * cap[1]:
+        if merge_ends and n > 1 and v[1] < 0.999 * cap[1]:
             k = 1
-        elif n > 1 and v[n - 1] < 0.999 * cap[n - 1]:
+        elif merge_ends and n > 1 and v[n - 1] < 0.999 * cap[n - 1]:
             k = n - 1
         else:
             break
@@ -386,21 +428,26 @@ def _plan_sections(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.ndarray
     v_start = 0.0
     for k, s in enumerate(sections):
         vm, am, jm, _ = lims[k]
-        target = min(v[k + 1], vm)
-        # The passes leave a little slack, so ruckig meets every target; should rounding
-        # still ask for a hair too much, the target is moved a little towards the start
-        # speed (less change in speed needs less distance).
-        for shrink in (0.0, 1e-3, 1e-2, 0.1, 0.5, 1.0):
-            end = target + shrink * (min(v_start, vm) - target)
-            try:
-                ps, _ = _ruckig_section(float(u[s.i0]), float(u[s.i1]), min(v_start, vm), end, vm, am, jm)
+        v0, target = min(v_start, vm), min(v[k + 1], vm)
+        a, b, c = section_arrays(s)
+        # A section that never reaches its speed bound (a short move, a start or a stop)
+        # wastes the acceleration and jerk budget reserved for cruising at that speed: a
+        # lower bound leaves more of both. Take the fastest of a few.
+        best: tuple[list[tuple[float, float, float, float, float]], float, float] | None = None
+        for frac in SPEED_FRACTIONS:
+            vc = vm * frac
+            if frac < 1.0 and vc < max(v0, target) * (1.0 + 1e-9):
                 break
-            except _Overshoot:
+            ac, jc = (am, jm) if frac == 1.0 else _section_limits(limits, vc, a, b, c, s.scale)
+            if ac <= 0.0 or jc <= 0.0:
                 continue
-        else:
+            found = _monotone_section(float(u[s.i0]), float(u[s.i1]), v0, target, vc, ac, jc)
+            if found is not None and (best is None or found[1] < best[1]):
+                best = found
+        if best is None:
             raise PlanningFailedError("ruckig: no monotone motion through a path section")
-        v_start = end
-        pieces.extend(ps)
+        v_start = best[2]
+        pieces.extend(best[0])
     dur = np.array([p[0] for p in pieces])
     t0 = np.concatenate([[0.0], np.cumsum(dur)[:-1]])
     arr = np.array([p[1:] for p in pieces])
@@ -530,21 +577,29 @@ def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraC
         limits = limits.concat(ex.limits)
     if not (np.all(np.isfinite(d1)) and np.all(np.isfinite(d2)) and np.all(np.isfinite(d3))):
         raise PlanningFailedError("the path passes a singular configuration (infinite joint rates)")
-    reparam = fit_reparam(u, parameter_limits(limits, d1, d2, d3), path.spans)
+    # The map w(u) follows the speed bound, made acceleration-feasible so that following it
+    # at constant speed in w uses at most REPARAM_ACCEL_SHARE of the acceleration budget.
+    acc_u = REPARAM_ACCEL_SHARE * SAFETY * np.min(limits.acceleration / np.maximum(np.abs(d1), 1e-12), axis=1)
+    speed = acceleration_feasible(u, parameter_limits(limits, d1, d2, d3), acc_u)
+    reparam = fit_reparam(u, speed, path.spans)
     # coordinate derivatives in w (chain rule through u(w))
     w = reparam.w(u)
     _, uw, uww, uwww = reparam.invert(w)
     e1 = d1 * uw[:, None]
     e2 = d2 * (uw ** 2)[:, None] + d1 * uww[:, None]
     e3 = d3 * (uw ** 3)[:, None] + 3.0 * d2 * (uw * uww)[:, None] + d1 * uwww[:, None]
-    n_sec = max(2 * path.spans, 4)
+    n_sec = max(int(SECTIONS_PER_SPAN * path.spans), 2)
     edges = np.searchsorted(w, np.linspace(0.0, w[-1], n_sec + 1)).clip(0, g)
     edges[0], edges[-1] = 0, g
     edges = np.unique(edges)
     sections = [_Section(int(edges[k]), int(edges[k + 1])) for k in range(edges.size - 1)]
     bound = limits.stacked()                                              # (3, m)
     for _ in range(max_rounds):
-        law = _plan_sections(limits, w, e1, e2, e3, [_Section(s.i0, s.i1, s.scale) for s in sections])
+        # Merging the start and stop sections usually helps; where one of them has much
+        # tighter limits than the rest it does not: both are timed, the faster is taken.
+        law = min((_plan_sections(limits, w, e1, e2, e3, [_Section(s.i0, s.i1, s.scale) for s in sections],
+                                  merge_ends=merge) for merge in (True, False)),
+                  key=lambda law: law.duration_s)
         traj = Trajectory(robot, path, mode, reparam, law)
         smp = traj.sample_rate(check_rate_hz)
         t = smp.t_s
