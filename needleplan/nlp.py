@@ -14,6 +14,8 @@ knot span (the end points excluded: they are checked before any optimisation):
 * type-2: ``s * index >= type2_min + buffer`` with s the start's sign (a parameter);
 * joint position limits (only when the robot has them): the angle from the middle of each
   range, ``atan2(c x u, c . u)``, lies within the half range (continuous inside the range);
+* needle tip (optional, e.g. outside the skin during an approach): ``n . tip >= c`` with
+  (n, c) parameters, switched off by an infinite bound;
 * step: each derivative control point ``3 (Q[j+1] - Q[j])`` has |d(x, y)| <= h_xy and
   rho |d phi| <= h_rot (numbers at solve time). This bounds how far the platform points
   travel between collocation points, so the margins between them follow from the
@@ -56,6 +58,7 @@ W_TYPE2 = 2000.0
 TYPE2_SOFT = 0.3
 
 EPS_SQRT = 1e-9
+N_PARAMS = 13
 
 
 @dataclass(frozen=True)
@@ -141,8 +144,10 @@ class PathNLP:
         self._rho = rho
 
         z = ca.SX.sym("z", (n - 2) * 3)
-        par = ca.SX.sym("p", 10)          # start(3), goal(3), sigma(3), type-2 sign(1)
+        # start(3), goal(3), sigma(3), type-2 sign(1), tip half-plane normal(2) and offset(1)
+        par = ca.SX.sym("p", N_PARAMS)
         start, goal, sigma, t2sign = par[0:3], par[3:6], par[6:9], par[9]
+        plane_n, plane_c = par[10:12], par[12]
         rows = [start.T] + [z[3 * j: 3 * j + 3].T for j in range(n - 2)] + [goal.T]
         q = ca.vertcat(*rows)             # (n, 3)
 
@@ -152,6 +157,7 @@ class PathNLP:
         ncol = u_c.size
 
         g_reach: list[Any] = []
+        g_tip: list[Any] = []
         g_t2: list[Any] = []
         g_joint: list[Any] = []
         cost_joint: Any = 0
@@ -194,6 +200,8 @@ class PathNLP:
                     cm, sm = float(np.cos(joint_mid[i])), float(np.sin(joint_mid[i]))
                     g_joint.append(ops.atan2(cm * uy - sm * ux, cm * ux + sm * uy))
             if constrained:
+                tip_x, tip_y = kin.platform_point(x, y, cphi, sphi, robot.needle.tip_mm[0], robot.needle.tip_mm[1])
+                g_tip.append(plane_n[0] * tip_x + plane_n[1] * tip_y - plane_c)
                 idx = kin.type2_determinant(u_dist, e_vec, rho)
                 g_t2.append(t2sign * idx)
                 cost_clear += (W_TYPE2 / W_REACH) * _soft_hinge_sq(t_soft - t2sign * idx, 0.02, ops)
@@ -217,8 +225,9 @@ class PathNLP:
             + W_JOINT * cost_joint + W_REACH * cost_clear
         g_step_xy = dq[:, 0] ** 2 + dq[:, 1] ** 2
         g_step_rot = dq[:, 2] ** 2
-        g = ca.vertcat(*g_reach, *g_t2, *g_joint, g_step_xy, g_step_rot)
+        g = ca.vertcat(*g_reach, *g_t2, *g_joint, g_step_xy, g_step_rot, *g_tip)
         self._n_reach, self._n_t2, self._n_joint = len(g_reach), len(g_t2), len(g_joint)
+        self._n_tip = len(g_tip)
         self._n_step = n - 1
         opts: dict[str, Any] = {
             "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
@@ -233,7 +242,7 @@ class PathNLP:
     # -----------------------------------------------------------------------------------
     def bounds(self, reach_margin_mm: float, reach_buffer_mm: float, type2_min: float,
                type2_buffer: float, joint_buffer_rad: float, step_xy_mm: float,
-               step_rot_mm: float) -> tuple[np.ndarray, np.ndarray]:
+               step_rot_mm: float, tip_half_plane: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Constraint bounds (lbg, ubg) for given margins; buffers taper to 0 at the ends
         (the end points themselves are fixed and checked separately)."""
         r = self.robot
@@ -253,12 +262,20 @@ class PathNLP:
             ubg.append(hw.ravel())
         lbg += [np.full(self._n_step, -np.inf), np.full(self._n_step, -np.inf)]   # one-sided: 0 is degenerate
         ubg += [np.full(self._n_step, step_xy_mm ** 2), np.full(self._n_step, step_rot_mm ** 2)]
+        # needle tip half-plane n . tip >= c: off (-inf) unless a plane is given
+        lbg.append(np.full(self._n_tip, 0.0 if tip_half_plane else -np.inf))
+        ubg.append(np.full(self._n_tip, np.inf))
         return np.concatenate(lbg), np.concatenate(ubg)
 
     def solve(self, start: np.ndarray, goal: np.ndarray, sigma: np.ndarray, type2_sign: float,
-              initial_control_points: np.ndarray, bounds: tuple[np.ndarray, np.ndarray]) -> NLPSolution:
-        """Solve from an initial guess (shape (n_ctrl, 3); its end rows are ignored)."""
-        par = np.concatenate([start, goal, sigma, [type2_sign]])
+              initial_control_points: np.ndarray, bounds: tuple[np.ndarray, np.ndarray],
+              half_plane: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> NLPSolution:
+        """Solve from an initial guess (shape (n_ctrl, 3); its end rows are ignored).
+
+        ``half_plane`` = (nx, ny, c): the needle tip keeps ``n . tip >= c`` when the bounds
+        were made with ``tip_half_plane=True`` (ignored otherwise).
+        """
+        par = np.concatenate([start, goal, sigma, [type2_sign], half_plane])
         x0 = np.asarray(initial_control_points, dtype=float)[1:-1].ravel()
         lbg, ubg = bounds
         t0 = time.perf_counter()
@@ -296,9 +313,10 @@ class PathNLP:
         return length + joint
 
     def evaluate(self, control_points: np.ndarray, start: np.ndarray, goal: np.ndarray,
-                 sigma: np.ndarray, type2_sign: float) -> tuple[np.ndarray, float]:
+                 sigma: np.ndarray, type2_sign: float,
+                 half_plane: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> tuple[np.ndarray, float]:
         """Constraint values and cost at given control points (for tests and diagnosis)."""
-        par = np.concatenate([start, goal, sigma, [type2_sign]])
+        par = np.concatenate([start, goal, sigma, [type2_sign], half_plane])
         g, f = self._g_fun(np.asarray(control_points, dtype=float)[1:-1].ravel(), par)
         return np.asarray(g).ravel(), float(f)
 

@@ -114,6 +114,45 @@ class PathCheck:
     samples: int
 
 
+@dataclass(frozen=True)
+class HalfPlane:
+    """A half-plane the needle tip must not leave: ``n . tip >= c`` (base frame, mm).
+
+    Attributes
+    ----------
+    normal : (nx, ny)
+        Unit normal pointing to the allowed side.
+    offset_mm : float
+    name : str
+        How messages call its boundary, e.g. "the skin line".
+    """
+
+    normal: tuple[float, float]
+    offset_mm: float
+    name: str = "the skin line"
+
+    def __post_init__(self) -> None:
+        n = np.asarray(self.normal, dtype=float)
+        if n.shape != (2,) or not np.all(np.isfinite(n)) or not math.isfinite(self.offset_mm) \
+                or float(np.hypot(*n)) < 1e-12:
+            raise InputError(f"half-plane needs a finite non-zero normal and offset, got {self.normal}, "
+                             f"{self.offset_mm}")
+        k = float(np.hypot(*n))
+        object.__setattr__(self, "normal", (float(n[0] / k), float(n[1] / k)))
+        object.__setattr__(self, "offset_mm", float(self.offset_mm) / k)
+
+    def side_mm(self, robot: Robot, poses: np.ndarray) -> np.ndarray:
+        """Signed distance of the needle tip from the boundary (positive: allowed), shape (...)."""
+        q = np.asarray(poses, dtype=float)
+        c, s = np.cos(q[..., 2]), np.sin(q[..., 2])
+        tx, ty = kin.platform_point(q[..., 0], q[..., 1], c, s, robot.needle.tip_mm[0], robot.needle.tip_mm[1])
+        return self.normal[0] * tx + self.normal[1] * ty - self.offset_mm
+
+    @property
+    def parameters(self) -> tuple[float, float, float]:
+        return (self.normal[0], self.normal[1], self.offset_mm)
+
+
 @dataclass(frozen=True, eq=False)
 class PlanResult:
     """A verified plan.
@@ -257,7 +296,7 @@ def pose_violations(robot: Robot, q: np.ndarray, what: str, mode: str | None) ->
 
 
 def check_path(robot: Robot, path: Path, mode: str, type2_sign: float,
-               travel_per_sample_mm: float = 0.05) -> PathCheck:
+               travel_per_sample_mm: float = 0.05, tip_half_plane: HalfPlane | None = None) -> PathCheck:
     """Check every point of a path, not only samples of it.
 
     The path is sampled so densely that no platform point moves more than
@@ -304,6 +343,15 @@ def check_path(robot: Robot, path: Path, mode: str, type2_sign: float,
             if over > 1e-12:
                 bad.append(Violation("joint_position", f"path: joint {i + 1} can leave its range by "
                                      f"{math.degrees(over):.4f} deg", i + 1, math.degrees(over), "deg"))
+    if tip_half_plane is not None:
+        # the tip moves at most |dp| + |tip| |dphi| per unit u: the same interval bound
+        tip = np.asarray(robot.needle.tip_mm)
+        tip_step = (vxy + vrot * float(np.hypot(*tip)) / robot.platform_rho_mm) * path.spans / n
+        side = tip_half_plane.side_mm(robot, q)
+        worst_tip = float(np.min(0.5 * (side[1:] + side[:-1] - tip_step), initial=float(side[0])))
+        if worst_tip < -1e-9:
+            bad.append(Violation("needle_tip", f"path: the needle tip can cross {tip_half_plane.name} by "
+                                 f"{-worst_tip:.3f} mm", None, -worst_tip, "mm"))
     return PathCheck(not bad, np.min(margins, axis=0), float(np.min(np.abs(idx))), tuple(bad), n + 1)
 
 
@@ -426,7 +474,7 @@ class Planner:
                        polyline_control_points(np.stack([start, h, goal]), n))
 
     def _bounds(self, start: np.ndarray, goal: np.ndarray, grow: float,
-                guess: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                guess: np.ndarray | None = None, plane: HalfPlane | None = None) -> tuple[np.ndarray, np.ndarray]:
         """NLP constraint bounds: margins plus buffers, and a step bound per knot span
         (``step_factor`` times the straight line's, or the guess's, whichever is larger)."""
         opt = self.options
@@ -440,15 +488,18 @@ class Planner:
             step_xy, step_rot = max(step_xy, opt.step_factor * gxy), max(step_rot, opt.step_factor * grot)
         return self.nlp.bounds(self.robot.planning.reach_margin_mm, opt.reach_buffer_mm * grow,
                                self.robot.planning.type2_min, opt.type2_buffer * grow,
-                               math.radians(opt.joint_buffer_deg) * grow, step_xy, step_rot)
+                               math.radians(opt.joint_buffer_deg) * grow, step_xy, step_rot,
+                               tip_half_plane=plane is not None)
 
     def _solve_mode(self, start: np.ndarray, goal: np.ndarray, mode: str,
-                    initial: Path | None, attempts: list[Attempt]) -> NLPSolution | None:
+                    initial: Path | None, attempts: list[Attempt],
+                    plane: HalfPlane | None = None) -> NLPSolution | None:
         """First converged NLP solution over the initial guesses (not yet densely checked)."""
         sigma = kin.parse_mode(mode)
         sign = float(np.sign(kin.type2_index(self.robot, start, mode)))
         for guess_name, guess in self._guesses(start, goal, mode, sign, initial):
-            sol = self.nlp.solve(start, goal, sigma, sign, guess, self._bounds(start, goal, 1.0, guess))
+            sol = self.nlp.solve(start, goal, sigma, sign, guess, self._bounds(start, goal, 1.0, guess, plane),
+                                 _plane_parameters(plane))
             attempts.append(Attempt(mode, guess_name, sol.success, sol.status, sol.cost, sol.iterations,
                                     sol.solve_ms, "" if sol.success else
                                     f"constraint violation {sol.max_violation:.3g}"))
@@ -457,27 +508,28 @@ class Planner:
         return None
 
     def _checked(self, start: np.ndarray, goal: np.ndarray, mode: str, sol: NLPSolution,
-                 attempts: list[Attempt]) -> tuple[NLPSolution, PathCheck] | None:
+                 attempts: list[Attempt], plane: HalfPlane | None = None) -> tuple[NLPSolution, PathCheck] | None:
         """Dense check of a solution; on failure re-solve from it with larger buffers."""
         sigma = kin.parse_mode(mode)
         sign = float(np.sign(kin.type2_index(self.robot, start, mode)))
         for grow in (3.0, 10.0):
-            chk = check_path(self.robot, Path(sol.control_points), mode, sign)
+            chk = check_path(self.robot, Path(sol.control_points), mode, sign, tip_half_plane=plane)
             if chk.ok:
                 return sol, chk
             attempts.append(Attempt(mode, "dense check", False, "rejected", sol.cost, 0, 0.0,
                                     chk.violations[0].message))
-            sol = self.nlp.solve(start, goal, sigma, sign, sol.control_points, self._bounds(start, goal, grow))
+            sol = self.nlp.solve(start, goal, sigma, sign, sol.control_points,
+                                 self._bounds(start, goal, grow, None, plane), _plane_parameters(plane))
             attempts.append(Attempt(mode, f"previous with {grow:g}x buffers", sol.success, sol.status, sol.cost,
                                     sol.iterations, sol.solve_ms, ""))
             if not sol.success:
                 return None
-        chk = check_path(self.robot, Path(sol.control_points), mode, sign)
+        chk = check_path(self.robot, Path(sol.control_points), mode, sign, tip_half_plane=plane)
         return (sol, chk) if chk.ok else None
 
     # -----------------------------------------------------------------------------------
     def plan(self, start: Any, goal: Any, mode: str | None = None, *,
-             initial_path: Path | None = None) -> PlanResult:
+             initial_path: Path | None = None, tip_half_plane: HalfPlane | None = None) -> PlanResult:
         """Plan, time and verify a motion from ``start`` to ``goal``.
 
         Parameters
@@ -488,6 +540,9 @@ class Planner:
             which both ends are feasible, the one whose plan has the best objective.
         initial_path : Path, optional
             A previous solution to warm start from (same NLP size), tried first.
+        tip_half_plane : HalfPlane, optional
+            Keep the needle tip on one side of a line over the whole motion (e.g. outside
+            the skin on the way to an insertion); both ends must already be on that side.
 
         Returns
         -------
@@ -519,6 +574,13 @@ class Planner:
             if v:
                 cls = UnreachableError if v[0].constraint == "reach" else MarginError
                 raise cls("; ".join(x.message for x in v), tuple(v))
+        if tip_half_plane is not None:
+            for q, what in ((s, "start"), (g, "goal")):
+                side = float(tip_half_plane.side_mm(robot, q))
+                if side < -1e-9:
+                    msg = (f"{what} {_fmt_pose(q)}: the needle tip is beyond {tip_half_plane.name} by "
+                           f"{-side:.3f} mm")
+                    raise MarginError(msg, (Violation("needle_tip", msg, None, -side, "mm"),))
         if mode is not None:
             v = pose_violations(robot, s, "start", mode) + pose_violations(robot, g, "goal", mode)
             i0 = float(kin.type2_index(robot, s, mode))
@@ -552,13 +614,13 @@ class Planner:
                 attempts.append(Attempt(m, "-", False, "skipped", lb, 0, 0.0,
                                         f"lower bound {lb:.1f} >= best objective {best_cost:.1f}"))
                 continue
-            sol = self._solve_mode(s, g, m, initial_path, attempts)
+            sol = self._solve_mode(s, g, m, initial_path, attempts, tip_half_plane)
             if sol is not None:
                 solved.append((sol.cost, m, sol))
         mode_costs = {m: c for c, m, _ in solved}
         best: tuple[float, str, NLPSolution, PathCheck] | None = None
         for _, m, sol in sorted(solved, key=lambda item: item[0]):
-            checked = self._checked(s, g, m, sol, attempts)
+            checked = self._checked(s, g, m, sol, attempts, tip_half_plane)
             if checked is not None:
                 best = (checked[0].cost, m, checked[0], checked[1])
                 break
@@ -593,6 +655,10 @@ class Planner:
         )
 
 
+def _plane_parameters(plane: HalfPlane | None) -> tuple[float, float, float]:
+    return (0.0, 0.0, 0.0) if plane is None else plane.parameters
+
+
 def _opposite_sides_message(mode: str, i0: float, i1: float) -> str:
     return (f"start and goal are on opposite sides of a type-2 singularity in working mode {mode} "
             f"(type-2 index {i0:+.4f} at the start, {i1:+.4f} at the goal): no continuous motion "
@@ -615,17 +681,19 @@ def get_planner(robot: Robot, options: PlanOptions = PlanOptions()) -> Planner:
 
 
 def plan(robot: Robot, start: Any, goal: Any, mode: str | None = None, *,
-         options: PlanOptions | None = None, initial_path: Path | None = None) -> PlanResult:
+         options: PlanOptions | None = None, initial_path: Path | None = None,
+         tip_half_plane: HalfPlane | None = None) -> PlanResult:
     """Plan, time and verify a motion (see :meth:`Planner.plan`); mm and radians.
 
     >>> import needleplan as npl
     >>> r = npl.plan(npl.Robot.default(), npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30))
     >>> r.mode, round(r.duration_s, 2)  # doctest: +SKIP
     """
-    return get_planner(robot, options or PlanOptions()).plan(start, goal, mode, initial_path=initial_path)
+    return get_planner(robot, options or PlanOptions()).plan(start, goal, mode, initial_path=initial_path,
+                                                             tip_half_plane=tip_half_plane)
 
 
-__all__ = ["Attempt", "PathCheck", "PlanOptions", "PlanResult", "Planner", "check_path", "get_planner",
+__all__ = ["Attempt", "HalfPlane", "PathCheck", "PlanOptions", "PlanResult", "Planner", "check_path", "get_planner",
            "normalise_ends", "plan", "pose_violations"]
 
 _ = field  # dataclasses.field kept for subclasses' defaults

@@ -386,7 +386,7 @@ def _plan_sections(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.ndarray
     def section_arrays(s: _Section) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Largest |first, second, third derivative| per coordinate, shape (1, m)."""
         sl = slice(max(s.i0 - 1, 0), min(s.i1 + 2, u.size))        # and the neighbouring points
-        return tuple(np.max(np.abs(d[sl]), axis=0, keepdims=True) * 1.02 + 1e-12  # type: ignore[return-value]
+        return tuple(np.max(np.abs(d[sl]), axis=0, keepdims=True) * 1.02 + 1e-12
                      for d in (d1, d2, d3))
 
     def section_limits(s: _Section) -> tuple[float, float, float, float]:

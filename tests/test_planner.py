@@ -246,3 +246,23 @@ def test_options_are_part_of_the_cache_key() -> None:
     a = get_planner(SEED, PlanOptions())
     b = get_planner(SEED, PlanOptions(max_hubs=2))
     assert a is not b
+
+
+def test_tip_half_plane_refuses_ends_beyond_it() -> None:
+    hp = npl.planner.HalfPlane((0.0, 1.0), 0.0)
+    with pytest.raises(MarginError) as e:
+        plan(SEED, (-60.0, -2.0, 0.0), (60.0, 2.0, 0.0), tip_half_plane=hp)
+    assert e.value.violations[0].constraint == "needle_tip"
+    assert e.value.violations[0].amount == pytest.approx(2.0)
+
+
+def test_tip_half_plane_is_kept_and_checked() -> None:
+    hp = npl.planner.HalfPlane((0.0, 1.0), 0.0)
+    r = plan(SEED, (-60.0, 2.0, 0.0), (60.0, 2.0, 0.3), tip_half_plane=hp)
+    u = np.linspace(0.0, r.path.spans, 20001)
+    assert np.min(hp.side_mm(SEED, r.path.evaluate(u))) >= 0.0
+    # a path that dips below the line between its ends is caught by the dense check
+    q = straight_control_points(np.array([-60.0, 5.0, 0.0]), np.array([60.0, 5.0, 0.0]), 12)
+    q[5:7, 1] = -20.0
+    chk = check_path(SEED, npl.planner.Path(q), "+++", 1.0, tip_half_plane=hp)
+    assert any(v.constraint == "needle_tip" for v in chk.violations)
