@@ -48,13 +48,9 @@ def seed_leg_ik(tx: float, ty: float, l1: float, l2: float) -> tuple[float, floa
     return out[0], out[1], out[2], out[3]
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--poses", type=int, default=1_000_000, help="batch size (poses or legs), default 1e6")
-    ap.add_argument("--repeat", type=int, default=7, help="timed repetitions (best is reported)")
-    ap.add_argument("--baseline", type=int, default=100_000, help="legs for the pure-Python baseline")
-    args = ap.parse_args()
-    n = args.poses
+def measure(poses: int = 1_000_000, repeat: int = 7, baseline: int = 100_000) -> dict[str, float]:
+    """Time the seed baseline, ``leg_ik`` and ``ik``; return the figures (times in s, rates per s)."""
+    n = poses
     robot = Robot.default()
     rng = np.random.default_rng(0)
 
@@ -67,19 +63,30 @@ def main() -> None:
     # Poses inside the workspace of the seed robot.
     q = np.column_stack([rng.uniform(-60, 60, n), rng.uniform(-60, 60, n), rng.uniform(-0.5, 0.5, n)])
 
-    nb = min(args.baseline, n)
+    nb = min(baseline, n)
     t_base = _best_time(lambda: [seed_leg_ik(x, y, l1, l2) for x, y in zip(tx[:nb].tolist(), ty[:nb].tolist(), strict=True)], 1)
-    t_leg = _best_time(lambda: kin.leg_ik(tx, ty, l1a, l2a), args.repeat)
-    t_ik = _best_time(lambda: kin.ik(robot, q), args.repeat)
+    t_leg = _best_time(lambda: kin.leg_ik(tx, ty, l1a, l2a), repeat)
+    t_ik = _best_time(lambda: kin.ik(robot, q), repeat)
 
     # The two must agree (a benchmark of wrong answers is worthless).
     th_p, th_m, psi_p, _, _ = kin.leg_ik(tx[:1000], ty[:1000], l1a, l2a)
     ref = np.array([seed_leg_ik(x, y, l1, l2) for x, y in zip(tx[:1000], ty[:1000], strict=True)])
     err = float(np.max(np.abs(np.column_stack([th_p, psi_p, th_m]) - ref[:, :3])))
+    return {"poses": n, "repeat": repeat, "baseline_legs": nb, "max_err_rad": err,
+            "baseline_s": t_base, "leg_ik_s": t_leg, "ik_s": t_ik,
+            "baseline_per_s": nb / t_base, "leg_ik_per_s": n / t_leg, "ik_per_s": 3 * n / t_ik}
 
-    base_rate = nb / t_base
-    leg_rate = n / t_leg
-    ik_rate = 3 * n / t_ik
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--poses", type=int, default=1_000_000, help="batch size (poses or legs), default 1e6")
+    ap.add_argument("--repeat", type=int, default=7, help="timed repetitions (best is reported)")
+    ap.add_argument("--baseline", type=int, default=100_000, help="legs for the pure-Python baseline")
+    args = ap.parse_args()
+    f = measure(args.poses, args.repeat, args.baseline)
+    n, err = args.poses, f["max_err_rad"]
+    t_base, t_leg, t_ik = f["baseline_s"], f["leg_ik_s"], f["ik_s"]
+    base_rate, leg_rate, ik_rate = f["baseline_per_s"], f["leg_ik_per_s"], f["ik_per_s"]
     print(f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}")
     print(f"batch: {n} legs / {n} poses, best of {args.repeat}; max |leg_ik - seed| = {err:.1e} rad")
     print(f"{'method':<34} {'time_s':>9} {'leg_solutions_per_s':>20} {'vs_baseline':>12}")

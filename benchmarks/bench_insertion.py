@@ -60,12 +60,9 @@ def timed(fn: Callable[[], Any], repeats: int) -> tuple[float, list[float], Any]
     return cold, warm, out
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--repeats", type=int, default=15, help="warm repetitions (default 15)")
-    args = ap.parse_args()
+def measure(repeats: int = 15) -> dict[str, object]:
+    """Cold and warm times (ms) of each case, with the approach/rest split, and the baseline."""
     robot = npl.Robot.default()
-    print(f"machine: {machine()}")
     segment = ((-40.0, 0.0), (40.0, -10.0))
     avoid = [(0.0, 20.0, 5.0)]
     modes = [(m, float(np.sign(kin.type2_index(robot, (0, 0, 0), m)))) for m in kin.MODES]
@@ -77,27 +74,41 @@ def main() -> None:
                                                retract=True)),
         ("entry choice only", lambda: needle.choose_entry(robot, (10.0, 40.0), segment, avoid=avoid, modes=modes)),
     ]
+    out: dict[str, object] = {"repeats": repeats, "cases": {}}
+    for name, fn in cases:
+        cold, warm, res = timed(fn, repeats)
+        case: dict[str, object] = {"cold_ms": cold, "median_ms": statistics.median(warm), "best_ms": min(warm)}
+        if isinstance(res, needle.InsertionResult):
+            case.update(approach_ms=res.approach.plan_ms, rest_ms=res.plan_ms - res.approach.plan_ms)
+        out["cases"][name] = case  # type: ignore[index]
+    line = needle.insertion_line(robot, (0.0, 0.0), (10.0, 40.0), 10.0)
+    _, warm, _ = timed(lambda: npl.plan(robot, (0.0, 0.0, 0.0), line.pre_pose), repeats)
+    base = statistics.median(warm)
+    _, warm_ins, _ = timed(lambda: npl.plan_insertion(robot, (10.0, 40.0), entry=(0.0, 0.0), retract=True),
+                           repeats)
+    out.update(baseline_approach_ms=base, single_again_median_ms=statistics.median(warm_ins),
+               ratio_to_baseline=statistics.median(warm_ins) / base)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeats", type=int, default=15, help="warm repetitions (default 15)")
+    args = ap.parse_args()
+    print(f"machine: {machine()}")
+    f = measure(args.repeats)
     print(f"{'case':<20} {'cold ms':>8} {'median ms':>10} {'best ms':>8} {'approach ms':>12} {'rest ms':>8} "
           f"{'goal':>6}")
-    for name, fn in cases:
-        cold, warm, res = timed(fn, args.repeats)
-        med = statistics.median(warm)
-        if isinstance(res, needle.InsertionResult):
-            appr = res.approach.plan_ms
-            rest = res.plan_ms - appr
-            parts = f"{appr:12.1f} {rest:8.1f}"
-            ok = "met" if med <= GOAL_MS else "missed"
+    for name, c in f["cases"].items():  # type: ignore[union-attr]
+        if "approach_ms" in c:
+            parts = f"{c['approach_ms']:12.1f} {c['rest_ms']:8.1f}"
+            ok = "met" if c["median_ms"] <= GOAL_MS else "missed"
         else:
             parts = f"{'-':>12} {'-':>8}"
             ok = "-"
-        print(f"{name:<20} {cold:8.1f} {med:10.1f} {min(warm):8.1f} {parts} {ok:>6}")
-    line = needle.insertion_line(robot, (0.0, 0.0), (10.0, 40.0), 10.0)
-    _, warm, _ = timed(lambda: npl.plan(robot, (0.0, 0.0, 0.0), line.pre_pose), args.repeats)
-    base = statistics.median(warm)
-    _, warm_ins, _ = timed(lambda: npl.plan_insertion(robot, (10.0, 40.0), entry=(0.0, 0.0), retract=True),
-                           args.repeats)
-    print(f"baseline npl.plan of the same approach alone: median {base:.1f} ms; the whole insertion task takes "
-          f"{statistics.median(warm_ins) / base:.2f}x that (goal {GOAL_MS:g} ms for the whole task)")
+        print(f"{name:<20} {c['cold_ms']:8.1f} {c['median_ms']:10.1f} {c['best_ms']:8.1f} {parts} {ok:>6}")
+    print(f"baseline npl.plan of the same approach alone: median {f['baseline_approach_ms']:.1f} ms; the whole "
+          f"insertion task takes {f['ratio_to_baseline']:.2f}x that (goal {GOAL_MS:g} ms for the whole task)")
 
 
 if __name__ == "__main__":

@@ -4,7 +4,9 @@ Run:  python benchmarks/bench_plan.py [--repeats 30] [--pairs 60] [--json out.js
 
 * seed move (0,0,0) -> (60,60,30 deg): cold plan (builds the NLP), then warm medians of the
   whole plan() and of its NLP solves (per solve and per plan);
-* the CLI command ``needleplan plan --from 0,0,0 --to 60,60,30`` wall time (fresh process);
+* the CLI command ``needleplan plan --from 0,0,0 --to 60,60,30`` wall time, median of 5 fresh
+  processes (the console script next to this interpreter, else ``python -m needleplan.cli``),
+  and its peak memory (ru_maxrss), against a bare ``python -c pass`` started the same way;
 * connected-but-not-straight pairs: random start/goal pairs in one working mode whose
   straight line breaks a margin or the type-2 bound, but that a grid search over feasible
   poses (5 mm, 2.5 deg cells) connects; success rate and median plan time, against the
@@ -78,27 +80,93 @@ def seed_move(robot: npl.Robot, repeats: int) -> dict[str, float]:
     }
 
 
+CLI_ARGS = ["plan", "--from", "0,0,0", "--to", "60,60,30"]
+
+
+def cli_command() -> list[str]:
+    """``needleplan plan --from 0,0,0 --to 60,60,30``: the console script of this interpreter's
+    environment when installed, else ``python -m needleplan.cli``."""
+    script = os.path.join(os.path.dirname(sys.executable), "needleplan")
+    if os.path.exists(script):
+        return [script, *CLI_ARGS]
+    return [sys.executable, "-m", "needleplan.cli", *CLI_ARGS]
+
+
+# A small launcher: Linux folds the launching process's resident size into the child's ru_maxrss
+# (fork copies the mapping, exec keeps the high-water mark), so a child started straight from a
+# large benchmark process would report that process's size. A fresh interpreter starts the child,
+# times it and reaps it with os.wait4 (the rusage of that child alone), and reports its own
+# resident size, the floor of the child's figure (a forked child starts with the parent's pages).
+_LAUNCHER = """
+import json, os, subprocess, sys, tempfile, time
+with open("/proc/self/status") as fh:   # the launcher's resident size now, KiB (its ru_maxrss is inherited)
+    floor = next((int(line.split()[1]) for line in fh if line.startswith("VmRSS:")), 0)
+with tempfile.TemporaryFile() as err:
+    t = time.perf_counter()
+    proc = subprocess.Popen(sys.argv[1:], stdout=subprocess.DEVNULL, stderr=err)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t
+    err.seek(0)
+    tail = err.read()[-2000:].decode(errors="replace")
+print(json.dumps({"wall_s": wall, "maxrss_kib": usage.ru_maxrss, "launcher_kib": floor,
+                  "returncode": os.waitstatus_to_exitcode(status), "stderr": tail}))
+"""
+
+
+def run_child(cmd: list[str], env: dict[str, str] | None = None) -> dict[str, object]:
+    """Run ``cmd`` in a fresh process: its wall time (s, from spawn to exit), its peak resident
+    memory ``maxrss_kib`` (ru_maxrss, KiB on Linux) and the launcher's own ``launcher_kib``,
+    which bounds the child's figure from below."""
+    done = subprocess.run([sys.executable, "-c", _LAUNCHER, *cmd], env=env, capture_output=True, text=True,
+                          check=True)
+    out = json.loads(done.stdout)
+    if out["returncode"] != 0:
+        raise subprocess.CalledProcessError(out["returncode"], cmd, stderr=out["stderr"])
+    return out
+
+
+def cli_runs(repeats: int = 5, env: dict[str, str] | None = None) -> dict[str, object]:
+    """Wall time and peak memory of the CLI plan over ``repeats`` fresh processes, against a bare
+    interpreter start (``python -c pass``) run the same way."""
+    cmd = cli_command()
+    runs = [run_child(cmd, env) for _ in range(repeats)]
+    bare = [run_child([sys.executable, "-c", "pass"], env) for _ in range(repeats)]
+    return {"command": " ".join(["needleplan", *CLI_ARGS]) if cmd[0].endswith("needleplan") else " ".join(cmd),
+            "repeats": repeats, "wall_s": [r["wall_s"] for r in runs],
+            "wall_s_median": statistics.median(r["wall_s"] for r in runs),
+            "maxrss_kib_max": max(r["maxrss_kib"] for r in runs),
+            "launcher_kib_max": max(r["launcher_kib"] for r in runs + bare),
+            "bare_python_wall_s_median": statistics.median(r["wall_s"] for r in bare),
+            "bare_python_maxrss_kib_max": max(r["maxrss_kib"] for r in bare)}
+
+
 def cli_wall(repeats: int = 5) -> float:
-    cmd = [sys.executable, "-m", "needleplan.cli", "plan", "--from", "0,0,0", "--to", "60,60,30"]
-    walls = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        subprocess.run(cmd, check=True, capture_output=True)
-        walls.append(time.perf_counter() - t)
-    return statistics.median(walls)
+    """Median wall time (s) of the CLI plan over ``repeats`` fresh processes."""
+    return float(cli_runs(repeats)["wall_s_median"])
+
+
+_FEASIBLE: dict[tuple[int, str, float], np.ndarray] = {}
+
+
+def _feasible_grid(robot: npl.Robot, mode: str, sign: float) -> np.ndarray:
+    """Feasible cells (5 mm, 2.5 deg) of one mode and type-2 sign; cached per robot, mode, sign."""
+    key = (id(robot), mode, sign)
+    if key not in _FEASIBLE:
+        xs = np.arange(-180.0, 180.1, 5.0)
+        ph = np.radians(np.arange(-80.0, 80.1, 2.5))
+        grid = np.stack(np.meshgrid(xs, xs, ph, indexing="ij"), -1)
+        q = grid.reshape(-1, 3)
+        ok = np.min(kin.reach_margins(robot, q), axis=1) >= robot.planning.reach_margin_mm + 1.0
+        with np.errstate(invalid="ignore"):
+            idx = sign * kin.type2_index(robot, q, mode)
+        ok &= np.nan_to_num(idx, nan=-1.0) >= robot.planning.type2_min + 0.02
+        _FEASIBLE[key] = ok.reshape(grid.shape[:3])
+    return _FEASIBLE[key]
 
 
 def _grid_connected(robot: npl.Robot, mode: str, sign: float, a: np.ndarray, b: np.ndarray) -> bool:
     """Breadth-first search over feasible grid cells (5 mm, 2.5 deg) from a to b."""
-    xs = np.arange(-180.0, 180.1, 5.0)
-    ph = np.radians(np.arange(-80.0, 80.1, 2.5))
-    grid = np.stack(np.meshgrid(xs, xs, ph, indexing="ij"), -1)
-    q = grid.reshape(-1, 3)
-    ok = np.min(kin.reach_margins(robot, q), axis=1) >= robot.planning.reach_margin_mm + 1.0
-    with np.errstate(invalid="ignore"):
-        idx = sign * kin.type2_index(robot, q, mode)
-    ok &= np.nan_to_num(idx, nan=-1.0) >= robot.planning.type2_min + 0.02
-    ok = ok.reshape(grid.shape[:3])
+    ok = _feasible_grid(robot, mode, sign)
 
     def cell(p: np.ndarray) -> tuple[int, int, int]:
         return (int(round((p[0] + 180) / 5)), int(round((p[1] + 180) / 5)),
@@ -176,6 +244,17 @@ def run_hard_pairs(robot: npl.Robot, pairs: list[tuple[np.ndarray, np.ndarray, s
             "baseline_median_ms": statistics.median(base_times)}
 
 
+def topp_samples(robot: npl.Robot, pairs: list[tuple[np.ndarray, np.ndarray, str]]) -> list[npl.PlanResult]:
+    """Plans for the TOPP-RA ratio: the seed move, then each pair that plans (refusals skipped)."""
+    samples = [npl.plan(robot, npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30))]
+    for a, b, mode in pairs:
+        try:
+            samples.append(npl.plan(robot, a, b, mode=mode))
+        except InfeasibleError:
+            pass
+    return samples
+
+
 def topp_ratio(robot: npl.Robot, results: list[npl.PlanResult]) -> dict[str, float] | None:
     try:
         import toppra as ta
@@ -202,35 +281,42 @@ def topp_ratio(robot: npl.Robot, results: list[npl.PlanResult]) -> dict[str, flo
     return {"paths": len(ratios), "median": statistics.median(ratios), "max": max(ratios)}
 
 
+def measure(repeats: int = 30, pairs: int = 60, topp_pairs: int = 20, cli_repeats: int = 5,
+            cli_env: dict[str, str] | None = None) -> dict[str, object]:
+    """All planner figures: seed move (run first, so its cold plan builds the NLP), CLI runs,
+    connected-but-not-straight pairs with their baseline, and the TOPP-RA ratio (``None``
+    without toppra) over the seed move and the first ``topp_pairs`` pairs."""
+    robot = npl.Robot.default()
+    seed = seed_move(robot, repeats)
+    cli = cli_runs(cli_repeats, cli_env)
+    hard = hard_pairs(robot, pairs)
+    hp = run_hard_pairs(robot, hard)
+    samples = topp_samples(robot, hard[:topp_pairs])
+    return {"seed_move": seed, "cli": cli, "hard_pairs": hp, "topp_ratio": topp_ratio(robot, samples),
+            "topp_plans": len(samples)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=30)
     ap.add_argument("--pairs", type=int, default=60)
     ap.add_argument("--json", help="also write the figures to this JSON file")
     args = ap.parse_args()
-    robot = npl.Robot.default()
     print(f"machine: {machine()}")
-    seed = seed_move(robot, args.repeats)
+    f = measure(args.repeats, args.pairs)
+    seed, hp, tr = f["seed_move"], f["hard_pairs"], f["topp_ratio"]
+    wall = f["cli"]["wall_s_median"]
     print(f"seed move: cold plan {seed['cold_plan_ms']:.0f} ms (includes building the NLP); warm plan() median "
           f"{seed['warm_plan_ms_median']:.1f} ms; NLP per solve median {seed['warm_nlp_per_solve_ms_median']:.1f} ms "
           f"({seed['nlp_iterations_median']:.0f} iterations), {seed['nlp_solves_per_plan']:.1f} solves per plan "
           f"(mode auto), NLP per plan {seed['warm_nlp_per_plan_ms_median']:.1f} ms; mode {seed['mode']}, "
           f"duration {seed['duration_s']:.3f} s")
-    wall = cli_wall()
-    print(f"CLI: needleplan plan --from 0,0,0 --to 60,60,30: {wall:.2f} s wall (median of 5 fresh processes)")
-    pairs = hard_pairs(robot, args.pairs)
-    hp = run_hard_pairs(robot, pairs)
+    print(f"CLI: {f['cli']['command']}: {wall:.2f} s wall (median of {f['cli']['repeats']} fresh processes), "
+          f"peak RSS {f['cli']['maxrss_kib_max'] / 1024:.0f} MiB")
     print(f"connected-but-not-straight pairs: {hp['planned_and_verified']}/{hp['pairs']} planned and verified "
           f"({100 * hp['success_rate']:.1f} %), median {hp['median_ms']:.1f} ms, p95 {hp['p95_ms']:.1f} ms; "
           f"refusals {hp['refusals']}; baseline straight line + ruckig: "
           f"{100 * hp['baseline_straight_line_success']:.1f} % in {hp['baseline_median_ms']:.1f} ms median")
-    samples = [npl.plan(robot, npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30))]
-    for a, b, mode in pairs[:20]:
-        try:
-            samples.append(npl.plan(robot, a, b, mode=mode))
-        except InfeasibleError:
-            pass
-    tr = topp_ratio(robot, samples)
     if tr is None:
         print("TOPP-RA ratio: toppra not installed (pip install -e '.[bench]')")
     else:
@@ -238,8 +324,8 @@ def main() -> None:
               f"median {tr['median']:.3f}, max {tr['max']:.3f} (goal <= 1.3)")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"machine": machine(), "seed_move": seed, "cli_wall_s": wall, "hard_pairs": hp,
-                       "topp_ratio": tr}, fh, indent=2)
+            json.dump({"machine": machine(), "seed_move": seed, "cli_wall_s": wall, "cli": f["cli"],
+                       "hard_pairs": hp, "topp_ratio": tr}, fh, indent=2)
 
 
 if __name__ == "__main__":

@@ -139,47 +139,42 @@ def _cpu() -> str:
     return platform.processor() or "unknown"
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--repeat", type=int, default=20, help="timed repeats of the vectorised run")
-    ap.add_argument("--port-step", type=int, default=6, help="grid step (mm) of the seed port")
-    ap.add_argument("--port-repeat", type=int, default=3, help="runs of the seed port (best kept)")
-    args = ap.parse_args()
+def measure(repeat: int = 20, port_step: int = 6, port_repeat: int = 3,
+            with_mode: bool = True) -> dict[str, object]:
+    """Time the vectorised seed-grid workspace (37 orientations) and the seed loop port.
 
+    Returns times in s (``first_s``, ``best_s``, ``median_s``; ``port_best_s``), cell counts,
+    the per-(cell, orientation) speed-ups and the cells where port and vectorised differ.
+    """
     robot = npl.Robot.default()
     z = [float(v) for v in range(-90, 91, 5)]
     nphi = len(z)
-    print(f"machine: {_cpu()}, {os.cpu_count()} CPUs; Python {platform.python_version()}, "
-          f"numpy {np.__version__}; single process")
+    out: dict[str, object] = {"orientations": nphi}
 
     # vectorised, seed grid
     n = 361
-    first, best, med = _time(lambda: orientation_workspace(robot), args.repeat)
+    first, best, med = _time(lambda: orientation_workspace(robot), repeat)
     res = orientation_workspace(robot)
     cells = nphi * n * n
-    print(f"\nvectorised reach test, {n} x {n} cells x {nphi} orientations = {cells:,} (phi, y, x):")
-    print(f"  first call {first * 1e3:7.1f} ms, best {best * 1e3:7.1f} ms, median {med * 1e3:7.1f} ms"
-          f"  (budget {BUDGET_S * 1e3:.0f} ms: {'met' if med <= BUDGET_S else 'MISSED'})")
-    print(f"  {med / cells * 1e9:.2f} ns per (cell, orientation); area at phi = 0: "
-          f"{res.area_mm2[nphi // 2]:,.0f} mm^2, union: {res.total_area_mm2:,.0f} mm^2")
-    first_m, best_m, med_m = _time(lambda: orientation_workspace(robot, mode="+++"), max(3, args.repeat // 4))
-    print(f"  with mode '+++' (type-2 index, singularity-free mask): best {best_m * 1e3:.0f} ms, "
-          f"median {med_m * 1e3:.0f} ms")
+    out.update(grid=n, repeat=repeat, cells=cells, first_s=first, best_s=best, median_s=med,
+               area_phi0_mm2=float(res.area_mm2[nphi // 2]), union_area_mm2=float(res.total_area_mm2))
+    if with_mode:
+        _, best_m, med_m = _time(lambda: orientation_workspace(robot, mode="+++"), max(3, repeat // 4))
+        out.update(mode_best_s=best_m, mode_median_s=med_m)
 
     # the seed's loop, coarse grid
-    h = args.port_step
+    h = port_step
     grid = range(-180, 181, h)
     m = len(grid)
     port_times = []
-    for _ in range(args.port_repeat):
+    for _ in range(port_repeat):
         t0 = time.perf_counter()
         X, Y, C = seed_workspace(grid, z)  # noqa: N806
         port_times.append(time.perf_counter() - t0)
     t_port = min(port_times)
     pcells = nphi * m * m
-    print(f"\nseed per-point loop (pure Python port of main.m + IK.m), {m} x {m} cells x {nphi} "
-          f"orientations = {pcells:,}:")
-    print(f"  best of {len(port_times)}: {t_port:.2f} s, {t_port / pcells * 1e9:,.0f} ns per (cell, orientation)")
+    out.update(port_step_mm=h, port_grid=m, port_cells=pcells, port_runs=len(port_times),
+               port_best_s=t_port, port_kept=len(X))
 
     # same grid, vectorised: the seed's z is our -phi (its platform points turn clockwise)
     mine = workspace(robot, np.radians([-v for v in z]), grid=(-180, 180, h))
@@ -188,18 +183,46 @@ def main() -> None:
     iy = np.rint((np.array(Y) + 180) / h).astype(int)
     seed_counts = np.zeros_like(counts)
     seed_counts[iy, ix] = C
-    agree = int(np.count_nonzero(seed_counts == counts))
-    print(f"  cells with >= 1 orientation: port {len(X)}, vectorised {np.count_nonzero(counts)}; "
-          f"per-cell orientation counts agree on {agree} of {m * m} cells")
-    for j, i in zip(*np.nonzero(seed_counts != counts), strict=True):
-        edge = np.min(np.abs(mine.margin_mm[:, j, i]))
-        print(f"    differs at ({mine.x_mm[i]:g}, {mine.y_mm[j]:g}) mm: port {seed_counts[j, i]}, "
-              f"vectorised {counts[j, i]}; smallest |margin| there {edge:.2g} mm (the seed's IK.m "
-              "accepts d = |l1 - l2|, i.e. cosT2 = -1; CONVENTIONS' reach test is strict)")
+    differs = [(float(mine.x_mm[i]), float(mine.y_mm[j]), int(seed_counts[j, i]), int(counts[j, i]),
+                float(np.min(np.abs(mine.margin_mm[:, j, i]))))
+               for j, i in zip(*np.nonzero(seed_counts != counts), strict=True)]
+    out.update(vec_kept=int(np.count_nonzero(counts)), cells_agree=int(np.count_nonzero(seed_counts == counts)),
+               port_cells_2d=m * m, differs=differs,
+               speedup_best=(t_port / pcells) / (best / cells),
+               speedup_median=(t_port / pcells) / (med / cells))
+    return out
 
-    ratio = (t_port / pcells) / (best / cells)
-    print(f"\nspeed-up per (cell, orientation), best vs best: {ratio:,.0f}x "
-          f"(vectorised median: {(t_port / pcells) / (med / cells):,.0f}x)")
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeat", type=int, default=20, help="timed repeats of the vectorised run")
+    ap.add_argument("--port-step", type=int, default=6, help="grid step (mm) of the seed port")
+    ap.add_argument("--port-repeat", type=int, default=3, help="runs of the seed port (best kept)")
+    args = ap.parse_args()
+    print(f"machine: {_cpu()}, {os.cpu_count()} CPUs; Python {platform.python_version()}, "
+          f"numpy {np.__version__}; single process")
+    f = measure(args.repeat, args.port_step, args.port_repeat)
+    n, nphi, cells = f["grid"], f["orientations"], f["cells"]
+    first, best, med = f["first_s"], f["best_s"], f["median_s"]
+    print(f"\nvectorised reach test, {n} x {n} cells x {nphi} orientations = {cells:,} (phi, y, x):")
+    print(f"  first call {first * 1e3:7.1f} ms, best {best * 1e3:7.1f} ms, median {med * 1e3:7.1f} ms"
+          f"  (budget {BUDGET_S * 1e3:.0f} ms: {'met' if med <= BUDGET_S else 'MISSED'})")
+    print(f"  {med / cells * 1e9:.2f} ns per (cell, orientation); area at phi = 0: "
+          f"{f['area_phi0_mm2']:,.0f} mm^2, union: {f['union_area_mm2']:,.0f} mm^2")
+    print(f"  with mode '+++' (type-2 index, singularity-free mask): best {f['mode_best_s'] * 1e3:.0f} ms, "
+          f"median {f['mode_median_s'] * 1e3:.0f} ms")
+    m, pcells, t_port = f["port_grid"], f["port_cells"], f["port_best_s"]
+    print(f"\nseed per-point loop (pure Python port of main.m + IK.m), {m} x {m} cells x {nphi} "
+          f"orientations = {pcells:,}:")
+    print(f"  best of {f['port_runs']}: {t_port:.2f} s, {t_port / pcells * 1e9:,.0f} ns per (cell, orientation)")
+    print(f"  cells with >= 1 orientation: port {f['port_kept']}, vectorised {f['vec_kept']}; "
+          f"per-cell orientation counts agree on {f['cells_agree']} of {f['port_cells_2d']} cells")
+    for x, y, c_port, c_vec, edge in f["differs"]:
+        print(f"    differs at ({x:g}, {y:g}) mm: port {c_port}, "
+              f"vectorised {c_vec}; smallest |margin| there {edge:.2g} mm (the seed's IK.m "
+              "accepts d = |l1 - l2|, i.e. cosT2 = -1; CONVENTIONS' reach test is strict)")
+    print(f"\nspeed-up per (cell, orientation), best vs best: {f['speedup_best']:,.0f}x "
+          f"(vectorised median: {f['speedup_median']:,.0f}x)")
 
 
 if __name__ == "__main__":

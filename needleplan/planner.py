@@ -51,6 +51,12 @@ from .samples import Samples
 from .timing import Trajectory, timed_samples
 from .verification import VerificationReport, check_samples
 
+#: An end pose must clear its margins by this much: the dense path check certifies every point
+#: between samples with a Lipschitz bound, which cannot certify a path that leaves a pose
+#: lying exactly on a margin (a motion along the boundary would dip by rounding).
+END_SLACK_MM = 0.01
+END_SLACK_TYPE2 = 1e-4
+
 
 @dataclass(frozen=True)
 class PlanOptions:
@@ -269,16 +275,26 @@ def pose_violations(robot: Robot, q: np.ndarray, what: str, mode: str | None) ->
                 f"{what} {_fmt_pose(q)}: leg {i + 1} reach margin {margins[i]:.3f} mm is below "
                 f"{need:g} mm (short by {need - margins[i]:.3f} mm): too near the edge of its reach",
                 i + 1, float(need - margins[i]), "mm"))
+        elif margins[i] < need + END_SLACK_MM:
+            out.append(Violation(
+                "reach_margin",
+                f"{what} {_fmt_pose(q)}: leg {i + 1} reach margin {margins[i]:.4f} mm is within "
+                f"{END_SLACK_MM:g} mm of its {need:g} mm margin: too close to certify a motion from it "
+                f"(move it {need + END_SLACK_MM - margins[i]:.4f} mm further in)",
+                i + 1, float(need + END_SLACK_MM - margins[i]), "mm"))
     if out or mode is None:
         return out
     idx = float(kin.type2_index(robot, q, mode))
     tmin = robot.planning.type2_min
-    if abs(idx) < tmin:
+    if abs(idx) < tmin + END_SLACK_TYPE2:
         out.append(Violation(
             "type2",
             f"{what} {_fmt_pose(q)}: type-2 index {idx:+.4f} in working mode {mode} is below "
-            f"{tmin:g} in size (short by {tmin - abs(idx):.4f}): too near a parallel singularity",
-            None, tmin - abs(idx), ""))
+            f"{tmin:g} in size (short by {tmin - abs(idx):.4f}): too near a parallel singularity"
+            if abs(idx) < tmin else
+            f"{what} {_fmt_pose(q)}: type-2 index {idx:+.6f} in working mode {mode} is within "
+            f"{END_SLACK_TYPE2:g} of its bound {tmin:g}: too close to certify a motion from it",
+            None, tmin + END_SLACK_TYPE2 - abs(idx), ""))
     lim = robot.limits
     if lim.has_position_limits:
         assert lim.position_min_rad is not None and lim.position_max_rad is not None

@@ -61,9 +61,13 @@ def path_joint_derivatives(robot: Robot, path: Path, u: np.ndarray, mode: str) -
     u = np.asarray(u, dtype=float)
     h = _H_U
     uc = np.clip(u, h, path.spans - h)
-    uu = np.concatenate([u, uc - h, uc, uc + h])
+    ends = np.flatnonzero(uc != u)              # within h of an end: the stencil is shifted
+    uu = np.concatenate([u, uc - h, uc + h, uc[ends]])
     theta, d1 = kin.joint_velocities(robot, path.evaluate(uu), path.evaluate(uu, 1), mode)
-    at_u, lo, mid, hi = np.split(d1, 4)
+    n = u.size
+    at_u, lo, hi = d1[:n], d1[n: 2 * n], d1[2 * n: 3 * n]
+    mid = at_u.copy()
+    mid[ends] = d1[3 * n:]
     d3 = (hi - 2.0 * mid + lo) / (h * h)
     d2 = (hi - lo) / (2.0 * h) + d3 * (u - uc)[:, None]
     return theta[: u.size], at_u, d2, d3
@@ -317,29 +321,8 @@ def _ruckig_section(u_a: float, u_b: float, v_a: float, v_b: float, vmax: float,
     return pieces, float(traj.duration)
 
 
-_SLACK = 1.0 - 1e-6     # the speed passes plan for slightly shorter sections than they are
-
-
 class _Overshoot(Exception):
     """A section's boundary speeds cannot be met without moving backwards."""
-
-
-def _monotone_section(u_a: float, u_b: float, v0: float, target: float, vmax: float, amax: float,
-                      jmax: float) -> tuple[list[tuple[float, float, float, float, float]], float, float] | None:
-    """ruckig through a section, moving forwards only: (pieces, duration, end speed) or None.
-
-    The speed passes leave a little slack, so ruckig meets every target; should rounding
-    still ask for a hair too much, the target moves a little towards the start speed (less
-    change in speed needs less distance).
-    """
-    for shrink in (0.0, 1e-3, 1e-2, 0.1, 0.5, 1.0):
-        end = target + shrink * (v0 - target)
-        try:
-            ps, d = _ruckig_section(u_a, u_b, v0, end, vmax, amax, jmax)
-        except _Overshoot:
-            continue
-        return ps, d, end
-    return None
 
 
 def _ramp_distance(v0: float, v1: float, amax: float, jmax: float) -> float:
@@ -379,7 +362,7 @@ class _Section:
 
 
 def _plan_sections(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.ndarray, d3: np.ndarray,
-                   sections: list[_Section], merge_ends: bool = True) -> TimeLaw:
+                   sections: list[_Section], merge_ends: bool = True, slack: float = 1e-4) -> TimeLaw:
     """Limits per section, boundary speeds, merging, then ruckig per section."""
     cache: dict[tuple[int, int, float], tuple[float, float, float, float]] = {}
 
@@ -408,10 +391,10 @@ def _plan_sections(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.ndarray
         # every section can go from its start speed to its end speed.
         for k in range(n - 1, -1, -1):
             vm, am, jm, length = lims[k]
-            v[k] = min(v[k], _reachable_speed(v[k + 1], length * _SLACK, vm, am, jm))
+            v[k] = min(v[k], _reachable_speed(v[k + 1], length * (1.0 - slack), vm, am, jm))
         for k in range(n):
             vm, am, jm, length = lims[k]
-            v[k + 1] = min(v[k + 1], _reachable_speed(v[k], length * _SLACK, vm, am, jm))
+            v[k + 1] = min(v[k + 1], _reachable_speed(v[k], length * (1.0 - slack), vm, am, jm))
         # The start and stop phases accelerate hard: a section boundary inside them (where
         # the boundary speed is below its cap) would force the acceleration back to zero
         # mid-ramp, so merge those sections. Between them, boundaries below the cap cost
@@ -441,11 +424,15 @@ def _plan_sections(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.ndarray
             ac, jc = (am, jm) if frac == 1.0 else _section_limits(limits, vc, a, b, c, s.scale)
             if ac <= 0.0 or jc <= 0.0:
                 continue
-            found = _monotone_section(float(u[s.i0]), float(u[s.i1]), v0, target, vc, ac, jc)
-            if found is not None and (best is None or found[1] < best[1]):
-                best = found
+            try:
+                ps, d = _ruckig_section(float(u[s.i0]), float(u[s.i1]), v0, target, vc, ac, jc)
+            except _Overshoot:
+                continue
+            if best is None or d < best[1]:
+                best = (ps, d, target)
         if best is None:
-            raise PlanningFailedError("ruckig: no monotone motion through a path section")
+            # the speed passes left too little slack for rounding: the caller retries with more
+            raise _Overshoot()
         v_start = best[2]
         pieces.extend(best[0])
     dur = np.array([p[0] for p in pieces])
@@ -597,8 +584,7 @@ def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraC
     for _ in range(max_rounds):
         # Merging the start and stop sections usually helps; where one of them has much
         # tighter limits than the rest it does not: both are timed, the faster is taken.
-        law = min((_plan_sections(limits, w, e1, e2, e3, [_Section(s.i0, s.i1, s.scale) for s in sections],
-                                  merge_ends=merge) for merge in (True, False)),
+        law = min((_plan_with_slack(limits, w, e1, e2, e3, sections, merge) for merge in (True, False)),
                   key=lambda law: law.duration_s)
         traj = Trajectory(robot, path, mode, reparam, law)
         smp = traj.sample_rate(check_rate_hz)
@@ -615,6 +601,39 @@ def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraC
                 s.scale *= 0.97 / worst
     raise PlanningFailedError(
         f"time parameterisation did not meet the joint limits after {max_rounds} rounds")
+
+
+def _plan_with_slack(limits: Limits, w: np.ndarray, e1: np.ndarray, e2: np.ndarray, e3: np.ndarray,
+                     sections: list[_Section], merge_ends: bool) -> TimeLaw:
+    """:func:`_plan_sections` with growing slack in the speed passes until ruckig meets
+    every section's target exactly; the law is checked to be continuous and to end at rest."""
+    for slack in (1e-4, 1e-3, 1e-2, 5e-2):
+        try:
+            law = _plan_sections(limits, w, e1, e2, e3, [_Section(s.i0, s.i1, s.scale) for s in sections],
+                                 merge_ends=merge_ends, slack=slack)
+        except _Overshoot:
+            continue
+        _check_law(law)
+        return law
+    raise PlanningFailedError("ruckig: no monotone motion through a path section")
+
+
+def _check_law(law: TimeLaw) -> None:
+    """The pieces join up (position, speed, acceleration) and the motion ends at rest at the end."""
+    dt = np.diff(np.append(law.t0_s, law.duration_s))
+    j, a, v, u = law.jerk, law.a0, law.v0, law.u0
+    u_end = u + dt * (v + dt * (a / 2.0 + dt * j / 6.0))
+    v_end = v + dt * (a + dt * j / 2.0)
+    a_end = a + dt * j
+    scale_u, scale_v = max(law.u_end, 1e-12), max(float(np.max(np.abs(v))), 1e-12)
+    scale_a = max(float(np.max(np.abs(a))), 1e-12)
+    ok = (np.all(np.abs(u_end[:-1] - u[1:]) <= 1e-9 * scale_u + 1e-12)
+          and np.all(np.abs(v_end[:-1] - v[1:]) <= 1e-9 * scale_v + 1e-12)
+          and np.all(np.abs(a_end[:-1] - a[1:]) <= 1e-9 * scale_a + 1e-12)
+          and abs(u_end[-1] - law.u_end) <= 1e-9 * scale_u + 1e-12
+          and abs(v_end[-1]) <= 1e-9 * scale_v + 1e-12 and abs(a_end[-1]) <= 1e-9 * scale_a + 1e-12)
+    if not ok:
+        raise PlanningFailedError("internal: the time law does not join up or does not end at rest")
 
 
 def _limit_ratio(traj: Trajectory, smp: Samples, extra: Sequence[ExtraCoordinate],

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from typing import TYPE_CHECKING, Any
 
@@ -76,3 +77,26 @@ def mode_arg(text: str, allow_auto: bool = True) -> str | None:
         return None
     parse_mode(t)
     return t
+
+
+def output_path(flag: str, value: str, ext: str | None) -> str:
+    """Validate an output file name before anything is computed; returns it stripped.
+
+    It must be non-empty and end in ``ext`` (when given) with a name before it, its folder
+    must exist and be writable, and it must not be a folder itself (InputError otherwise).
+    """
+    from needleplan.errors import InputError
+
+    path = value.strip()
+    if not path or not os.path.basename(path):
+        raise InputError(f"{flag}: expected a file name, got {value!r}")
+    if ext is not None and (not path.lower().endswith(ext) or len(os.path.basename(path)) <= len(ext)):
+        raise InputError(f"{flag}: the file name must end in {ext}, got {path!r}")
+    folder = os.path.dirname(path) or "."
+    if not os.path.isdir(folder):
+        raise InputError(f"{flag}: cannot write {path!r}: folder {folder!r} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise InputError(f"{flag}: cannot write {path!r}: folder {folder!r} is not writable")
+    if os.path.isdir(path):
+        raise InputError(f"{flag}: {path!r} is a folder, not a file")
+    return path

@@ -33,16 +33,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import math
 
-    from needleplan.errors import InputError, UnreachableError, Violation
+    from needleplan.errors import UnreachableError, Violation
     from needleplan.kinematics import ik, unreachable_legs
 
     pose = common.pose_arg(args.pose)
     as_given = common.numbers(args.pose, 3, "pose")          # echo the numbers as written
-    plot_path = None
-    if args.plot is not None:
-        plot_path = args.plot.strip()
-        if not plot_path.lower().endswith(".png"):
-            raise InputError(f"--plot: the file name must end in .png, got {plot_path!r}")
+    plot_path = common.output_path("--plot", args.plot, ".png") if args.plot is not None else None
     robot = common.load_robot(args.robot)
     sol = ik(robot, pose)
     report = ik_report(pose, sol, phi_deg=as_given[2])

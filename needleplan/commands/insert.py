@@ -67,16 +67,7 @@ def _output(value: str | None, what: str, suffix: str | None, seen: dict[str, st
 
     if value is None:
         return None
-    path = value.strip()
-    if not path:
-        raise InputError(f"{what}: empty file name")
-    if suffix is not None and not path.lower().endswith(suffix):
-        raise InputError(f"{what}: the file name must end in {suffix}, got {path!r}")
-    folder = Path(path).parent
-    if not folder.is_dir():
-        raise InputError(f"{what}: cannot write {path}: folder {folder} does not exist")
-    if Path(path).is_dir():
-        raise InputError(f"{what}: {path} is a folder")
+    path = common.output_path(what, value, suffix)
     key = str(Path(path).resolve())
     if key in seen:
         raise InputError(f"{what}: {path} is also the file of {seen[key]}")
@@ -224,22 +215,28 @@ def insertion_report(res: Any, samples: Any) -> dict[str, Any]:
 
 
 def _write_outputs(res: Any, samples: Any, out: dict[str, str | None]) -> None:
+    """Render every figure to PNG bytes first, then write the files (each atomically), so
+    a failure while drawing leaves every output untouched."""
     from needleplan.io import write_csv, write_trajectory_json
-    from needleplan.plots._mpl import save_figure
+    from needleplan.plots._mpl import png_bytes, write_png
 
-    if out["out"] is not None:
-        write_csv(out["out"], samples)
-    if out["trajectory_json"] is not None:
-        write_trajectory_json(out["trajectory_json"], samples)
+    figures: list[tuple[Any, str]] = []
     if any(out[k] is not None for k in ("plot_joints", "plot_margins", "plot_path")):
         from needleplan.plots import needle as plots
 
         if out["plot_joints"] is not None:
-            save_figure(plots.plot_insertion_joints(res, samples), out["plot_joints"])
+            figures.append((plots.plot_insertion_joints(res, samples), out["plot_joints"]))
         if out["plot_margins"] is not None:
-            save_figure(plots.plot_insertion_margins(res, samples), out["plot_margins"])
+            figures.append((plots.plot_insertion_margins(res, samples), out["plot_margins"]))
         if out["plot_path"] is not None:
-            save_figure(plots.plot_insertion_path(res), out["plot_path"])
+            figures.append((plots.plot_insertion_path(res), out["plot_path"]))
+    pngs = [(png_bytes(fig), path) for fig, path in figures]
+    if out["out"] is not None:
+        write_csv(out["out"], samples)
+    if out["trajectory_json"] is not None:
+        write_trajectory_json(out["trajectory_json"], samples)
+    for data, path in pngs:
+        write_png(data, path)
 
 
 def format_summary(res: Any, report: dict[str, Any], out: dict[str, str | None]) -> str:

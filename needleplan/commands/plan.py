@@ -109,16 +109,7 @@ def output_paths(args: argparse.Namespace) -> dict[str, str]:
         value = getattr(args, attr)
         if value is None:
             continue
-        path = value.strip()
-        if not path.lower().endswith(ext) or len(os.path.basename(path)) <= len(ext):
-            raise InputError(f"{flag}: the file name must end in {ext}, got {path!r}")
-        folder = os.path.dirname(path) or "."
-        if not os.path.isdir(folder):
-            raise InputError(f"{flag}: cannot write {path!r}: folder {folder!r} does not exist")
-        if not os.access(folder, os.W_OK):
-            raise InputError(f"{flag}: cannot write {path!r}: folder {folder!r} is not writable")
-        if os.path.isdir(path):
-            raise InputError(f"{flag}: {path!r} is a folder, not a file")
+        path = common.output_path(flag, value, ext)
         key = os.path.realpath(path)
         if key in seen:
             raise InputError(f"{flag}: {path!r} is also the file of {seen[key]}")
@@ -180,15 +171,18 @@ def _figures(result: PlanResult, paths: dict[str, str]) -> dict[str, Any]:
 
 
 def _write(paths: dict[str, str], samples: Samples, figures: dict[str, Any]) -> None:
+    """Render the figures to PNG bytes, then write every file (each atomically): a failure
+    while drawing leaves every output untouched."""
     from needleplan.io import write_csv, write_trajectory_json
-    from needleplan.plots._mpl import save_figure
+    from needleplan.plots._mpl import png_bytes, write_png
 
+    pngs = {attr: png_bytes(fig) for attr, fig in figures.items()}
     if "out" in paths:
         write_csv(paths["out"], samples)
     if "trajectory_json" in paths:
         write_trajectory_json(paths["trajectory_json"], samples)
-    for attr, fig in figures.items():
-        save_figure(fig, paths[attr])
+    for attr, data in pngs.items():
+        write_png(data, paths[attr])
 
 
 def _pose_dict(q: Any) -> dict[str, float]:

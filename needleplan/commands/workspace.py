@@ -13,10 +13,9 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from pathlib import Path
 from typing import Any
 
-from needleplan.commands.common import add_json_option, add_robot_option, numbers
+from needleplan.commands.common import add_json_option, add_robot_option, numbers, output_path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -86,13 +85,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"{nphi} orientations x {axis.size} x {axis.size} cells = {cells} exceeds "
                          f"{MAX_CELLS}; use a coarser --grid or fewer orientations")
     mode = mode_arg(args.mode, allow_auto=False) if args.mode is not None else None
-    plot = args.plot.strip() if args.plot is not None else None
-    if plot is not None:
-        if not plot.lower().endswith(".png"):
-            raise InputError(f"--plot: expected a .png file name, got {plot!r}")
-        folder = Path(plot).parent
-        if not folder.is_dir():
-            raise InputError(f"--plot: cannot write {plot}: folder {folder} does not exist")
+    plot = output_path("--plot", args.plot, ".png") if args.plot is not None else None
     robot = load_robot(args.robot)
 
     res = workspace(robot, np.radians(phis_deg), grid=(lo, hi, step), mode=mode)

@@ -20,9 +20,23 @@ def new_axes(ax: Any = None, nrows: int = 1, ncols: int = 1, **fig_kw: Any) -> t
     return fig, axes
 
 
-def save_figure(fig: Any, path: str) -> None:
-    """Save a figure as PNG atomically (temporary file, then rename)."""
-    from needleplan.io import atomic_path
+def png_bytes(fig: Any) -> bytes:
+    """Render a figure to PNG bytes in memory (nothing is written)."""
+    import io
 
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=120, bbox_inches="tight")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
+    return buf.getvalue()
+
+
+def save_figure(fig: Any, path: str) -> None:
+    """Save a figure as PNG atomically: rendered in memory, written to a temporary file
+    beside ``path``, then renamed onto it."""
+    write_png(png_bytes(fig), path)
+
+
+def write_png(data: bytes, path: str) -> None:
+    """Write rendered PNG bytes atomically."""
+    from needleplan.io import atomic_write_bytes
+
+    atomic_write_bytes(path, data)

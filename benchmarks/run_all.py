@@ -1,0 +1,441 @@
+"""The benchmark table: every goal of the issues, measured in one run, with its baseline.
+
+Run from the repository root::
+
+    python benchmarks/run_all.py [--quick] [--out benchmarks/RESULTS.md] [--json figures.json]
+                                 [--readme benchmarks/README.md]
+
+One process runs the in-process benchmarks one after another (IK, workspace, planner, insertion)
+with numpy's thread pools pinned to one thread (``OMP_NUM_THREADS=1``, ``OPENBLAS_NUM_THREADS=1``,
+``MKL_NUM_THREADS=1``, unless already set); fresh subprocesses time the CLI and give its peak
+memory. Each ratio's baseline runs in the same run: the pure-Python seed IK, the port of the seed's
+workspace loop, straight line + ruckig, the TOPP-RA optimum, a bare interpreter start. The
+Markdown table (what, figure, goal, baseline/ratio, status) is printed and written to ``--out``,
+under a header with the UTC date, the machine, the versions and this command. ``--readme`` also
+replaces the block between ``<!-- bench-table:begin -->`` and ``<!-- bench-table:end -->`` in that
+file. ``--quick`` runs small counts for a smoke test (well under a minute); the figures are then
+noisier, but the table has the same rows.
+
+The exit status is 1 when a benchmark raised (its rows then say ERROR), else 0: a goal that is
+missed is a figure, not a failure.
+"""
+
+from __future__ import annotations
+
+import os
+
+_CALLER_ENV = dict(os.environ)          # the CLI subprocesses run with the caller's environment
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+for _var in THREAD_VARS:
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import datetime  # noqa: E402
+import importlib.metadata  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import re  # noqa: E402
+import resource  # noqa: E402
+import shlex  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+import traceback  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
+from typing import Any  # noqa: E402
+
+import bench_ik  # noqa: E402
+import bench_insertion  # noqa: E402
+import bench_plan  # noqa: E402
+import bench_workspace  # noqa: E402
+
+import needleplan as npl  # noqa: E402
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+# Row labels, in table order (tests/test_benchmarks_smoke.py checks that each is present).
+ROWS = (
+    "IK throughput, kinematics.ik",
+    "IK throughput, kinematics.leg_ik",
+    "Workspace, seed grid, 37 orientations",
+    "Workspace, seed grid, 37 orientations, mode +++",
+    "Plan cold, seed move",
+    "NLP per solve, seed move, warm median",
+    "NLP per plan, seed move, warm median",
+    "Whole plan(), seed move, warm median",
+    "Duration / TOPP-RA optimum, median",
+    "Duration / TOPP-RA optimum, max",
+    "Connected-but-not-straight pairs, success",
+    "Connected-but-not-straight pairs, median time",
+    "CLI wall time",
+    "Insertion plan, single entry, warm median",
+    "Insertion plan, entry segment + keep-out, warm median",
+    "Peak memory, CLI plan process",
+    "Peak memory, benchmark process",
+)
+
+# Counts: (full, quick).
+COUNTS = {
+    "ik_poses": (1_000_000, 100_000), "ik_repeat": (7, 3), "ik_baseline": (100_000, 10_000),
+    "ws_repeat": (20, 3), "ws_port_step": (6, 15), "ws_port_repeat": (3, 1),
+    "plan_repeats": (30, 5), "pairs": (60, 4), "topp_pairs": (20, 4), "cli_repeats": (5, 3),
+    "ins_repeats": (15, 3),
+}
+
+
+@dataclass
+class Row:
+    what: str
+    figure: str
+    goal: str
+    baseline: str
+    status: str
+
+
+def label_of(row: Row) -> str:
+    """The entry of ROWS that the row's text starts with (the longest, as labels nest)."""
+    return max((label for label in ROWS if row.what.startswith(label)), key=len)
+
+
+def status(value: float, limit: float, at_least: bool = False) -> str:
+    ok = value >= limit if at_least else value <= limit
+    return "meets" if ok else "**misses**"
+
+
+# ---------------------------------------------------------------------------------------------
+# Header
+# ---------------------------------------------------------------------------------------------
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
+
+
+def _ram_gib() -> str:
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemTotal:"):
+                    return f"{int(line.split()[1]) / 2**20:.1f} GiB RAM"
+    except OSError:
+        pass
+    return "RAM unknown"
+
+
+def _version(dist: str) -> str:
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def _git() -> str:
+    try:
+        head = subprocess.run(["git", "-C", REPO, "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", REPO, "status", "--porcelain", "--", "needleplan"],
+                               capture_output=True, text=True, check=True).stdout.split("\n")
+    except (OSError, subprocess.CalledProcessError):
+        return "git revision unknown"
+    changed = [line[3:] for line in dirty if line.strip()]
+    return f"git {head}" + (f" with uncommitted changes in {', '.join(changed)}" if changed else " (clean)")
+
+
+def _busy_cpu_s() -> float:
+    """CPU seconds all processes have spent busy since boot (/proc/stat), or NaN."""
+    try:
+        with open("/proc/stat") as fh:
+            ticks = [int(v) for v in fh.readline().split()[1:]]
+    except (OSError, ValueError):
+        return float("nan")
+    idle = ticks[3] + (ticks[4] if len(ticks) > 4 else 0)
+    return (sum(ticks[:8]) - idle) / os.sysconf("SC_CLK_TCK")
+
+
+def _own_cpu_s() -> float:
+    """CPU seconds of this process and its reaped children."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def machine_line() -> str:
+    return (f"{_cpu_model()}, {os.cpu_count()} cores, {_ram_gib()}; {platform.system()} {platform.release()}; "
+            f"Python {platform.python_version()}, numpy {_version('numpy')}, casadi {_version('casadi')}, "
+            f"ruckig {_version('ruckig')}, toppra {_version('toppra')}; needleplan {_version('needleplan')} "
+            f"({_git()})")
+
+
+# ---------------------------------------------------------------------------------------------
+# Sections: each returns its rows; a section that raises becomes ERROR rows
+# ---------------------------------------------------------------------------------------------
+def ik_rows(f: dict[str, Any]) -> list[Row]:
+    base = f["baseline_per_s"]
+    goal = f"≥ {bench_ik.GOAL_PER_S / 1e6:g} M leg solutions/s, one core"
+    out = []
+    for label, key, detail in ((ROWS[0], "ik_per_s", "3 legs per pose"), (ROWS[1], "leg_ik_per_s", "1 leg, 2 branches")):
+        out.append(Row(f"{label} ({detail}; {f['poses']:,} per batch, best of {f['repeat']})",
+                       f"{f[key] / 1e6:.2f} M/s", goal,
+                       f"seed IK.m in pure Python: {base / 1e6:.2f} M/s; **{f[key] / base:.1f}×**",
+                       status(f[key], bench_ik.GOAL_PER_S, at_least=True)))
+    return out
+
+
+def workspace_rows(f: dict[str, Any]) -> list[Row]:
+    port_ns = f["port_best_s"] / f["port_cells"] * 1e9
+    rows = [Row(f"{ROWS[2]} (361×361 cells × 37 orientations, median of {f['repeat']})",
+                f"{f['median_s'] * 1e3:.1f} ms (best {f['best_s'] * 1e3:.1f}, first call {f['first_s'] * 1e3:.0f})",
+                f"≤ {bench_workspace.BUDGET_S * 1e3:.0f} ms",
+                f"seed loop port ({f['port_step_mm']} mm grid, best of {f['port_runs']}): {port_ns:,.0f} ns per "
+                f"(cell, orientation); **{f['speedup_median']:,.0f}×** (median; best vs best "
+                f"{f['speedup_best']:,.0f}×)",
+                status(f["median_s"], bench_workspace.BUDGET_S))]
+    if "mode_median_s" in f:
+        rows.append(Row(f"{ROWS[3]} (adds type-2 fields and the singularity-free mask)",
+                        f"{f['mode_median_s'] * 1e3:.0f} ms", "none set", "same grid without a mode: "
+                        f"{f['mode_median_s'] / f['median_s']:.1f}× its time", "info"))
+    return rows
+
+
+def seed_rows(f: dict[str, Any]) -> list[Row]:
+    move = "(0,0,0) → (60 mm, 60 mm, 30°), mode auto"
+    warm = f["warm_plan_ms_median"]
+    return [
+        Row(f"{ROWS[4]} {move}: first plan() in the process, builds the NLP", f"{f['cold_plan_ms']:.0f} ms",
+            "none set", f"warm plan() median {warm:.1f} ms; cold {f['cold_plan_ms'] / warm:.1f}× warm", "info"),
+        Row(f"{ROWS[5]} ({f['nlp_iterations_median']:.0f} IPOPT iterations median)",
+            f"{f['warm_nlp_per_solve_ms_median']:.1f} ms", "NLP ≤ 10 ms median",
+            f"{100 * f['warm_nlp_per_solve_ms_median'] / warm:.0f} % of the warm plan()",
+            status(f["warm_nlp_per_solve_ms_median"], 10.0)),
+        Row(f"{ROWS[6]} ({f['nlp_solves_per_plan']:.1f} solves per plan, mode auto; chose {f['mode']})",
+            f"{f['warm_nlp_per_plan_ms_median']:.1f} ms", "NLP ≤ 10 ms median",
+            f"{100 * f['warm_nlp_per_plan_ms_median'] / warm:.0f} % of the warm plan()",
+            status(f["warm_nlp_per_plan_ms_median"], 10.0)),
+        Row(f"{ROWS[7]} (NLP, timing, verification)", f"{warm:.1f} ms", "≤ 30 ms median",
+            f"cold plan {f['cold_plan_ms']:.0f} ms", status(warm, 30.0)),
+    ]
+
+
+def topp_rows(tr: dict[str, float] | None, n_plans: int) -> list[Row]:
+    if tr is None:
+        return [Row(label, "not measured", "≤ 1.3", "toppra not installed: pip install -e '.[bench]'",
+                    "not measured") for label in ROWS[8:10]]
+    base = (f"TOPP-RA, velocity + acceleration limits only, same path; {tr['paths']} of {n_plans} plans "
+            "(seed move + random connected-but-not-straight pairs)")
+    return [Row(ROWS[8], f"{tr['median']:.3f}", "≤ 1.3", base, status(tr["median"], 1.3)),
+            Row(ROWS[9], f"{tr['max']:.3f}", "≤ 1.3", base, status(tr["max"], 1.3))]
+
+
+def pairs_rows(hp: dict[str, Any]) -> list[Row]:
+    n = hp["pairs"]
+    return [
+        Row(f"{ROWS[10]} ({n} random pairs, one mode each; planned and verified at 1 kHz)",
+            f"{100 * hp['success_rate']:.1f} % ({hp['planned_and_verified']}/{n})", "≥ 95 %",
+            f"straight line + ruckig: {100 * hp['baseline_straight_line_success']:.1f} %",
+            status(hp["success_rate"], 0.95, at_least=True)),
+        Row(f"{ROWS[11]} (plan + verify; p95 {hp['p95_ms']:.0f} ms)", f"{hp['median_ms']:.1f} ms", "≤ 50 ms median",
+            f"straight line + ruckig: {hp['baseline_median_ms']:.1f} ms median "
+            f"({hp['median_ms'] / hp['baseline_median_ms']:.0f}× its time, at its success rate)",
+            status(hp["median_ms"], 50.0)),
+    ]
+
+
+def cli_rows(c: dict[str, Any]) -> list[Row]:
+    mib = c["maxrss_kib_max"] / 1024
+    return [
+        Row(f"{ROWS[12]}: `{c['command']}` (median of {c['repeats']} fresh processes)",
+            f"{c['wall_s_median']:.2f} s", "≤ 1 s",
+            f"bare `python -c pass`: {c['bare_python_wall_s_median']:.3f} s", status(c["wall_s_median"], 1.0)),
+        Row(f"{ROWS[15]} (ru_maxrss of the `needleplan plan` child, max over its runs)",
+            f"{mib:.0f} MiB", "none set",
+            f"bare `python -c pass`: {c['bare_python_maxrss_kib_max'] / 1024:.0f} MiB (both started by a "
+            f"launcher of {c['launcher_kib_max'] / 1024:.0f} MiB, the floor of either figure)", "info"),
+    ]
+
+
+def insertion_rows(f: dict[str, Any]) -> list[Row]:
+    single, seg = f["cases"]["single"], f["cases"]["segment"]
+    goal = f"≤ {bench_insertion.GOAL_MS:g} ms"
+    return [
+        Row(f"{ROWS[13]}: target (10, 40) mm via entry (0, 0), approach + insertion + retraction, "
+            f"median of {f['repeats']}", f"{single['median_ms']:.1f} ms (approach {single['approach_ms']:.0f})",
+            goal, f"plan() of the approach alone: {f['baseline_approach_ms']:.1f} ms; "
+            f"{f['ratio_to_baseline']:.1f}× its time", status(single["median_ms"], bench_insertion.GOAL_MS)),
+        Row(f"{ROWS[14]}: entry chosen on (-40, 0)-(40, -10) mm, one keep-out circle",
+            f"{seg['median_ms']:.1f} ms (approach {seg['approach_ms']:.0f})", goal,
+            f"{seg['median_ms'] / f['baseline_approach_ms']:.1f}× the approach alone",
+            status(seg["median_ms"], bench_insertion.GOAL_MS)),
+    ]
+
+
+def error_rows(labels: tuple[str, ...], exc: BaseException) -> list[Row]:
+    msg = f"{type(exc).__name__}: {exc}".replace("|", "/").replace("\n", " ")[:160]
+    return [Row(label, "—", "—", msg, "ERROR") for label in labels]
+
+
+# ---------------------------------------------------------------------------------------------
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
+    k = {name: pair[1 if quick else 0] for name, pair in COUNTS.items()}
+    rows: list[Row] = []
+    figures: dict[str, Any] = {"counts": k}
+    notes: list[str] = []
+    failed = False
+    rss: dict[str, float] = {}                  # peak RSS (MiB) of this process after each section
+
+    def section(name: str, labels: tuple[str, ...], fn: Callable[[], list[Row]]) -> None:
+        nonlocal failed
+        _log(f"[run_all] {name} ...")
+        t0 = time.perf_counter()
+        try:
+            rows.extend(fn())
+        except Exception as exc:  # a broken section must not hide the others
+            failed = True
+            traceback.print_exc()
+            rows.extend(error_rows(labels, exc))
+        rss[name] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        _log(f"[run_all] {name}: {time.perf_counter() - t0:.1f} s")
+
+    def ik() -> list[Row]:
+        f = figures["ik"] = bench_ik.measure(k["ik_poses"], k["ik_repeat"], k["ik_baseline"])
+        notes.append(f"IK: max |leg_ik - seed IK.m| = {f['max_err_rad']:.1e} rad on 1000 legs.")
+        return ik_rows(f)
+
+    def ws() -> list[Row]:
+        f = figures["workspace"] = bench_workspace.measure(k["ws_repeat"], k["ws_port_step"], k["ws_port_repeat"])
+        notes.append(f"Workspace: on the port's {f['port_grid']}×{f['port_grid']} grid the per-cell orientation "
+                     f"counts agree on {f['cells_agree']} of {f['port_cells_2d']} cells; the rest lie on "
+                     "d = |l1 - l2| (margin 0 mm), which the seed's IK.m accepts and the reach test rejects.")
+        return workspace_rows(f)
+
+    robot = npl.Robot.default()
+
+    def seed() -> list[Row]:
+        return seed_rows(figures.setdefault("seed_move", bench_plan.seed_move(robot, k["plan_repeats"])))
+
+    def cli() -> list[Row]:
+        return cli_rows(figures.setdefault("cli", bench_plan.cli_runs(k["cli_repeats"], _CALLER_ENV)))
+
+    hard: list[Any] = []
+
+    def pairs() -> list[Row]:
+        t0 = time.perf_counter()
+        hard.extend(bench_plan.hard_pairs(robot, k["pairs"]))
+        gen_s = time.perf_counter() - t0
+        hp = figures["hard_pairs"] = bench_plan.run_hard_pairs(robot, hard)
+        notes.append(f"Pairs: {len(hard)} generated in {gen_s:.1f} s (seed 7; straight line fails a margin or the "
+                     "type-2 bound, a 5 mm / 2.5° grid search connects them); refusals: "
+                     f"{hp['refusals'] or 'none'}.")
+        return pairs_rows(hp)
+
+    def topp() -> list[Row]:
+        samples = bench_plan.topp_samples(robot, hard[:k["topp_pairs"]])
+        tr = figures["topp_ratio"] = bench_plan.topp_ratio(robot, samples)
+        return topp_rows(tr, len(samples))
+
+    def ins() -> list[Row]:
+        return insertion_rows(figures.setdefault("insertion", bench_insertion.measure(k["ins_repeats"])))
+
+    section("IK", ROWS[0:2], ik)
+    section("workspace", ROWS[2:4], ws)
+    section("plan, seed move", ROWS[4:8], seed)     # first plan() in the process: the cold figure
+    section("CLI (subprocesses)", (ROWS[12], ROWS[15]), cli)
+    section("connected-but-not-straight pairs", ROWS[10:12], pairs)
+    section("TOPP-RA ratio", ROWS[8:10], topp)
+    section("insertion", ROWS[13:15], ins)
+    rss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    figures["self_maxrss_kib"] = rss_kib
+    figures["self_maxrss_mib_after"] = rss
+    peak_in = next((name for name, mib in rss.items() if mib >= rss_kib / 1024), "?")
+    notes.append("Peak RSS of the benchmark process after each section: "
+                 + ", ".join(f"{name} {mib:.0f} MiB" for name, mib in rss.items()) + ".")
+    rows.append(Row(f"{ROWS[16]} (ru_maxrss of this process after all in-process benchmarks)",
+                    f"{rss_kib / 1024:.0f} MiB", "none set",
+                    f"peak first reached in the {peak_in} section", "info"))
+    rows.sort(key=lambda r: ROWS.index(label_of(r)))
+    figures["failed"] = failed
+    return rows, figures, notes
+
+
+def table(rows: list[Row]) -> str:
+    lines = ["| what | figure | goal | baseline / ratio | status |", "|---|---|---|---|---|"]
+    lines += [f"| {r.what} | {r.figure} | {r.goal} | {r.baseline} | {r.status} |" for r in rows]
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="small counts, for a smoke test (under a minute)")
+    ap.add_argument("--out", default=os.path.join("benchmarks", "RESULTS.md"), help="Markdown file to write")
+    ap.add_argument("--json", help="also write the raw figures to this JSON file")
+    ap.add_argument("--readme", help="replace the bench-table block of this Markdown file with the table")
+    args = ap.parse_args()
+
+    command = shlex.join(["python", os.path.relpath(sys.argv[0], REPO), *sys.argv[1:]])
+    load0 = os.getloadavg()
+    started = datetime.datetime.now(datetime.UTC)
+    busy0, own0, t0 = _busy_cpu_s(), _own_cpu_s(), time.perf_counter()
+    rows, figures, notes = run(args.quick)
+    wall = time.perf_counter() - t0
+    others = (_busy_cpu_s() - busy0) - (_own_cpu_s() - own0)   # CPU s other processes used meanwhile
+    load1 = os.getloadavg()
+
+    threads = ", ".join(f"{v}={os.environ[v]}" for v in THREAD_VARS)
+    cores = os.cpu_count() or 1
+    share = others / wall                                       # cores' worth of other jobs
+    load_note = ""
+    if load0[0] > 0.5 * cores or share > 0.25:
+        why = "load average high at the start" if load0[0] > 0.5 * cores else "other jobs ran"
+        effect = ("may have slowed these figures" if share > 0.1 else
+                  "took little CPU during the run, so they can hardly have slowed these figures")
+        load_note = f" - **note: {why} ({cores} cores); other jobs {effect}**"
+    header = [
+        f"Benchmarks run {started:%Y-%m-%d %H:%M} UTC{' (--quick: small counts, noisy figures)' if args.quick else ''}",
+        "",
+        f"- machine: {machine_line()}",
+        f"- command: `{command}` (from the repository root), wall time {wall:.0f} s",
+        f"- threads: {threads} in the benchmark process (numpy and IPOPT on one core); the CLI children "
+        "run with the caller's environment",
+        f"- load average (1, 5, 15 min) at start {load0[0]:.2f}, {load0[1]:.2f}, {load0[2]:.2f}; at end "
+        f"{load1[0]:.2f}, {load1[1]:.2f}, {load1[2]:.2f}"
+        + f"; other processes used {others:.0f} CPU s during the run ({100 * share:.0f} % of one core)"
+        + load_note,
+        "- memory: ru_maxrss, which Linux reports in KiB; shown in MiB (1024 KiB)",
+    ]
+    md = "\n".join(header) + "\n\n" + table(rows) + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
+    print(md)
+    out_dir = os.path.dirname(args.out)
+    if out_dir:
+        os.makedirs(out_dir, exist_ok=True)
+    with open(args.out, "w") as fh:
+        fh.write(md)
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"command": command, "started_utc": started.isoformat(), "wall_s": wall,
+                       "machine": machine_line(), "load_start": load0, "load_end": load1, **figures},
+                      fh, indent=2, default=str)
+    if args.readme:
+        with open(args.readme) as fh:
+            text = fh.read()
+        block = f"<!-- bench-table:begin -->\n{md}<!-- bench-table:end -->"
+        new, n = re.subn(r"^<!-- bench-table:begin -->$.*?^<!-- bench-table:end -->$", lambda _: block, text,
+                         flags=re.S | re.M)
+        if n != 1:
+            sys.exit(f"{args.readme}: expected one <!-- bench-table:begin --> ... <!-- bench-table:end --> block")
+        with open(args.readme, "w") as fh:
+            fh.write(new)
+    _log(f"[run_all] wrote {args.out}; wall time {wall:.1f} s")
+    sys.exit(1 if figures["failed"] else 0)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,63 @@
+"""Smoke test of the benchmark table: ``benchmarks/run_all.py --quick`` runs and writes every row.
+
+No timing is asserted here: the goals are judged by the benchmark itself (its status column),
+against baselines run in the same process.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import re
+import subprocess
+import sys
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+
+# The rows the README table must keep (benchmarks/run_all.py: ROWS).
+ROWS = (
+    "IK throughput, kinematics.ik",
+    "IK throughput, kinematics.leg_ik",
+    "Workspace, seed grid, 37 orientations",
+    "Workspace, seed grid, 37 orientations, mode +++",
+    "Plan cold, seed move",
+    "NLP per solve, seed move, warm median",
+    "NLP per plan, seed move, warm median",
+    "Whole plan(), seed move, warm median",
+    "Duration / TOPP-RA optimum, median",
+    "Duration / TOPP-RA optimum, max",
+    "Connected-but-not-straight pairs, success",
+    "Connected-but-not-straight pairs, median time",
+    "CLI wall time",
+    "Insertion plan, single entry, warm median",
+    "Insertion plan, entry segment + keep-out, warm median",
+    "Peak memory, CLI plan process",
+    "Peak memory, benchmark process",
+)
+STATUSES = {"meets", "**misses**", "info", "not measured"}
+
+
+def test_quick_run_writes_the_whole_table(tmp_path: pathlib.Path) -> None:
+    out = tmp_path / "results.md"
+    done = subprocess.run([sys.executable, "benchmarks/run_all.py", "--quick", "--out", str(out)], cwd=REPO,
+                          capture_output=True, text=True, timeout=240)
+    assert done.returncode == 0, done.stderr[-3000:]
+    md = out.read_text()
+    assert md.strip() in done.stdout                       # what is written is what is printed
+
+    assert re.match(r"Benchmarks run \d{4}-\d\d-\d\d \d\d:\d\d UTC", md)
+    machine = re.search(r"^- machine: (.+)$", md, re.M)
+    assert machine and re.search(r"\d+ cores, [\d.]+ GiB RAM", machine.group(1))
+    for part in ("Python ", "numpy ", "casadi ", "ruckig "):
+        assert part in machine.group(1)
+    assert "- command: `python benchmarks/run_all.py --quick --out " in md
+    assert "OMP_NUM_THREADS=1" in md and "load average" in md
+
+    cells = [[c.strip() for c in line.strip().strip("|").split("|")]
+             for line in md.splitlines() if line.startswith("| ") and not line.startswith("| what ")]
+    assert all(len(c) == 5 for c in cells), cells
+    whats = [c[0] for c in cells]
+    labels = [max((r for r in ROWS if w.startswith(r)), key=len, default=None) for w in whats]
+    assert labels == list(ROWS), whats                     # every row, once, in order
+    for what, figure, _goal, _baseline, status in cells:
+        assert status in STATUSES, (what, status)
+        assert figure and figure != "—", what
