@@ -62,6 +62,8 @@ from .errors import (
 from .kinematics import MODES, Pose
 from .path import Path, straight_control_points
 from .planner import (
+    END_SLACK_MM,
+    HalfPlane,
     PlanOptions,
     PlanResult,
     check_path,
@@ -268,6 +270,26 @@ class InsertionLine:
         """The straight path pre-insertion -> final (or back), exactly linear in u."""
         a, b = (self.final_pose, self.pre_pose) if reverse else (self.pre_pose, self.final_pose)
         return Path(straight_control_points(a, b, 4))
+
+
+def skin_half_plane(line: InsertionLine, segment_mm: np.ndarray | None) -> HalfPlane:
+    """The outside of the skin, where the needle tip stays during the approach.
+
+    With an entry segment, the skin is the segment's line; with a single entry point it is
+    taken as the line through E perpendicular to the needle. The allowed side is the one
+    the needle comes from (opposite the target).
+    """
+    d = line.direction
+    if segment_mm is not None:
+        s = segment_mm[1] - segment_mm[0]
+        n = np.array([-s[1], s[0]])
+        if float(n @ d) > 0.0:
+            n = -n
+        name = "the skin line (the entry segment)"
+    else:
+        n = -d
+        name = "the skin line (through the entry, across the needle)"
+    return HalfPlane((float(n[0]), float(n[1])), float(n @ line.entry_mm), name)
 
 
 def insertion_line(robot: Robot, entry_mm: Any, target_mm: Any,
@@ -778,6 +800,14 @@ class InsertionResult:
         Wall time of :func:`plan_insertion`, ms.
     avoid : tuple of KeepOut
     clearance_mm : float
+    skin : HalfPlane
+        The outside of the skin (:func:`skin_half_plane`).
+    approach_tip_guarded : bool
+        True when the approach kept the needle tip outside the skin at every point; False
+        when the start pose already had the tip beyond the skin line (then nothing could
+        keep it out, and the caller should start from outside).
+    start_tip_side_mm : float
+        Signed distance of the start's needle tip from the skin line (negative: beyond it).
     """
 
     robot: Robot
@@ -805,6 +835,9 @@ class InsertionResult:
     plan_ms: float
     avoid: tuple[KeepOut, ...] = ()
     clearance_mm: float = DEFAULT_CLEARANCE_MM
+    skin: HalfPlane | None = None
+    approach_tip_guarded: bool = False
+    start_tip_side_mm: float = math.nan
     _cache: dict[float, Samples] = field(default_factory=dict, repr=False)
 
     @property
@@ -1077,15 +1110,25 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
                                   tuple(Violation("mode", f"{m}: {r}") for m, r in why.items()))
 
     # -- the approach: best objective among the modes that work for every phase ----------
+    # Keep the needle tip outside the skin on the way, when the start has it outside.
+    skin = skin_half_plane(line, seg)
+    start_side = float(skin.side_mm(robot, q0))
+    guard = None
+    if start_side >= 0.0:
+        # A tip exactly on the line (the default home with an entry at the origin, or no
+        # standoff) cannot be certified to stay off it; allow it END_SLACK_MM beyond.
+        ends = min(start_side, float(skin.side_mm(robot, line.pre_pose)))
+        allowance = max(0.0, END_SLACK_MM - ends)
+        guard = HalfPlane(skin.normal, skin.offset_mm - allowance, skin.name)
     approach_modes, _ = planner.feasible_modes(q0, line.pre_pose)
     approach: PlanResult | None = None
     failures: list[str] = []
     if mode is None and set(approach_modes) <= set(line_ok):
-        approach = planner.plan(q0, line.pre_pose, None)
+        approach = planner.plan(q0, line.pre_pose, None, tip_half_plane=guard)
     else:
         for m in line_ok:
             try:
-                r = planner.plan(q0, line.pre_pose, m)
+                r = planner.plan(q0, line.pre_pose, m, tip_half_plane=guard)
             except PlanningFailedError as exc:
                 failures.append(f"{m}: {exc}")
                 continue
@@ -1145,6 +1188,7 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
         min_reach_margin_mm=np.array(report.min_reach_margin_mm), min_type2_index=float(report.min_abs_type2_index),
         min_clearance_mm=clear, verification=report, verify_rate_hz=float(verify_rate_hz),
         plan_ms=(time.perf_counter() - t_start) * 1e3, avoid=circles, clearance_mm=float(clearance_mm),
+        skin=skin, approach_tip_guarded=guard is not None, start_tip_side_mm=start_side,
     )
 
 

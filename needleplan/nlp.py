@@ -263,7 +263,7 @@ class PathNLP:
         lbg += [np.full(self._n_step, -np.inf), np.full(self._n_step, -np.inf)]   # one-sided: 0 is degenerate
         ubg += [np.full(self._n_step, step_xy_mm ** 2), np.full(self._n_step, step_rot_mm ** 2)]
         # needle tip half-plane n . tip >= c: off (-inf) unless a plane is given
-        lbg.append(np.full(self._n_tip, 0.0 if tip_half_plane else -np.inf))
+        lbg.append(reach_buffer_mm * taper if tip_half_plane else np.full(self._n_tip, -np.inf))
         ubg.append(np.full(self._n_tip, np.inf))
         return np.concatenate(lbg), np.concatenate(ubg)
 

@@ -633,13 +633,28 @@ class Planner:
             sol = self._solve_mode(s, g, m, initial_path, attempts, tip_half_plane)
             if sol is not None:
                 solved.append((sol.cost, m, sol))
-        mode_costs = {m: c for c, m, _ in solved}
         best: tuple[float, str, NLPSolution, PathCheck] | None = None
         for _, m, sol in sorted(solved, key=lambda item: item[0]):
             checked = self._checked(s, g, m, sol, attempts, tip_half_plane)
             if checked is not None:
                 best = (checked[0].cost, m, checked[0], checked[1])
                 break
+        if best is None:
+            # every solved mode failed its dense check: the modes skipped by their lower
+            # bound may still work
+            tried = {m for _, m, _ in solved}
+            for _, m in bounds_lb:
+                if m in tried:
+                    continue
+                sol = self._solve_mode(s, g, m, initial_path, attempts, tip_half_plane)
+                if sol is None:
+                    continue
+                solved.append((sol.cost, m, sol))
+                checked = self._checked(s, g, m, sol, attempts, tip_half_plane)
+                if checked is not None:
+                    best = (checked[0].cost, m, checked[0], checked[1])
+                    break
+        mode_costs = {m: c for c, m, _ in solved}
         if best is None:
             tried = "; ".join(f"{a.mode} from {a.guess}: {a.status}{' (' + a.note + ')' if a.note else ''}"
                               for a in attempts)
