@@ -33,6 +33,7 @@ _EXPORTS = {
     "InfeasibleError": "errors", "UnreachableError": "errors", "MarginError": "errors",
     "SingularityError": "errors", "NoFeasibleModeError": "errors",
     "PlanningFailedError": "errors", "VerificationError": "errors", "AssemblyError": "errors",
+    "InsertionError": "errors", "HalfPlane": "planner",
     "Violation": "errors",
 }
 

@@ -109,3 +109,9 @@ class VerificationError(InfeasibleError):
 
 class AssemblyError(InfeasibleError):
     """Forward kinematics: the active joint angles admit no assembly of the platform."""
+
+
+class InsertionError(InfeasibleError):
+    """An insertion request that has no answer for a needle-specific reason: every entry is
+    blocked by a keep-out circle, the entry segment has zero length, or the target lies on
+    the entry."""

@@ -642,9 +642,9 @@ class Planner:
         if best is None:
             # every solved mode failed its dense check: the modes skipped by their lower
             # bound may still work
-            tried = {m for _, m, _ in solved}
+            solved_modes = {m for _, m, _ in solved}
             for _, m in bounds_lb:
-                if m in tried:
+                if m in solved_modes:
                     continue
                 sol = self._solve_mode(s, g, m, initial_path, attempts, tip_half_plane)
                 if sol is None:

@@ -75,7 +75,8 @@ def inclusive_range(start: float, stop: float, step: float, what: str = "range",
     Raises
     ------
     InputError
-        Non-finite values, ``step <= 0``, ``start >= stop`` or too many values.
+        Non-finite values, ``step <= 0``, ``start >= stop``, ``step > stop - start`` or too
+        many values.
     """
     vals = []
     for name, v in (("min", start), ("max", stop), ("step", step)):
@@ -90,6 +91,8 @@ def inclusive_range(start: float, stop: float, step: float, what: str = "range",
     if a >= b:
         raise InputError(f"{what}: min must be < max, got {a:g} >= {b:g}")
     span = (b - a) / h
+    if span < 1.0 - 1e-9:
+        raise InputError(f"{what}: step {h:g} is larger than max - min = {b - a:g}: no second value")
     if not span < max_count:
         raise InputError(f"{what}: {a:g}:{b:g}:{h:g} has more than {max_count} values; use a larger step")
     n = int(math.floor(span + 1e-9)) + 1

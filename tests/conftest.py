@@ -1,10 +1,19 @@
-"""Shared fixtures (keep this file small)."""
+"""Shared fixtures and the hypothesis profiles (keep this file small)."""
 
 from __future__ import annotations
 
+import os
+
 import pytest
+from hypothesis import settings
 
 from needleplan.robot import Robot
+
+# The suite is reproducible by default (the same examples on every run, so CI is not a
+# lottery); `HYPOTHESIS_PROFILE=explore python -m pytest` searches new examples.
+settings.register_profile("repeatable", derandomize=True, deadline=None, print_blob=True)
+settings.register_profile("explore", deadline=None, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 
 @pytest.fixture(scope="session")

@@ -383,6 +383,8 @@ def _del_table(t: str) -> Callable[[dict[str, Any], Any], None]:
 def _del_key(t: str, k: str) -> Callable[[dict[str, Any], Any], None]:
     def apply(d: dict[str, Any], _: Any) -> None:
         d[t].pop(k, None)
+        if k.endswith("_radius_mm"):   # the layout must go entirely, or another defect's
+            d[t].pop(k.replace("_radius_mm", "_points_mm"), None)   # points could repair it
     return apply
 
 
@@ -395,6 +397,7 @@ def _points_instead(which: str) -> Callable[[dict[str, Any], Any], None]:
 
 def _both_layouts(d: dict[str, Any], _: Any) -> None:
     d["geometry"]["base_points_mm"] = [[251.15, -145.0], [-251.15, -145.0], [0.0, 290.0]]
+    d["geometry"]["base_radius_mm"] = 290.0
 
 
 def _table_to_scalar(d: dict[str, Any], v: Any) -> None:

@@ -1,0 +1,588 @@
+"""Planning a needle insertion end to end: approach, insertion, retraction, verification."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .. import kinematics as kin
+from ..errors import (
+    InputError,
+    InsertionError,
+    MarginError,
+    NoFeasibleModeError,
+    PlanningFailedError,
+    SingularityError,
+    UnreachableError,
+    VerificationError,
+    Violation,
+)
+from ..kinematics import MODES, Pose
+from ..path import Path
+from ..planner import (
+    END_SLACK_MM,
+    HalfPlane,
+    PlanOptions,
+    PlanResult,
+    check_path,
+    get_planner,
+    normalise_ends,
+    pose_violations,
+)
+from ..robot import Robot
+from ..samples import Samples
+from ..timing import ExtraCoordinate, Limits, Trajectory, time_parameterize
+from ..verification import VerificationReport, check_samples
+from .diagnosis import _blocked_refusal, _line_refusal
+from .entry import EntryCandidate, EntryChoice, _segment_distance, choose_entry, entry_objective
+from .geometry import (
+    DEFAULT_CLEARANCE_MM,
+    DEFAULT_STANDOFF_MM,
+    HOME_POSE,
+    LINE_TOLERANCE_MM,
+    InsertionLine,
+    KeepOut,
+    _keep_outs,
+    _point,
+    _standoff,
+    insertion_line,
+    line_errors,
+    needle_direction,
+    skin_half_plane,
+    tip_position,
+)
+
+
+# ---------------------------------------------------------------------------------------
+# Retraction: the time reverse of the insertion
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ReversedTrajectory:
+    """The time reverse of a rest-to-rest trajectory (the limits are symmetric, so it
+    meets them too): pose at t is the forward pose at ``T - t``; velocities and jerks change
+    sign, accelerations do not.
+
+    Attributes
+    ----------
+    forward : Trajectory
+    """
+
+    forward: Trajectory
+
+    @property
+    def duration_s(self) -> float:
+        return self.forward.duration_s
+
+    @property
+    def mode(self) -> str:
+        return self.forward.mode
+
+    @property
+    def path(self) -> Path:
+        """The forward path reversed (same curve, parameter ``spans - u``)."""
+        return Path(self.forward.path.control_points[::-1])
+
+    def sample(self, t_s: np.ndarray) -> Samples:
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        f = self.forward.sample(self.duration_s - t)
+        assert f.dtheta_rad_s is not None and f.ddtheta_rad_s2 is not None and f.jerk_rad_s3 is not None
+        return Samples(t, f.poses, f.theta_rad, -f.dtheta_rad_s, f.ddtheta_rad_s2, -f.jerk_rad_s3)
+
+    def sample_rate(self, rate_hz: float) -> Samples:
+        n = int(np.floor(self.duration_s * rate_hz + 1e-9))
+        t = np.arange(n + 1) / rate_hz
+        if t[-1] < self.duration_s - 1e-12:
+            t = np.append(t, self.duration_s)
+        else:
+            t[-1] = self.duration_s
+        return self.sample(t)
+
+    def parameter(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """u = spans - u_f(T - t) and its time derivatives."""
+        u, ud, udd, uddd = self.forward.parameter(self.duration_s - np.asarray(t_s, dtype=float))
+        return self.forward.path.spans - u, ud, -udd, uddd
+
+
+# ---------------------------------------------------------------------------------------
+# The result
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class InsertionResult:
+    """A verified insertion task (mm, radians, seconds).
+
+    Attributes
+    ----------
+    robot : Robot
+    start : Pose
+    entry_mm, target_mm : ndarray, shape (2,)
+    direction : ndarray, shape (2,)
+        Unit vector E -> T.
+    depth_mm, standoff_mm : float
+    mode : str
+        Working mode of every phase.
+    pre_pose, final_pose : Pose
+    approach : PlanResult
+        The planned approach motion.
+    insertion : Trajectory
+        The timed insertion.
+    retraction : ReversedTrajectory or None
+        The retraction (the insertion's time reverse), when requested.
+    entry_choice : EntryChoice
+        The chosen entry and its margins, and the runner-up region (segments only).
+    max_line_error_mm, max_axis_error_mm : float
+        Largest distance of the tip from the line and of the needle axis from E over the
+        insertion and retraction samples (verification rate), mm; both <= 0.01 mm.
+    max_tip_speed_mm_s : float
+        Largest tip speed along the line during insertion/retraction, mm/s.
+    min_reach_margin_mm : ndarray, shape (3,)
+        Smallest reach margin of each leg over the whole task, mm.
+    min_type2_index : float
+        Smallest |type-2 index| over the whole task.
+    min_clearance_mm : float
+        Smallest distance of the shaft E-T from a keep-out circle's edge, mm (+inf
+        without circles).
+    verification : VerificationReport
+        The independent check of the whole trajectory sampled at ``verify_rate_hz``.
+    verify_rate_hz : float
+    plan_ms : float
+        Wall time of :func:`plan_insertion`, ms.
+    avoid : tuple of KeepOut
+    clearance_mm : float
+    skin : HalfPlane
+        The outside of the skin (:func:`skin_half_plane`).
+    approach_tip_guarded : bool
+        True when the approach kept the needle tip outside the skin at every point; False
+        when the start pose already had the tip beyond the skin line (then nothing could
+        keep it out, and the caller should start from outside).
+    start_tip_side_mm : float
+        Signed distance of the start's needle tip from the skin line (negative: beyond it).
+    """
+
+    robot: Robot
+    start: Pose
+    entry_mm: np.ndarray
+    target_mm: np.ndarray
+    direction: np.ndarray
+    depth_mm: float
+    standoff_mm: float
+    mode: str
+    pre_pose: Pose
+    final_pose: Pose
+    approach: PlanResult
+    insertion: Trajectory
+    retraction: ReversedTrajectory | None
+    entry_choice: EntryChoice
+    max_line_error_mm: float
+    max_axis_error_mm: float
+    max_tip_speed_mm_s: float
+    min_reach_margin_mm: np.ndarray
+    min_type2_index: float
+    min_clearance_mm: float
+    verification: VerificationReport
+    verify_rate_hz: float
+    plan_ms: float
+    avoid: tuple[KeepOut, ...] = ()
+    clearance_mm: float = DEFAULT_CLEARANCE_MM
+    skin: HalfPlane | None = None
+    approach_tip_guarded: bool = False
+    start_tip_side_mm: float = math.nan
+    _cache: dict[float, Samples] = field(default_factory=dict, repr=False)
+
+    @property
+    def phases(self) -> dict[str, Any]:
+        """Phase name -> PlanResult (approach) or trajectory (insert, retract)."""
+        out: dict[str, Any] = {"approach": self.approach, "insert": self.insertion}
+        if self.retraction is not None:
+            out["retract"] = self.retraction
+        return out
+
+    @property
+    def phase_durations_s(self) -> dict[str, float]:
+        """Duration of each phase, s."""
+        return {name: float(p.duration_s) for name, p in self.phases.items()}
+
+    @property
+    def duration_s(self) -> float:
+        """Duration of the whole task, s."""
+        return float(sum(self.phase_durations_s.values()))
+
+    @property
+    def goal(self) -> Pose:
+        """Last pose: the pre-insertion pose after a retraction, else the final pose."""
+        return self.pre_pose if self.retraction is not None else self.final_pose
+
+    @property
+    def direction_rad(self) -> float:
+        """Needle direction in the base frame, rad."""
+        return float(math.atan2(self.direction[1], self.direction[0]))
+
+    def samples(self, rate_hz: float) -> Samples:
+        """The whole task sampled at ``rate_hz`` (see :func:`concatenate_phases`)."""
+        key = float(rate_hz)
+        s = self._cache.get(key)
+        if s is None:
+            s = concatenate_phases(self.robot, list(self.phases.items()), rate_hz)
+            self._cache[key] = s
+        return s
+
+    def sample_rate(self, rate_hz: float) -> Samples:
+        """Same as :meth:`samples` (lets :func:`needleplan.io.write_csv` sample a result)."""
+        return self.samples(rate_hz)
+
+
+def concatenate_phases(robot: Robot, phases: Sequence[tuple[str, Any]], rate_hz: float) -> Samples:
+    """Sample each phase at ``rate_hz`` from its own start and join them in time.
+
+    Every phase starts and ends at rest, so at a junction the end of one phase and the
+    start of the next are the same state; the junction sample is kept once and belongs to
+    the phase that ends there (the first sample is ``approach``). Joint angles of a later
+    phase are shifted by whole turns to continue the earlier one. Extra columns:
+    ``tip_x_mm``, ``tip_y_mm``, ``needle_deg`` (needle direction in the base frame,
+    ``phi_deg + axis_deg``) and ``phase``.
+    """
+    if not (isinstance(rate_hz, int | float) and math.isfinite(rate_hz) and rate_hz > 0):
+        raise InputError(f"rate_hz must be a finite number > 0, got {rate_hz!r}")
+    parts: list[Samples] = []
+    names: list[str] = []
+    offset = 0.0
+    for k, (name, p) in enumerate(phases):
+        s = p.sample_rate(rate_hz) if not isinstance(p, PlanResult) else p.trajectory.sample_rate(rate_hz)
+        sl = slice(0 if k == 0 else 1, None)
+        theta = s.theta_rad[sl]
+        if parts:
+            prev = parts[-1].theta_rad[-1]
+            theta = theta + 2 * np.pi * np.round((prev - s.theta_rad[0]) / (2 * np.pi))
+        assert s.dtheta_rad_s is not None and s.ddtheta_rad_s2 is not None and s.jerk_rad_s3 is not None
+        parts.append(Samples(s.t_s[sl] + offset, s.poses[sl], theta, s.dtheta_rad_s[sl], s.ddtheta_rad_s2[sl],
+                             s.jerk_rad_s3[sl]))
+        names += [name] * (len(s) - sl.start)
+        offset += float(s.t_s[-1])
+    poses = np.concatenate([p.poses for p in parts])
+    tip = tip_position(robot, poses)
+    extra = {"tip_x_mm": tip[:, 0], "tip_y_mm": tip[:, 1],
+             "needle_deg": np.degrees(needle_direction(robot, poses)), "phase": np.array(names, dtype=str)}
+
+    def cat(attr: str) -> np.ndarray:
+        return np.concatenate([getattr(p, attr) for p in parts])
+
+    return Samples(cat("t_s"), poses, cat("theta_rad"), cat("dtheta_rad_s"), cat("ddtheta_rad_s2"),
+                   cat("jerk_rad_s3"), extra)
+
+
+# ---------------------------------------------------------------------------------------
+# Planning an insertion
+# ---------------------------------------------------------------------------------------
+def _tip_extra(robot: Robot, line: InsertionLine) -> ExtraCoordinate:
+    """The tip's travel along the line as a coordinate with the needle's limits."""
+    travel = line.depth_mm + line.standoff_mm          # per unit u (the path has one span)
+    n = robot.needle
+
+    def derivatives(u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return np.full(np.shape(u), travel), np.zeros(np.shape(u)), np.zeros(np.shape(u))
+
+    return ExtraCoordinate("tip", derivatives, Limits(np.array([n.insertion_speed_mm_s]),
+                                                      np.array([n.insertion_acceleration_mm_s2]),
+                                                      np.array([n.insertion_jerk_mm_s3])))
+
+
+def _tip_motion(traj: Any, travel: float, rate_hz: float) -> tuple[float, float, float]:
+    """Peak tip speed, acceleration and jerk along the line (exact chain rule), mm/s^k."""
+    t = np.linspace(0.0, traj.duration_s, max(int(traj.duration_s * rate_hz), 2) + 1)
+    _, ud, udd, uddd = traj.parameter(t)
+    return (float(np.max(np.abs(ud))) * travel, float(np.max(np.abs(udd))) * travel,
+            float(np.max(np.abs(uddd))) * travel)
+
+
+def _start_modes(robot: Robot, start: np.ndarray, mode: str | None) -> list[tuple[str, float]]:
+    """Candidate (mode, type-2 sign at the start) pairs; raises when the start is bad."""
+    v = pose_violations(robot, start, "start", None)
+    if v:
+        cls = UnreachableError if v[0].constraint == "reach" else MarginError
+        raise cls("; ".join(x.message for x in v), tuple(v))
+    cands = [mode] if mode is not None else list(MODES)
+    out = []
+    why = []
+    for m in cands:
+        vm = pose_violations(robot, start, "start", m)
+        if vm:
+            why.append(vm[0])
+            continue
+        out.append((m, float(np.sign(kin.type2_index(robot, start, m)))))
+    if not out:
+        if mode is not None:
+            raise MarginError("; ".join(x.message for x in why), tuple(why))
+        raise NoFeasibleModeError("no working mode is feasible at the start: " + "; ".join(x.message for x in why),
+                                  tuple(why))
+    return out
+
+
+def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: Any = None,
+                   avoid: Sequence[Any] = (), start: Any = None, *, standoff_mm: float = DEFAULT_STANDOFF_MM,
+                   clearance_mm: float = DEFAULT_CLEARANCE_MM, retract: bool = False, mode: str | None = None,
+                   verify_rate_hz: float = 250.0, options: PlanOptions | None = None) -> InsertionResult:
+    """Plan, time and verify a needle insertion: approach, insertion and (optionally) retraction.
+
+    Parameters
+    ----------
+    robot : Robot
+        Its ``needle`` gives the tip, the axis and the insertion limits.
+    target : (x_mm, y_mm)
+        The lesion.
+    entry : (x_mm, y_mm), optional
+        The skin point the needle enters through. Exactly one of ``entry`` and
+        ``entry_segment``.
+    entry_segment : ((x1, y1), (x2, y2)), optional
+        The accessible skin; the entry on it that maximises the smallest margin of the
+        insertion is chosen (:func:`choose_entry`).
+    avoid : sequence of KeepOut or (x_mm, y_mm, radius_mm)
+        Keep-out circles the shaft E-T clears by ``clearance_mm``.
+    start : Pose or (x_mm, y_mm, phi_rad), optional
+        Start pose; default :data:`HOME_POSE` (0, 0, 0).
+    standoff_mm : float
+        Tip distance before E at the pre-insertion pose (>= 0).
+    clearance_mm : float
+        Clearance from the keep-out circles (>= 0).
+    retract : bool
+        Add the retraction back to the pre-insertion pose.
+    mode : str, optional
+        Working mode such as ``"+-+"``; None or ``"auto"``: among the modes feasible for
+        the approach *and* the insertion line, the one whose approach has the best
+        objective.
+    verify_rate_hz : float
+        Rate of the final verification of the whole task and of the line-error check
+        (default 250 Hz: the approach has been verified at 1 kHz by the planner already,
+        and during insertion and retraction the tip moves at most 0.02 mm per sample).
+    options : PlanOptions, optional
+        Planner options of the approach.
+
+    Returns
+    -------
+    InsertionResult
+
+    Raises
+    ------
+    InputError
+        Malformed input (points, circles, standoff, clearance, mode, both or neither entry).
+    UnreachableError
+        The target cannot be reached along any allowed line (which leg, at what depth).
+    MarginError
+        The insertion line leaves the margins (which leg or mode, at what depth).
+    SingularityError
+        Start and pre-insertion pose are on opposite sides of a type-2 singularity.
+    InsertionError
+        Every entry is blocked by a keep-out circle (which circle, by how much); the entry
+        segment has zero length; the target is on the entry.
+    NoFeasibleModeError, PlanningFailedError
+        No working mode serves every phase / the approach could not be planned.
+    """
+    t_start = time.perf_counter()
+    if not isinstance(robot, Robot):
+        raise InputError(f"robot must be a needleplan.Robot, got {type(robot).__name__}")
+    if (entry is None) == (entry_segment is None):
+        raise InputError("give exactly one of entry (a point) and entry_segment (two points)")
+    tgt = _point(target, "target")
+    circles = _keep_outs(avoid)
+    s_mm = _standoff(standoff_mm)
+    if isinstance(clearance_mm, bool) or not isinstance(clearance_mm, int | float) or \
+            not math.isfinite(clearance_mm) or clearance_mm < 0:
+        raise InputError(f"clearance_mm must be a finite number >= 0, got {clearance_mm!r}")
+    if mode == "auto":
+        mode = None
+    if mode is not None:
+        kin.parse_mode(mode)
+    if not (isinstance(verify_rate_hz, int | float) and math.isfinite(verify_rate_hz) and verify_rate_hz > 0):
+        raise InputError(f"verify_rate_hz must be a finite number > 0, got {verify_rate_hz!r}")
+    q0 = np.array(HOME_POSE) if start is None else normalise_ends(start, start)[0]
+    start_modes = _start_modes(robot, q0, mode)
+    kw: dict[str, Any] = dict(standoff_mm=s_mm, avoid=circles, clearance_mm=clearance_mm, modes=start_modes)
+
+    # -- the entry ---------------------------------------------------------------------
+    if entry is not None:
+        e = _point(entry, "entry")
+        seg = None
+        line = insertion_line(robot, e, tgt, s_mm)
+        sc = entry_objective(robot, tgt, e[None], **kw)
+        cand = EntryCandidate(0.0, e, float(sc.total_mm[0]), float(sc.reach_mm[0]), float(sc.type2_mm[0]),
+                              float(sc.clearance_mm[0]), sc.best_mode[0])
+        choice = EntryChoice(cand, None, None, 1)
+        prefix = ""
+    else:
+        choice = choose_entry(robot, tgt, entry_segment, **kw)
+        seg = choice.segment_mm
+        assert seg is not None
+        line = insertion_line(robot, choice.chosen.entry_mm, tgt, s_mm)
+        prefix = "every entry on the segment is refused; the best one: "
+        if choice.chosen.margin_mm < 0:
+            _segment_refusal(robot, tgt, seg, kw, choice, circles, clearance_mm)
+    blocked = _blocked_refusal(line, circles, clearance_mm, prefix)
+    if blocked is not None:
+        raise blocked
+    refusal = _line_refusal(robot, line, start_modes, prefix)
+    if refusal is not None:
+        raise refusal
+
+    # -- modes that serve every phase --------------------------------------------------
+    ins_path = line.path()
+    why: dict[str, str] = {}
+    line_ok: list[str] = []
+    planner = get_planner(robot, options or PlanOptions())
+    for m, sign in start_modes:
+        v = pose_violations(robot, line.pre_pose, "pre-insertion pose", m) + \
+            pose_violations(robot, line.final_pose, "final pose", m)
+        if v:
+            why[m] = v[0].message
+            continue
+        i0 = float(kin.type2_index(robot, q0, m))
+        i1 = float(kin.type2_index(robot, line.pre_pose, m))
+        if i0 * i1 < 0:
+            why[m] = (f"start and pre-insertion pose are on opposite sides of a type-2 singularity in working mode "
+                      f"{m} (type-2 index {i0:+.4f} at the start, {i1:+.4f} at the pre-insertion pose)")
+            continue
+        chk = check_path(robot, ins_path, m, sign)
+        if not chk.ok:
+            why[m] = "insertion line: " + chk.violations[0].message
+            continue
+        line_ok.append(m)
+    if not line_ok:
+        if mode is not None:
+            msg = why[mode]
+            if "opposite sides" in msg:
+                others = [m for m, _ in _start_modes(robot, q0, None)
+                          if kin.type2_index(robot, q0, m) * kin.type2_index(robot, line.pre_pose, m) > 0]
+                hint = f" Working modes without that crossing: {', '.join(others)}." if others else ""
+                raise SingularityError(msg + ": no continuous approach exists in this mode." + hint,
+                                       (Violation("type2_side", msg),))
+            raise MarginError(msg, (Violation("mode", msg),))
+        raise NoFeasibleModeError("no working mode serves the approach and the insertion: "
+                                  + "; ".join(f"{m}: {r}" for m, r in why.items()),
+                                  tuple(Violation("mode", f"{m}: {r}") for m, r in why.items()))
+
+    # -- the approach: best objective among the modes that work for every phase ----------
+    # Keep the needle tip outside the skin on the way, when the start has it outside.
+    skin = skin_half_plane(line, seg)
+    start_side = float(skin.side_mm(robot, q0))
+    guard = None
+    if start_side >= 0.0:
+        # A tip exactly on the line (the default home with an entry at the origin, or no
+        # standoff) cannot be certified to stay off it; allow it END_SLACK_MM beyond.
+        ends = min(start_side, float(skin.side_mm(robot, line.pre_pose)))
+        allowance = max(0.0, END_SLACK_MM - ends)
+        guard = HalfPlane(skin.normal, skin.offset_mm - allowance, skin.name)
+    approach_modes, _ = planner.feasible_modes(q0, line.pre_pose)
+    approach: PlanResult | None = None
+    failures: list[str] = []
+    if mode is None and set(approach_modes) <= set(line_ok):
+        approach = planner.plan(q0, line.pre_pose, None, tip_half_plane=guard)
+    else:
+        for m in line_ok:
+            try:
+                r = planner.plan(q0, line.pre_pose, m, tip_half_plane=guard)
+            except PlanningFailedError as exc:
+                failures.append(f"{m}: {exc}")
+                continue
+            if approach is None or r.cost < approach.cost:
+                approach = r
+    if approach is None:
+        raise PlanningFailedError("no approach to the pre-insertion pose could be planned: " + "; ".join(failures))
+    m = approach.mode
+    sign = float(np.sign(kin.type2_index(robot, line.pre_pose, m)))
+
+    # -- insertion (and retraction) -----------------------------------------------------
+    extra = [_tip_extra(robot, line)]
+    try:
+        ins = time_parameterize(robot, ins_path, m, extra=extra, check_rate_hz=250.0)
+    except PlanningFailedError:
+        ins = time_parameterize(robot, ins_path, m, extra=extra)
+    travel = line.depth_mm + line.standoff_mm
+    nd = robot.needle
+    peak = _tip_motion(ins, travel, verify_rate_hz)
+    if peak[0] > nd.insertion_speed_mm_s * (1 + 1e-9) or peak[1] > nd.insertion_acceleration_mm_s2 * (1 + 1e-9) \
+            or peak[2] > nd.insertion_jerk_mm_s3 * (1 + 1e-9):
+        ins = time_parameterize(robot, ins_path, m, extra=extra)
+        peak = _tip_motion(ins, travel, verify_rate_hz)
+    ret = ReversedTrajectory(ins) if retract else None
+
+    # -- the whole task, verified ---------------------------------------------------------
+    phases: list[tuple[str, Any]] = [("approach", approach), ("insert", ins)]
+    if ret is not None:
+        phases.append(("retract", ret))
+    smp = concatenate_phases(robot, phases, verify_rate_hz)
+    goal = line.pre_pose if ret is not None else line.final_pose
+    g = q0 + np.array([goal[0] - q0[0], goal[1] - q0[1], math.remainder(goal[2] - q0[2], 2 * math.pi)])
+    report = check_samples(robot, smp, mode=m, start=q0, goal=g)
+    on_line = smp.extra["phase"] != "approach"
+    on_line[np.searchsorted(smp.t_s, approach.duration_s - 1e-12)] = True      # the pre-insertion sample
+    lerr, aerr = line_errors(robot, smp.poses[on_line], line.entry_mm, line.direction)
+    max_l, max_a = float(np.max(lerr)), float(np.max(aerr))
+    if max_l > LINE_TOLERANCE_MM or max_a > LINE_TOLERANCE_MM:
+        raise VerificationError(f"internal error: the tip leaves the insertion line by {max_l:.3g} mm and the axis "
+                                f"misses the entry by {max_a:.3g} mm (tolerance {LINE_TOLERANCE_MM} mm)",
+                                (Violation("line", "tip or axis off the insertion line", None, max(max_l, max_a), "mm"),))
+    tip_bad = [(what, p, lim) for what, p, lim in zip(("speed", "acceleration", "jerk"), peak,
+                                                       (nd.insertion_speed_mm_s, nd.insertion_acceleration_mm_s2,
+                                                        nd.insertion_jerk_mm_s3), strict=True)
+               if p > lim * (1 + 1e-9)]
+    if tip_bad:
+        raise VerificationError("the insertion breaks the needle's limits: " + "; ".join(
+            f"tip {w} {p:.4g} over {lim:g}" for w, p, lim in tip_bad))
+    clear = np.inf
+    for c in circles:
+        clear = min(clear, float(_segment_distance(np.asarray(c.centre_mm), line.entry_mm, line.target_mm)) - c.radius_mm)
+    return InsertionResult(
+        robot=robot, start=Pose(*q0), entry_mm=line.entry_mm, target_mm=line.target_mm, direction=line.direction,
+        depth_mm=line.depth_mm, standoff_mm=s_mm, mode=m, pre_pose=Pose(*line.pre_pose),
+        final_pose=Pose(*line.final_pose), approach=approach, insertion=ins, retraction=ret, entry_choice=choice,
+        max_line_error_mm=max_l, max_axis_error_mm=max_a, max_tip_speed_mm_s=peak[0],
+        min_reach_margin_mm=np.array(report.min_reach_margin_mm), min_type2_index=float(report.min_abs_type2_index),
+        min_clearance_mm=clear, verification=report, verify_rate_hz=float(verify_rate_hz),
+        plan_ms=(time.perf_counter() - t_start) * 1e3, avoid=circles, clearance_mm=float(clearance_mm),
+        skin=skin, approach_tip_guarded=guard is not None, start_tip_side_mm=start_side,
+    )
+
+
+def _segment_refusal(robot: Robot, target: np.ndarray, seg: np.ndarray, kw: dict[str, Any], choice: EntryChoice,
+                     circles: Sequence[KeepOut], clearance_mm: float) -> None:
+    """Raise the refusal of an entry segment on which no line keeps every margin.
+
+    Keep-out blocking is reported when no entry clears every circle; else the line of the
+    best entry is diagnosed (reach, then margins, then type-2).
+    """
+    lam = np.linspace(0.0, 1.0, 1001)
+    e = seg[0] + lam[:, None] * (seg[1] - seg[0])
+    sc = entry_objective(robot, target, e, **kw)
+    what = (f"no entry on the segment from ({seg[0, 0]:g}, {seg[0, 1]:g}) to ({seg[1, 0]:g}, {seg[1, 1]:g}) mm "
+            f"serves target ({target[0]:g}, {target[1]:g}) mm")
+    if circles and np.max(sc.clearance_mm) < 0:
+        parts = []
+        for i, c in enumerate(circles):
+            d = _segment_distance(np.asarray(c.centre_mm), e, np.broadcast_to(target, e.shape)) - c.radius_mm - clearance_mm
+            hit = d < 0
+            if hit.any():
+                k = np.flatnonzero(hit)
+                parts.append(f"{c.describe(i)} blocks the entries from {100 * lam[k[0]]:.0f}% to {100 * lam[k[-1]]:.0f}% "
+                             f"of the segment (short of the {clearance_mm:g} mm clearance by up to {-np.min(d):.2f} mm)")
+        kbest = int(np.argmax(sc.clearance_mm))
+        raise InsertionError(f"{what}: every entry is blocked by a keep-out circle: " + "; ".join(parts)
+                             + f"; the least blocked entry ({e[kbest, 0]:.2f}, {e[kbest, 1]:.2f}) mm still misses the "
+                             f"clearance by {-sc.clearance_mm[kbest]:.2f} mm",
+                             tuple(Violation("keep_out", p) for p in parts))
+    best = insertion_line(robot, choice.chosen.entry_mm, target, kw["standoff_mm"])
+    if np.max(sc.reach_mm + robot.planning.reach_margin_mm) < 0:
+        kr = int(np.argmax(sc.reach_mm))
+        best = insertion_line(robot, e[kr], target, kw["standoff_mm"])
+        ref = _line_refusal(robot, best, kw["modes"], f"{what}: the target is unreachable along every insertion line; "
+                            "the best one: ")
+    else:
+        blocked = _blocked_refusal(best, circles, clearance_mm, f"{what}; the best entry: ")
+        if blocked is not None:
+            raise blocked
+        ref = _line_refusal(robot, best, kw["modes"], f"{what}; the best entry: ")
+    if ref is None:     # pragma: no cover - the objective is negative, so some margin is broken
+        ref = MarginError(f"{what}: the best smallest margin is {choice.chosen.margin_mm:.2f} mm")
+    raise ref
+
