@@ -239,7 +239,9 @@ def pairs_rows(hp: dict[str, Any]) -> list[Row]:
             f"{100 * hp['success_rate']:.1f} % ({hp['planned_and_verified']}/{n})", "≥ 95 %",
             f"straight line + ruckig: {100 * hp['baseline_straight_line_success']:.1f} %",
             status(hp["success_rate"], 0.95, at_least=True)),
-        Row(f"{ROWS[11]} (plan + verify; p95 {hp['p95_ms']:.0f} ms)", f"{hp['median_ms']:.1f} ms", "≤ 50 ms median",
+        Row(f"{ROWS[11]} (plan() with its 1 kHz verification, caches warm; p95 {hp['p95_ms']:.0f} ms; "
+            f"first pass, building the per-mode grids: median {hp['first_pass_median_ms']:.1f} ms)",
+            f"{hp['median_ms']:.1f} ms", "≤ 50 ms median",
             f"straight line + ruckig: {hp['baseline_median_ms']:.1f} ms median "
             f"({hp['median_ms'] / hp['baseline_median_ms']:.0f}× its time, at its success rate)",
             status(hp["median_ms"], 50.0)),

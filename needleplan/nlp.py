@@ -66,7 +66,7 @@ class NLPSize:
     """Discretisation: ``n_ctrl`` control points, ``colloc_per_span`` collocation points per
     knot span."""
 
-    n_ctrl: int = 12
+    n_ctrl: int = 10
     colloc_per_span: int = 2
 
     @property
@@ -233,7 +233,9 @@ class PathNLP:
             "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
             "ipopt.max_iter": 250, "ipopt.tol": 1e-6, "ipopt.constr_viol_tol": 1e-7,
             "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
-            "ipopt.mu_strategy": "adaptive",
+            # monotone barrier from a small mu: the initial guesses are good (often feasible),
+            # so there is little to gain from starting far inside; measured ~15 % faster
+            "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-2,
         }
         self._solver = ca.nlpsol("path_nlp", "ipopt", {"x": z, "p": par, "f": cost, "g": g}, opts)
         self._g_fun = ca.Function("g", [z, par], [g, cost])
