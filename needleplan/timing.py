@@ -201,7 +201,7 @@ class Reparam:
         wq = np.clip(np.asarray(w, dtype=float), 0.0, self.w_end)
         tu, tw = self._table
         u = np.interp(wq, tw, tu)
-        for _ in range(3):
+        for _ in range(2):   # from the 64-per-span table, two steps reach ~1e-15
             u = np.clip(u - (self.w(u) - wq) / self.w(u, 1), 0.0, self.u_end)
         w1, w2, w3 = self.w(u, 1), self.w(u, 2), self.w(u, 3)
         uw = 1.0 / w1

@@ -238,7 +238,7 @@ def _golden_max(f: Any, lo: np.ndarray, hi: np.ndarray, tol: float) -> tuple[np.
 
 def choose_entry(robot: Robot, target_mm: Any, segment_mm: Any, *, standoff_mm: float = DEFAULT_STANDOFF_MM,
                  avoid: Sequence[Any] = (), clearance_mm: float = DEFAULT_CLEARANCE_MM,
-                 modes: Sequence[tuple[str, float]] = (("+++", 1.0),), tol: float = 1e-7) -> EntryChoice:
+                 modes: Sequence[tuple[str, float]] = (("+++", 1.0),), tol: float = 1e-5) -> EntryChoice:
     """The entry on a segment that maximises :func:`entry_objective` (the smallest margin).
 
     Method: a bracket scan of ``SCAN_POINTS`` evenly spaced entries finds every local
