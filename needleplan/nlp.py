@@ -231,7 +231,9 @@ class PathNLP:
         self._n_step = n - 1
         opts: dict[str, Any] = {
             "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
-            "ipopt.max_iter": 250, "ipopt.tol": 1e-6, "ipopt.constr_viol_tol": 1e-7,
+            # tol is on the scaled KKT error: 1e-4 ends one iteration earlier than 1e-6 with the
+            # same objective to 1e-10 here; feasibility keeps its own, tight tolerance
+            "ipopt.max_iter": 250, "ipopt.tol": 1e-4, "ipopt.constr_viol_tol": 1e-7,
             "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
             # monotone barrier from a small mu: the initial guesses are good (often feasible),
             # so there is little to gain from starting far inside; measured ~15 % faster

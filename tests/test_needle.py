@@ -358,3 +358,21 @@ def test_offset_needle_verified(offset: needle.InsertionResult) -> None:
     assert offset.verification.ok
     assert offset.max_line_error_mm <= 0.01 and offset.max_axis_error_mm <= 0.01
     assert math.isclose(offset.max_tip_speed_mm_s, 8.0 * 0.97, rel_tol=0.02)
+
+
+def test_approach_keeps_the_tip_outside_the_skin_when_it_starts_outside(robot: Robot) -> None:
+    # start with the tip 20 mm before the entry on the needle's side: the approach is guarded
+    res = needle.plan_insertion(robot, TARGET, entry=ENTRY, start=(-5.0, -20.0, 0.0))
+    assert res.approach_tip_guarded and res.start_tip_side_mm > 0
+    poses = res.approach.sample_rate(1000.0).poses
+    side = res.skin.side_mm(robot, poses)
+    assert np.min(side) >= -0.01 - 1e-9          # never more than the certifiable slack beyond
+    # and every point of the approach path, not only the samples
+    u = np.linspace(0.0, res.approach.path.spans, 50001)
+    assert np.min(res.skin.side_mm(robot, res.approach.path.evaluate(u))) >= -0.01 - 1e-9
+
+
+def test_a_start_beyond_the_skin_is_reported_unguarded(robot: Robot) -> None:
+    res = needle.plan_insertion(robot, (-25.0, 70.0), entry_segment=((-80.0, -30.0), (80.0, -30.0)))
+    assert not res.approach_tip_guarded
+    assert res.start_tip_side_mm == pytest.approx(-30.0)

@@ -200,6 +200,8 @@ def insertion_report(res: Any, samples: Any) -> dict[str, Any]:
         "min_clearance_mm": num(res.min_clearance_mm),
         "max_axis_error_mm": max(float(res.max_axis_error_mm), float(np.max(aerr))),
         "max_tip_speed_mm_s": float(res.max_tip_speed_mm_s),
+        "approach_tip_guarded": bool(res.approach_tip_guarded),
+        "start_tip_side_mm": float(res.start_tip_side_mm),
         "needle_deg": math.degrees(res.direction_rad),
         "standoff_mm": float(res.standoff_mm),
         "start": {"x_mm": res.start.x_mm, "y_mm": res.start.y_mm, "phi_deg": res.start.phi_deg},
@@ -254,6 +256,11 @@ def format_summary(res: Any, report: dict[str, Any], out: dict[str, str | None])
         + (f", keep-out clearance {report['min_clearance_mm']:.2f} mm" if report["min_clearance_mm"] is not None
            else ""),
     ]
+    if report["approach_tip_guarded"]:
+        lines.append("approach: the needle tip stayed outside the skin line")
+    else:
+        lines.append(f"approach: NOT guarded: the start pose has the needle tip "
+                     f"{-report['start_tip_side_mm']:.2f} mm beyond the skin line; start from outside to keep it out")
     ch = report["entry_choice"]
     if ch is not None:
         c = ch["chosen"]
