@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from . import kinematics as kin
+from .cache import BuildOnce
 from .path import DEGREE, basis_matrix, clamped_knots
 from .robot import Robot
 
@@ -325,16 +326,9 @@ class PathNLP:
         return np.asarray(g).ravel(), float(f)
 
 
-_CACHE: dict[tuple[Robot, NLPSize], PathNLP] = {}
-_CACHE_LOCK = threading.Lock()
+_NLPS: BuildOnce[tuple[Robot, NLPSize], PathNLP] = BuildOnce(lambda key: PathNLP(*key))
 
 
 def get_nlp(robot: Robot, size: NLPSize = NLPSize()) -> PathNLP:
     """The cached NLP for (robot, size); built on first use (thread-safe)."""
-    key = (robot, size)
-    with _CACHE_LOCK:
-        nlp = _CACHE.get(key)
-        if nlp is None:
-            nlp = PathNLP(robot, size)
-            _CACHE[key] = nlp
-        return nlp
+    return _NLPS.get((robot, size))

@@ -24,7 +24,6 @@ platform always turns the short way.
 from __future__ import annotations
 
 import math
-import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -34,6 +33,7 @@ import numpy as np
 
 from . import kinematics as kin
 from . import roadmap
+from .cache import BuildOnce
 from .errors import (
     InputError,
     MarginError,
@@ -414,8 +414,7 @@ class Planner:
             raise InputError(f"robot must be a needleplan.Robot, got {type(robot).__name__}")
         self.robot = robot
         self.options = options
-        self._hub_cache: dict[tuple[str, float], np.ndarray] = {}
-        self._lock = threading.Lock()
+        self._hubs: BuildOnce[tuple[str, float], np.ndarray] = BuildOnce(lambda key: _hubs(robot, *key))
 
     @property
     def nlp(self) -> PathNLP:
@@ -423,13 +422,8 @@ class Planner:
         return get_nlp(self.robot, self.options.size)
 
     def hubs(self, mode: str, sign: float) -> np.ndarray:
-        key = (mode, float(sign))
-        with self._lock:
-            h = self._hub_cache.get(key)
-            if h is None:
-                h = _hubs(self.robot, mode, sign)
-                self._hub_cache[key] = h
-        return h
+        """Well-conditioned detour poses of ``mode`` on ``sign``'s side (built once)."""
+        return self._hubs.get((mode, float(sign)))
 
     # -----------------------------------------------------------------------------------
     def feasible_modes(self, start: np.ndarray, goal: np.ndarray) -> tuple[list[str], dict[str, str]]:
@@ -696,19 +690,12 @@ def _opposite_sides_message(mode: str, i0: float, i1: float) -> str:
             f"exists between them in this mode.")
 
 
-_PLANNERS: dict[tuple[Robot, PlanOptions], Planner] = {}
-_PLANNERS_LOCK = threading.Lock()
+_PLANNERS: BuildOnce[tuple[Robot, PlanOptions], Planner] = BuildOnce(lambda key: Planner(*key))
 
 
 def get_planner(robot: Robot, options: PlanOptions = PlanOptions()) -> Planner:
     """The cached :class:`Planner` of (robot, options)."""
-    key = (robot, options)
-    with _PLANNERS_LOCK:
-        p = _PLANNERS.get(key)
-        if p is None:
-            p = Planner(robot, options)
-            _PLANNERS[key] = p
-        return p
+    return _PLANNERS.get((robot, options))
 
 
 def plan(robot: Robot, start: Any, goal: Any, mode: str | None = None, *,

@@ -13,12 +13,12 @@ The grid of a (robot, mode, sign) is built once (about 0.1 s) and cached.
 from __future__ import annotations
 
 import math
-import threading
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import kinematics as kin
+from .cache import BuildOnce
 from .robot import Robot
 
 _NEIGHBOURS = ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1))
@@ -138,17 +138,9 @@ def grid_path(grid: FeasibilityGrid, start: np.ndarray, goal: np.ndarray) -> np.
     return np.vstack([start, pts, goal])
 
 
-_GRIDS: dict[tuple[Robot, str, float], FeasibilityGrid] = {}
-_GRIDS_LOCK = threading.Lock()
+_GRIDS: BuildOnce[tuple[Robot, str, float], FeasibilityGrid] = BuildOnce(lambda key: build_grid(*key))
 
 
 def cached_grid(robot: Robot, mode: str, sign: float) -> FeasibilityGrid:
     """The feasibility grid of (robot, mode, sign), built once (thread-safe)."""
-    key = (robot, mode, float(sign))
-    with _GRIDS_LOCK:
-        g = _GRIDS.get(key)
-    if g is None:
-        g = build_grid(robot, mode, sign)
-        with _GRIDS_LOCK:
-            g = _GRIDS.setdefault(key, g)
-    return g
+    return _GRIDS.get((robot, mode, float(sign)))

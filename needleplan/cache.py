@@ -1,0 +1,31 @@
+"""A thread-safe map that builds each value once (solvers, planners, feasibility grids)."""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Hashable
+from typing import Generic, TypeVar
+
+K = TypeVar("K", bound=Hashable)
+V = TypeVar("V")
+
+
+class BuildOnce(Generic[K, V]):
+    """``get(key)`` returns the value built by ``build(key)`` on the first request.
+
+    Builds run under the map's lock, so concurrent first requests build a value once and
+    every thread gets the same object.
+    """
+
+    def __init__(self, build: Callable[[K], V]) -> None:
+        self._build = build
+        self._values: dict[K, V] = {}
+        self._lock = threading.Lock()
+
+    def get(self, key: K) -> V:
+        with self._lock:
+            value = self._values.get(key)
+            if value is None:
+                value = self._build(key)
+                self._values[key] = value
+            return value
