@@ -42,6 +42,7 @@ GRID_PER_SPAN = 48      # dense grid for the derivative bounds
 _H_U = 1e-4             # finite-difference step in u for theta'' and theta'''
 REPARAM_PER_SPAN = 1
 SMOOTH_MIN_P = 6.0      # exponent of the smooth minimum of the speed caps
+CRUISE_FLATTEN = 0.01     # a section bound within this of its boundary speeds is a cruise
 SPEED_FRACTIONS = (1.0, 0.8, 0.6, 0.45, 0.3)  # speed bounds tried per section (of the largest)
 SECTIONS_PER_SPAN = 1.0     # timing sections per knot span of the path
 REPARAM_ACCEL_SHARE = 0.2  # share of the acceleration budget the map w(u) may use
@@ -325,6 +326,30 @@ class _Overshoot(Exception):
     """A section's boundary speeds cannot be met without moving backwards."""
 
 
+def _flatten_cruise(v: list[float], lims: list[tuple[float, float, float, float]], slack: float) -> list[float]:
+    """Boundary speeds that differ by less than CRUISE_FLATTEN (relative) become equal.
+
+    Crossing a boundary at a hair's different speed makes ruckig run a tiny jerk pulse at
+    full jerk; on a cruise those pulses are chatter for the hardware and gain nothing. The
+    lowered speeds stay reachable: the speed passes run again with them as caps.
+    """
+    n = len(lims)
+    w = list(v)
+    for k in range(1, n - 1):
+        if abs(w[k + 1] - w[k]) <= CRUISE_FLATTEN * max(w[k], w[k + 1]):
+            w[k] = w[k + 1] = min(w[k], w[k + 1])
+    for k in range(n - 2, 0, -1):
+        if abs(w[k + 1] - w[k]) <= CRUISE_FLATTEN * max(w[k], w[k + 1]):
+            w[k] = w[k + 1] = min(w[k], w[k + 1])
+    for k in range(n - 1, -1, -1):
+        vm, am, jm, length = lims[k]
+        w[k] = min(w[k], _reachable_speed(w[k + 1], length * (1.0 - slack), vm, am, jm))
+    for k in range(n):
+        vm, am, jm, length = lims[k]
+        w[k + 1] = min(w[k + 1], _reachable_speed(w[k], length * (1.0 - slack), vm, am, jm))
+    return w
+
+
 def _ramp_distance(v0: float, v1: float, amax: float, jmax: float) -> float:
     """Distance to change speed from v0 to v1 with zero start/end acceleration (S-curve)."""
     dv = abs(v1 - v0)
@@ -407,6 +432,7 @@ def _plan_sections(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.ndarray
             break
         a_, b_ = sections[k - 1], sections[k]
         sections[k - 1:k + 1] = [_Section(a_.i0, b_.i1, min(a_.scale, b_.scale))]
+    v = _flatten_cruise(v, lims, slack)
     pieces: list[tuple[float, float, float, float, float]] = []
     v_start = 0.0
     for k, s in enumerate(sections):
@@ -421,6 +447,10 @@ def _plan_sections(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.ndarray
             vc = vm * frac
             if frac < 1.0 and vc < max(v0, target) * (1.0 + 1e-9):
                 break
+            if frac == 1.0 and vm < (1.0 + CRUISE_FLATTEN) * max(v0, target):
+                # A bound a hair above the boundary speeds would have ruckig speed up and
+                # slow down again in full-jerk pulses for nothing: cruise instead.
+                vc = max(v0, target)
             ac, jc = (am, jm) if frac == 1.0 else _section_limits(limits, vc, a, b, c, s.scale)
             if ac <= 0.0 or jc <= 0.0:
                 continue
