@@ -26,6 +26,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from _machine import cpu_model  # noqa: E402 - a sibling script module
 
 import needleplan as npl
 from needleplan import kinematics as kin
@@ -35,16 +36,7 @@ GOAL_MS = 100.0
 
 
 def machine() -> str:
-    cpu = platform.processor() or ""
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return f"{cpu or 'unknown CPU'}, Python {platform.python_version()}, numpy {np.__version__}"
+    return f"{cpu_model()}, Python {platform.python_version()}, numpy {np.__version__}"
 
 
 def timed(fn: Callable[[], Any], repeats: int) -> tuple[float, list[float], Any]:

@@ -30,6 +30,7 @@ import sys
 import time
 
 import numpy as np
+from _machine import cpu_model  # noqa: E402 - a sibling script module
 
 import needleplan as npl
 from needleplan import kinematics as kin
@@ -41,16 +42,7 @@ from needleplan.verification import verify
 
 
 def machine() -> str:
-    cpu = platform.processor() or ""
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    return f"{cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
 def seed_move(robot: npl.Robot, repeats: int) -> dict[str, float]:

@@ -25,6 +25,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from _machine import cpu_model  # noqa: E402 - a sibling script module
 
 import needleplan as npl  # noqa: E402
 from needleplan.workspace_analysis import orientation_workspace, workspace  # noqa: E402
@@ -128,17 +129,6 @@ def _time(fn, repeat: int) -> tuple[float, float, float]:  # type: ignore[no-unt
     return first, min(ts), statistics.median(ts)
 
 
-def _cpu() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
 def measure(repeat: int = 20, port_step: int = 6, port_repeat: int = 3,
             with_mode: bool = True) -> dict[str, object]:
     """Time the vectorised seed-grid workspace (37 orientations) and the seed loop port.
@@ -199,7 +189,7 @@ def main() -> None:
     ap.add_argument("--port-step", type=int, default=6, help="grid step (mm) of the seed port")
     ap.add_argument("--port-repeat", type=int, default=3, help="runs of the seed port (best kept)")
     args = ap.parse_args()
-    print(f"machine: {_cpu()}, {os.cpu_count()} CPUs; Python {platform.python_version()}, "
+    print(f"machine: {cpu_model()}, {os.cpu_count()} CPUs; Python {platform.python_version()}, "
           f"numpy {np.__version__}; single process")
     f = measure(args.repeat, args.port_step, args.port_repeat)
     n, nphi, cells = f["grid"], f["orientations"], f["cells"]

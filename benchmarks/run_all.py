@@ -49,6 +49,7 @@ import bench_ik  # noqa: E402
 import bench_insertion  # noqa: E402
 import bench_plan  # noqa: E402
 import bench_workspace  # noqa: E402
+from _machine import cpu_model  # noqa: E402 - a sibling script module
 
 import needleplan as npl  # noqa: E402
 
@@ -106,17 +107,6 @@ def status(value: float, limit: float, at_least: bool = False) -> str:
 # ---------------------------------------------------------------------------------------------
 # Header
 # ---------------------------------------------------------------------------------------------
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
-
-
 def _ram_gib() -> str:
     try:
         with open("/proc/meminfo") as fh:
@@ -166,7 +156,7 @@ def _own_cpu_s() -> float:
 
 
 def machine_line() -> str:
-    return (f"{_cpu_model()}, {os.cpu_count()} cores, {_ram_gib()}; {platform.system()} {platform.release()}; "
+    return (f"{cpu_model()}, {os.cpu_count()} cores, {_ram_gib()}; {platform.system()} {platform.release()}; "
             f"Python {platform.python_version()}, numpy {_version('numpy')}, casadi {_version('casadi')}, "
             f"ruckig {_version('ruckig')}, toppra {_version('toppra')}; needleplan {_version('needleplan')} "
             f"({_git()})")

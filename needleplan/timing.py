@@ -52,6 +52,18 @@ CRUISE_SHARE = 0.5      # share of the acceleration and jerk budgets the cruise 
 # ---------------------------------------------------------------------------------------
 # Joint derivatives along the path
 # ---------------------------------------------------------------------------------------
+def chain3(d1: np.ndarray, d2: np.ndarray, d3: np.ndarray, s1: np.ndarray, s2: np.ndarray,
+           s3: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """First three derivatives of f(s(t)) from those of f in s (d1..d3) and of s in t (s1..s3).
+
+    first = d1 s1, second = d2 s1**2 + d1 s2, third = d3 s1**3 + 3 d2 s1 s2 + d1 s3.
+    The d's may carry a trailing coordinate axis, shape (G, m), against s's of shape (G,).
+    """
+    if np.ndim(d1) > np.ndim(s1):
+        s1, s2, s3 = s1[:, None], s2[:, None], s3[:, None]
+    return d1 * s1, d2 * s1 ** 2 + d1 * s2, d3 * s1 ** 3 + 3.0 * d2 * s1 * s2 + d1 * s3
+
+
 def path_joint_derivatives(robot: Robot, path: Path, u: np.ndarray, mode: str) -> tuple[np.ndarray, ...]:
     """theta and its first three derivatives in u at parameters u, each (G, 3).
 
@@ -341,13 +353,26 @@ def _flatten_cruise(v: list[float], lims: list[tuple[float, float, float, float]
     for k in range(n - 2, 0, -1):
         if abs(w[k + 1] - w[k]) <= CRUISE_FLATTEN * max(w[k], w[k + 1]):
             w[k] = w[k + 1] = min(w[k], w[k + 1])
+    return _speed_passes(w, lims, slack)
+
+
+def _speed_passes(caps: list[float], lims: list[tuple[float, float, float, float]], slack: float) -> list[float]:
+    """The largest boundary speeds under ``caps`` that every section can connect.
+
+    Backward first (what can still slow down in time), then forward (what can be reached):
+    the ramp distance is symmetric in its two speeds, so after this order every section can
+    go from its start speed to its end speed. ``slack`` plans for sections that much
+    (relative) shorter than they are, room for rounding in ruckig.
+    """
+    v = list(caps)
+    n = len(lims)
     for k in range(n - 1, -1, -1):
         vm, am, jm, length = lims[k]
-        w[k] = min(w[k], _reachable_speed(w[k + 1], length * (1.0 - slack), vm, am, jm))
+        v[k] = min(v[k], _reachable_speed(v[k + 1], length * (1.0 - slack), vm, am, jm))
     for k in range(n):
         vm, am, jm, length = lims[k]
-        w[k + 1] = min(w[k + 1], _reachable_speed(w[k], length * (1.0 - slack), vm, am, jm))
-    return w
+        v[k + 1] = min(v[k + 1], _reachable_speed(v[k], length * (1.0 - slack), vm, am, jm))
+    return v
 
 
 def _ramp_distance(v0: float, v1: float, amax: float, jmax: float) -> float:
@@ -410,16 +435,7 @@ def _plan_sections(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.ndarray
         lims = [section_limits(s) for s in sections]
         n = len(sections)
         cap = [0.0] + [min(lims[k - 1][0], lims[k][0]) for k in range(1, n)] + [0.0]
-        v = list(cap)
-        # Backward first (what can still slow down in time), then forward (what can be
-        # reached): the ramp distance is symmetric in its two speeds, so after this order
-        # every section can go from its start speed to its end speed.
-        for k in range(n - 1, -1, -1):
-            vm, am, jm, length = lims[k]
-            v[k] = min(v[k], _reachable_speed(v[k + 1], length * (1.0 - slack), vm, am, jm))
-        for k in range(n):
-            vm, am, jm, length = lims[k]
-            v[k + 1] = min(v[k + 1], _reachable_speed(v[k], length * (1.0 - slack), vm, am, jm))
+        v = _speed_passes(cap, lims, slack)
         # The start and stop phases accelerate hard: a section boundary inside them (where
         # the boundary speed is below its cap) would force the acceleration back to zero
         # mid-ramp, so merge those sections. Between them, boundaries below the cap cost
@@ -522,19 +538,14 @@ class Trajectory:
         theta, d1, d2, d3 = path_joint_derivatives(self.robot, self.path, u, self.mode)
         poses = self.path.evaluate(u)
         theta = _continuous(theta, self._theta0)
-        vel = d1 * ud[:, None]
-        acc = d2 * (ud ** 2)[:, None] + d1 * udd[:, None]
-        jerk = d3 * (ud ** 3)[:, None] + 3.0 * d2 * (ud * udd)[:, None] + d1 * uddd[:, None]
+        vel, acc, jerk = chain3(d1, d2, d3, ud, udd, uddd)
         return Samples(t, poses, theta, vel, acc, jerk)
 
     def parameter(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Path parameter u and its first three time derivatives at times ``t_s``."""
         w, wd, wdd, wddd = self.law.evaluate(t_s)
         u, uw, uww, uwww = self.reparam.invert(w)
-        ud = uw * wd
-        udd = uww * wd ** 2 + uw * wdd
-        uddd = uwww * wd ** 3 + 3.0 * uww * wd * wdd + uw * wddd
-        return u, ud, udd, uddd
+        return (u, *chain3(uw, uww, uwww, wd, wdd, wddd))
 
     def sample_rate(self, rate_hz: float) -> Samples:
         """Samples at ``rate_hz`` from t = 0, the last sample exactly at the end time."""
@@ -602,9 +613,7 @@ def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraC
     # coordinate derivatives in w (chain rule through u(w))
     w = reparam.w(u)
     _, uw, uww, uwww = reparam.invert(w)
-    e1 = d1 * uw[:, None]
-    e2 = d2 * (uw ** 2)[:, None] + d1 * uww[:, None]
-    e3 = d3 * (uw ** 3)[:, None] + 3.0 * d2 * (uw * uww)[:, None] + d1 * uwww[:, None]
+    e1, e2, e3 = chain3(d1, d2, d3, uw, uww, uwww)
     n_sec = max(int(SECTIONS_PER_SPAN * path.spans), 2)
     edges = np.searchsorted(w, np.linspace(0.0, w[-1], n_sec + 1)).clip(0, g)
     edges[0], edges[-1] = 0, g
@@ -675,10 +684,10 @@ def _limit_ratio(traj: Trajectory, smp: Samples, extra: Sequence[ExtraCoordinate
     if extra:
         u, ud, udd, uddd = traj.parameter(t)
         for ex in extra:
-            x1, x2, x3 = ex.derivatives(u)
-            vel.append((x1 * ud)[:, None])
-            acc.append((x2 * ud ** 2 + x1 * udd)[:, None])
-            jerk.append((x3 * ud ** 3 + 3.0 * x2 * ud * udd + x1 * uddd)[:, None])
+            xv, xa, xj = chain3(*ex.derivatives(u), ud, udd, uddd)
+            vel.append(xv[:, None])
+            acc.append(xa[:, None])
+            jerk.append(xj[:, None])
     v = np.abs(np.hstack(vel)) / bound[0]
     a = np.abs(np.hstack(acc)) / bound[1]
     j = np.abs(np.hstack(jerk)) / bound[2]
