@@ -227,7 +227,7 @@ class PathNLP:
         g_step_xy = dq[:, 0] ** 2 + dq[:, 1] ** 2
         g_step_rot = dq[:, 2] ** 2
         g = ca.vertcat(*g_reach, *g_t2, *g_joint, g_step_xy, g_step_rot, *g_tip)
-        self._n_reach, self._n_t2, self._n_joint = len(g_reach), len(g_t2), len(g_joint)
+        self._n_joint = len(g_joint)
         self._n_tip = len(g_tip)
         self._n_step = n - 1
         opts: dict[str, Any] = {
@@ -237,7 +237,8 @@ class PathNLP:
             "ipopt.max_iter": 250, "ipopt.tol": 1e-4, "ipopt.constr_viol_tol": 1e-7,
             "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
             # monotone barrier from a small mu: the initial guesses are good (often feasible),
-            # so there is little to gain from starting far inside; measured ~15 % faster
+            # so there is little to gain from starting far inside (measured 7 % faster on the seed
+            # move, 12 % on the connected-but-not-straight pairs, with the same successes)
             "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-2,
         }
         self._solver = ca.nlpsol("path_nlp", "ipopt", {"x": z, "p": par, "f": cost, "g": g}, opts)

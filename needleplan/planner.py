@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -714,4 +714,3 @@ def plan(robot: Robot, start: Any, goal: Any, mode: str | None = None, *,
 __all__ = ["Attempt", "HalfPlane", "PathCheck", "PlanOptions", "PlanResult", "Planner", "check_path", "get_planner",
            "normalise_ends", "plan", "pose_violations"]
 
-_ = field  # dataclasses.field kept for subclasses' defaults
