@@ -16,9 +16,14 @@ time-parameterises the one-dimensional path parameter u in sections:
    can still be reached, and sections whose boundary is not at cruise speed are merged so
    that no acceleration phase is cut in two.
 3. ruckig computes the time-optimal jerk-limited motion of u through each section.
-4. The sampled joint trajectory is checked against the limits with the exact chain rule;
+4. A section's bounds are worst cases over the section, so the motion usually stays well
+   below the joint limits. A few rounds estimate each section's peak use of the velocity
+   and of the acceleration/jerk limits from the grid derivatives and rescale its bounds
+   towards 98 % of each (:func:`_grow_sections`); the fastest law estimated below 99.5 %
+   is kept.
+5. The sampled joint trajectory is checked against the limits with the exact chain rule;
    a section that exceeds a limit (possible between grid points) has its bounds scaled down
-   and the time law is recomputed.
+   and the time law is recomputed. Only a law that passes this check is returned.
 
 Units: radians and seconds; the path parameter u is dimensionless (one unit per knot span).
 """
@@ -26,7 +31,7 @@ Units: radians and seconds; the path parameter u is dimensionless (one unit per 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -44,8 +49,16 @@ REPARAM_PER_SPAN = 1
 SMOOTH_MIN_P = 6.0      # exponent of the smooth minimum of the speed caps
 CRUISE_FLATTEN = 0.01     # a section bound within this of its boundary speeds is a cruise
 SPEED_FRACTIONS = (1.0, 0.8, 0.6, 0.45, 0.3)  # speed bounds tried per section (of the largest)
-SECTIONS_PER_SPAN = 1.0     # timing sections per knot span of the path
-REPARAM_ACCEL_SHARE = 0.2  # share of the acceleration budget the map w(u) may use
+SECTIONS_PER_SPAN = 0.5     # timing sections per knot span of the path
+MIN_SECTIONS = 2
+REPARAM_ACCEL_SHARE = 0.4  # share of the acceleration budget the map w(u) may use
+GROW_ROUNDS = 5         # rounds of rescaling sections to the limit share they use
+GROW_TARGET = 0.98      # peak limit ratio a rescaled section aims for
+GROW_ACCEPT = 0.995     # largest estimated peak ratio of a law kept for the exact check
+GROW_GAIN = 0.5         # damping of upward rescaling (usage grows faster than the scale)
+GROW_MAX = 2.0          # largest scale of a section's worst-case limits
+GROW_SETTLED = 0.01     # rescaling stops when no factor differs from 1 by more than this
+GROW_RATE_HZ = 250.0    # sampling rate of the usage estimate
 CRUISE_SHARE = 0.5      # share of the acceleration and jerk budgets the cruise speed may use
 
 
@@ -408,25 +421,52 @@ def _reachable_speed(v0: float, length: float, vcap: float, amax: float, jmax: f
 class _Section:
     i0: int      # first grid index
     i1: int      # last grid index (inclusive)
-    scale: float = 1.0
+    scale: float = 1.0    # of every limit
+    vscale: float = 1.0   # of the velocity limit, on top of ``scale``
 
 
-def _plan_sections(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.ndarray, d3: np.ndarray,
-                   sections: list[_Section], merge_ends: bool = True, slack: float = 1e-4) -> TimeLaw:
+@dataclass
+class _Grid:
+    """Coordinate derivatives in the timing parameter on a grid, with per-section peaks.
+
+    Attributes
+    ----------
+    w : ndarray, shape (G,)
+        Grid of the timing parameter.
+    e1, e2, e3 : ndarray, shape (G, m)
+        First three derivatives of every coordinate in w.
+    """
+
+    w: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+    e3: np.ndarray
+    _peaks: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+    def peaks(self, s: _Section) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Largest |first, second, third derivative| per coordinate over the section and
+        its neighbouring grid points (2 % added), each shape (1, m)."""
+        key = (s.i0, s.i1)
+        if key not in self._peaks:
+            sl = slice(max(s.i0 - 1, 0), min(s.i1 + 2, self.w.size))
+            self._peaks[key] = tuple(np.max(np.abs(d[sl]), axis=0, keepdims=True) * 1.02 + 1e-12
+                                     for d in (self.e1, self.e2, self.e3))
+        return self._peaks[key]
+
+
+def _plan_sections(limits: Limits, grid: _Grid, sections: list[_Section], merge_ends: bool = True,
+                   slack: float = 1e-4) -> TimeLaw:
     """Limits per section, boundary speeds, merging, then ruckig per section."""
-    cache: dict[tuple[int, int, float], tuple[float, float, float, float]] = {}
-
-    def section_arrays(s: _Section) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Largest |first, second, third derivative| per coordinate, shape (1, m)."""
-        sl = slice(max(s.i0 - 1, 0), min(s.i1 + 2, u.size))        # and the neighbouring points
-        return tuple(np.max(np.abs(d[sl]), axis=0, keepdims=True) * 1.02 + 1e-12
-                     for d in (d1, d2, d3))
+    cache: dict[tuple[int, int, float, float], tuple[float, float, float, float]] = {}
+    u = grid.w
+    section_arrays = grid.peaks
 
     def section_limits(s: _Section) -> tuple[float, float, float, float]:
-        key = (s.i0, s.i1, s.scale)
+        key = (s.i0, s.i1, s.scale, s.vscale)
         if key not in cache:
             a, b, c = section_arrays(s)
-            vmax = float(parameter_limits(limits, a, b, c, s.scale, smooth=False)[0])
+            lim = Limits(limits.velocity * s.vscale, limits.acceleration, limits.jerk)
+            vmax = float(parameter_limits(lim, a, b, c, s.scale, smooth=False)[0])
             amax, jmax = _section_limits(limits, vmax, a, b, c, s.scale)
             cache[key] = (vmax, amax, jmax, float(u[s.i1] - u[s.i0]))
         return cache[key]
@@ -447,7 +487,7 @@ def _plan_sections(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.ndarray
         else:
             break
         a_, b_ = sections[k - 1], sections[k]
-        sections[k - 1:k + 1] = [_Section(a_.i0, b_.i1, min(a_.scale, b_.scale))]
+        sections[k - 1:k + 1] = [_Section(a_.i0, b_.i1, min(a_.scale, b_.scale), min(a_.vscale, b_.vscale))]
     v = _flatten_cruise(v, lims, slack)
     pieces: list[tuple[float, float, float, float, float]] = []
     v_start = 0.0
@@ -613,18 +653,21 @@ def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraC
     # coordinate derivatives in w (chain rule through u(w))
     w = reparam.w(u)
     _, uw, uww, uwww = reparam.invert(w)
-    e1, e2, e3 = chain3(d1, d2, d3, uw, uww, uwww)
-    n_sec = max(int(SECTIONS_PER_SPAN * path.spans), 2)
+    grid = _Grid(w, *chain3(d1, d2, d3, uw, uww, uwww))
+    n_sec = max(int(SECTIONS_PER_SPAN * path.spans), MIN_SECTIONS)
     edges = np.searchsorted(w, np.linspace(0.0, w[-1], n_sec + 1)).clip(0, g)
     edges[0], edges[-1] = 0, g
     edges = np.unique(edges)
     sections = [_Section(int(edges[k]), int(edges[k + 1])) for k in range(edges.size - 1)]
     bound = limits.stacked()                                              # (3, m)
-    for _ in range(max_rounds):
-        # Merging the start and stop sections usually helps; where one of them has much
-        # tighter limits than the rest it does not: both are timed, the faster is taken.
-        law = min((_plan_with_slack(limits, w, e1, e2, e3, sections, merge) for merge in (True, False)),
-                  key=lambda law: law.duration_s)
+    # Merging the start and stop sections usually helps; where one of them has much
+    # tighter limits than the rest it does not: both are timed, the faster is kept.
+    laws = {m: _plan_with_slack(limits, grid, sections, m) for m in (True, False)}
+    merge = min(laws, key=lambda m: laws[m].duration_s)
+    law = _grow_sections(limits, grid, sections, merge, bound, laws[merge])
+    for round_ in range(max_rounds):
+        if round_ > 0:
+            law = _plan_with_slack(limits, grid, sections, merge)
         traj = Trajectory(robot, path, mode, reparam, law)
         smp = traj.sample_rate(check_rate_hz)
         t = smp.t_s
@@ -642,13 +685,81 @@ def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraC
         f"time parameterisation did not meet the joint limits after {max_rounds} rounds")
 
 
-def _plan_with_slack(limits: Limits, w: np.ndarray, e1: np.ndarray, e2: np.ndarray, e3: np.ndarray,
-                     sections: list[_Section], merge_ends: bool) -> TimeLaw:
+def _grow_sections(limits: Limits, grid: _Grid, sections: list[_Section], merge: bool,
+                   bound: np.ndarray, law: TimeLaw) -> TimeLaw:
+    """Rescale each section's limits towards the share of the joint limits it really uses.
+
+    A section's bounds are worst cases over the section (largest derivatives, top speed),
+    so the motion timed with them (``law``) usually stays well below every joint limit.
+    Each round estimates each section's peak velocity and acceleration-or-jerk usage (limit
+    ratios) from the grid derivatives, scales the section's limits towards ``GROW_TARGET``
+    of each, and times the path again. The sections are left with the scales of the
+    fastest law whose estimate stays below ``GROW_ACCEPT``, and that law is returned; the
+    exact check at the sampling rate follows in the caller, which scales sections down
+    where needed.
+    """
+    w = grid.w
+    best: tuple[TimeLaw, list[tuple[float, float]]] | None = None
+    for round_ in range(GROW_ROUNDS + 1):
+        if round_ > 0:
+            law = _plan_with_slack(limits, grid, sections, merge)
+        w_t, r_v, r_aj = _grid_ratio(law, grid, bound)
+        peak = max(float(np.max(r_v)), float(np.max(r_aj)))
+        if peak <= GROW_ACCEPT and (best is None or law.duration_s < best[0].duration_s):
+            best = (law, [(s.scale, s.vscale) for s in sections])
+        if round_ == GROW_ROUNDS:
+            break
+        settled = True
+        for s in sections:
+            inside = (w_t >= w[s.i0]) & (w_t <= w[s.i1])
+            if np.any(inside):
+                g_v, g_aj = (_growth(float(np.max(r[inside]))) for r in (r_v, r_aj))
+                settled &= max(abs(g_v - 1.0), abs(g_aj - 1.0)) < GROW_SETTLED
+                # absolute caps: a cruise uses little of its acceleration budget, and an
+                # unbounded scale would let a later speed change use all of it at once
+                v_total = min(s.scale * s.vscale * g_v, GROW_MAX)
+                s.scale = min(s.scale * g_aj, GROW_MAX)
+                s.vscale = v_total / s.scale
+        if settled:
+            break
+    if best is None:          # no estimate below GROW_ACCEPT: start from the worst-case bounds
+        for s in sections:
+            s.scale = s.vscale = 1.0
+        return _plan_with_slack(limits, grid, sections, merge)
+    for s, (scale, vscale) in zip(sections, best[1], strict=True):
+        s.scale, s.vscale = scale, vscale
+    return best[0]
+
+
+def _growth(usage: float) -> float:
+    """Scale factor for a section whose peak limit ratio is ``usage``: damped upwards
+    (a section's usage grows faster than its scale), undamped downwards."""
+    g = GROW_TARGET / max(usage, 1e-6)
+    return float(g ** GROW_GAIN if g > 1.0 else g)
+
+
+def _grid_ratio(law: TimeLaw, grid: _Grid, bound: np.ndarray,
+                rate_hz: float = GROW_RATE_HZ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Estimated limit ratio of ``law`` at ``rate_hz``: the coordinate derivatives in w
+    (grid ``w``, each (G, m)) interpolated linearly. Returns w at the samples and the
+    ratio, each (K,)."""
+    t = np.append(np.arange(0.0, law.duration_s, 1.0 / rate_hz), law.duration_s)
+    w_t, wd, wdd, wddd = law.evaluate(t)
+    w = grid.w
+    k = np.clip(np.searchsorted(w, w_t), 1, w.size - 1)
+    f = ((w_t - w[k - 1]) / (w[k] - w[k - 1]))[:, None]
+    d1, d2, d3 = ((1.0 - f) * e[k - 1] + f * e[k] for e in (grid.e1, grid.e2, grid.e3))
+    vel, acc, jerk = chain3(d1, d2, d3, wd, wdd, wddd)
+    r_aj = np.maximum(np.abs(acc) / bound[1], np.abs(jerk) / bound[2])
+    return w_t, np.max(np.abs(vel) / bound[0], axis=1), np.max(r_aj, axis=1)
+
+
+def _plan_with_slack(limits: Limits, grid: _Grid, sections: list[_Section], merge_ends: bool) -> TimeLaw:
     """:func:`_plan_sections` with growing slack in the speed passes until ruckig meets
     every section's target exactly; the law is checked to be continuous and to end at rest."""
     for slack in (1e-4, 1e-3, 1e-2, 5e-2):
         try:
-            law = _plan_sections(limits, w, e1, e2, e3, [_Section(s.i0, s.i1, s.scale) for s in sections],
+            law = _plan_sections(limits, grid, [_Section(s.i0, s.i1, s.scale, s.vscale) for s in sections],
                                  merge_ends=merge_ends, slack=slack)
         except _Overshoot:
             continue
