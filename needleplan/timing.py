@@ -663,11 +663,11 @@ def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraC
     # Merging the start and stop sections usually helps; where one of them has much
     # tighter limits than the rest it does not: both are timed, the faster is kept.
     laws = {m: _plan_with_slack(limits, grid, sections, m) for m in (True, False)}
-    merge = min(laws, key=lambda m: laws[m].duration_s)
-    law = _grow_sections(limits, grid, sections, merge, bound, laws[merge])
+    merge = min(laws, key=lambda m: laws[m][0].duration_s)
+    law = _grow_sections(limits, grid, sections, merge, bound, *laws[merge])
     for round_ in range(max_rounds):
         if round_ > 0:
-            law = _plan_with_slack(limits, grid, sections, merge)
+            law = _plan_with_slack(limits, grid, sections, merge)[0]
         traj = Trajectory(robot, path, mode, reparam, law)
         smp = traj.sample_rate(check_rate_hz)
         t = smp.t_s
@@ -686,7 +686,7 @@ def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraC
 
 
 def _grow_sections(limits: Limits, grid: _Grid, sections: list[_Section], merge: bool,
-                   bound: np.ndarray, law: TimeLaw) -> TimeLaw:
+                   bound: np.ndarray, law: TimeLaw, timed: list[_Section]) -> TimeLaw:
     """Rescale each section's limits towards the share of the joint limits it really uses.
 
     A section's bounds are worst cases over the section (largest derivatives, top speed),
@@ -702,7 +702,7 @@ def _grow_sections(limits: Limits, grid: _Grid, sections: list[_Section], merge:
     best: tuple[TimeLaw, list[tuple[float, float]]] | None = None
     for round_ in range(GROW_ROUNDS + 1):
         if round_ > 0:
-            law = _plan_with_slack(limits, grid, sections, merge)
+            law, timed = _plan_with_slack(limits, grid, sections, merge)
         w_t, r_v, r_aj = _grid_ratio(law, grid, bound)
         peak = max(float(np.max(r_v)), float(np.max(r_aj)))
         if peak <= GROW_ACCEPT and (best is None or law.duration_s < best[0].duration_s):
@@ -710,22 +710,25 @@ def _grow_sections(limits: Limits, grid: _Grid, sections: list[_Section], merge:
         if round_ == GROW_ROUNDS:
             break
         settled = True
-        for s in sections:
-            inside = (w_t >= w[s.i0]) & (w_t <= w[s.i1])
-            if np.any(inside):
-                g_v, g_aj = (_growth(float(np.max(r[inside]))) for r in (r_v, r_aj))
-                settled &= max(abs(g_v - 1.0), abs(g_aj - 1.0)) < GROW_SETTLED
-                # absolute caps: a cruise uses little of its acceleration budget, and an
-                # unbounded scale would let a later speed change use all of it at once
-                v_total = min(s.scale * s.vscale * g_v, GROW_MAX)
-                s.scale = min(s.scale * g_aj, GROW_MAX)
-                s.vscale = v_total / s.scale
+        for m in timed:        # usage per timed (merged) section, applied to its members
+            inside = (w_t >= w[m.i0]) & (w_t <= w[m.i1])
+            if not np.any(inside):
+                continue
+            g_v, g_aj = (_growth(float(np.max(r[inside]))) for r in (r_v, r_aj))
+            settled &= max(abs(g_v - 1.0), abs(g_aj - 1.0)) < GROW_SETTLED
+            for s in sections:
+                if m.i0 <= s.i0 and s.i1 <= m.i1:
+                    # absolute caps: a cruise uses little of its acceleration budget, and an
+                    # unbounded scale would let a later speed change use all of it at once
+                    v_total = min(s.scale * s.vscale * g_v, GROW_MAX)
+                    s.scale = min(s.scale * g_aj, GROW_MAX)
+                    s.vscale = v_total / s.scale
         if settled:
             break
     if best is None:          # no estimate below GROW_ACCEPT: start from the worst-case bounds
         for s in sections:
             s.scale = s.vscale = 1.0
-        return _plan_with_slack(limits, grid, sections, merge)
+        return _plan_with_slack(limits, grid, sections, merge)[0]
     for s, (scale, vscale) in zip(sections, best[1], strict=True):
         s.scale, s.vscale = scale, vscale
     return best[0]
@@ -754,17 +757,19 @@ def _grid_ratio(law: TimeLaw, grid: _Grid, bound: np.ndarray,
     return w_t, np.max(np.abs(vel) / bound[0], axis=1), np.max(r_aj, axis=1)
 
 
-def _plan_with_slack(limits: Limits, grid: _Grid, sections: list[_Section], merge_ends: bool) -> TimeLaw:
+def _plan_with_slack(limits: Limits, grid: _Grid, sections: list[_Section],
+                     merge_ends: bool) -> tuple[TimeLaw, list[_Section]]:
     """:func:`_plan_sections` with growing slack in the speed passes until ruckig meets
-    every section's target exactly; the law is checked to be continuous and to end at rest."""
+    every section's target exactly; the law is checked to be continuous and to end at rest.
+    Returns the law and the sections it was timed in (after merging)."""
     for slack in (1e-4, 1e-3, 1e-2, 5e-2):
+        timed = [_Section(s.i0, s.i1, s.scale, s.vscale) for s in sections]
         try:
-            law = _plan_sections(limits, grid, [_Section(s.i0, s.i1, s.scale, s.vscale) for s in sections],
-                                 merge_ends=merge_ends, slack=slack)
+            law = _plan_sections(limits, grid, timed, merge_ends=merge_ends, slack=slack)
         except _Overshoot:
             continue
         _check_law(law)
-        return law
+        return law, timed
     raise PlanningFailedError("ruckig: no monotone motion through a path section")
 
 
