@@ -15,7 +15,7 @@ the dense check in :mod:`needleplan.planner` uses to cover every point between s
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -112,41 +112,70 @@ def _span_polynomials(n_ctrl: int) -> np.ndarray:
     return out
 
 
+def span_coefficients(ctrl: np.ndarray) -> np.ndarray:
+    """Power-basis coefficients of a clamped uniform cubic B-spline on each knot span.
+
+    Parameters
+    ----------
+    ctrl : ndarray, shape (n, D)
+
+    Returns
+    -------
+    ndarray, shape (spans, 4, D): ``[k, p]`` is the coefficient of ``(u - k)**p`` on span k.
+    """
+    c = np.asarray(ctrl, dtype=float)
+    poly = _span_polynomials(c.shape[0])
+    idx = np.arange(poly.shape[0])[:, None] + np.arange(4)[None, :]
+    return np.einsum("kbp,kbd->kpd", poly, c[idx])
+
+
+# p! / (p - d)! : the factor of t**(p - d) in the d-th derivative of t**p
+_FALLING = np.array([[1.0, 1.0, 1.0, 1.0], [0.0, 1.0, 2.0, 3.0], [0.0, 0.0, 2.0, 6.0], [0.0, 0.0, 0.0, 6.0]])
+
+
+def span_eval(coef: np.ndarray, u: np.ndarray, deriv: int = 0) -> np.ndarray:
+    """A spline given by :func:`span_coefficients` (or its ``deriv``-th derivative) at u.
+
+    Parameters
+    ----------
+    coef : ndarray, shape (spans, 4, D)
+    u : ndarray, shape (G,), values in [0, spans] (clamped)
+    deriv : int
+
+    Returns
+    -------
+    ndarray, shape (G, D)
+    """
+    spans = coef.shape[0]
+    x = np.clip(np.asarray(u, dtype=float), 0.0, float(spans))
+    k = np.minimum(x.astype(np.intp), spans - 1)
+    if deriv > DEGREE:
+        return np.zeros((x.size, coef.shape[2]))
+    t = (x - k)[:, None]
+    c = coef[k]                                                      # (G, 4, D)
+    out = c[:, DEGREE] * _FALLING[deriv, DEGREE]
+    for p in range(DEGREE - 1, deriv - 1, -1):                       # Horner in t
+        out = out * t + c[:, p] * _FALLING[deriv, p]
+    return out
+
+
 def spline_eval(ctrl: np.ndarray, u: np.ndarray, deriv: int = 0) -> np.ndarray:
     """A clamped uniform cubic B-spline (or its ``deriv``-th derivative) at parameters u.
 
-    Vectorised through the per-span polynomials (:func:`_span_polynomials`), for the hot
+    Vectorised through the per-span polynomials (:func:`span_coefficients`), for the hot
     paths; :func:`basis_matrix` gives the same values as a matrix (used to build the NLP).
 
     Parameters
     ----------
     ctrl : ndarray, shape (n, D)
     u : ndarray, shape (G,), values in [0, n - 3] (clamped)
-    deriv : int, 0..3
+    deriv : int, 0..3 (higher derivatives are zero)
 
     Returns
     -------
     ndarray, shape (G, D)
     """
-    c = np.asarray(ctrl, dtype=float)
-    poly = _span_polynomials(c.shape[0])
-    spans = poly.shape[0]
-    x = np.clip(np.asarray(u, dtype=float), 0.0, float(spans))
-    k = np.minimum(x.astype(np.intp), spans - 1)
-    t = x - k
-    if deriv == 0:
-        powers = np.stack([np.ones_like(t), t, t * t, t * t * t], axis=1)
-    elif deriv == 1:
-        powers = np.stack([np.zeros_like(t), np.ones_like(t), 2.0 * t, 3.0 * t * t], axis=1)
-    elif deriv == 2:
-        powers = np.stack([np.zeros_like(t), np.zeros_like(t), np.full_like(t, 2.0), 6.0 * t], axis=1)
-    elif deriv == 3:
-        powers = np.stack([np.zeros_like(t), np.zeros_like(t), np.zeros_like(t), np.full_like(t, 6.0)], axis=1)
-    else:
-        return np.zeros((x.size, c.shape[1]))
-    weights = np.einsum("gp,gbp->gb", powers, poly[k])               # (G, 4)
-    idx = k[:, None] + np.arange(4)[None, :]
-    return np.einsum("gb,gbd->gd", weights, c[idx])
+    return span_eval(span_coefficients(ctrl), u, deriv)
 
 
 @lru_cache(maxsize=64)
@@ -196,9 +225,13 @@ class Path:
         """Goal pose, shape (3,)."""
         return self.control_points[-1]
 
+    @cached_property
+    def _coefficients(self) -> np.ndarray:
+        return span_coefficients(self.control_points)
+
     def evaluate(self, u: np.ndarray, deriv: int = 0) -> np.ndarray:
         """Pose (or its ``deriv``-th derivative in u) at parameters ``u``, shape (G, 3)."""
-        return spline_eval(self.control_points, np.atleast_1d(u), deriv)
+        return span_eval(self._coefficients, np.atleast_1d(u), deriv)
 
     def derivative_bounds(self, rho_mm: float) -> tuple[float, float]:
         """Upper bounds on |d(x, y)/du| (mm) and rho * |dphi/du| (mm) over the whole curve.

@@ -38,7 +38,7 @@ import numpy as np
 
 from . import kinematics as kin
 from .errors import PlanningFailedError
-from .path import DEGREE, Path, basis_matrix, spline_eval
+from .path import DEGREE, Path, basis_matrix, span_coefficients, span_eval
 from .robot import Robot
 from .samples import Samples
 
@@ -211,7 +211,11 @@ class Reparam:
     def w(self, u: np.ndarray, deriv: int = 0) -> np.ndarray:
         """w or its ``deriv``-th derivative in u at parameters ``u``."""
         x = np.atleast_1d(np.asarray(u, dtype=float)) * self._scale
-        return spline_eval(self.ctrl[:, None], x, deriv)[:, 0] * self._scale ** deriv
+        return span_eval(self._coefficients, x, deriv)[:, 0] * self._scale ** deriv
+
+    @cached_property
+    def _coefficients(self) -> np.ndarray:
+        return span_coefficients(self.ctrl[:, None])
 
     @property
     def w_end(self) -> float:
@@ -244,12 +248,13 @@ def acceleration_feasible(u: np.ndarray, speed_cap: np.ndarray, accel_cap: np.nd
     the ends (ruckig starts and stops the motion): where the cap dips, the profile slows
     down ahead of the dip and speeds up after it, as a time-optimal motion would.
     """
-    v2 = speed_cap ** 2
-    du = np.diff(u)
-    for k in range(1, u.size):
-        v2[k] = min(v2[k], v2[k - 1] + 2.0 * accel_cap[k - 1] * du[k - 1])
-    for k in range(u.size - 2, -1, -1):
-        v2[k] = min(v2[k], v2[k + 1] + 2.0 * accel_cap[k] * du[k])
+    # v2[k] = min(cap2[k], v2[k-1] + s[k-1]) unrolls to min_j<=k (cap2[j] - S[j]) + S[k]
+    # with S the running sum of s: a running minimum (and the same backwards).
+    step = 2.0 * accel_cap[:-1] * np.diff(u)
+    s_fwd = np.concatenate([[0.0], np.cumsum(step)])
+    v2 = s_fwd + np.minimum.accumulate(speed_cap ** 2 - s_fwd)
+    s_bwd = np.concatenate([np.cumsum(step[::-1])[::-1], [0.0]])
+    v2 = s_bwd + np.minimum.accumulate((v2 - s_bwd)[::-1])[::-1]
     return np.sqrt(v2)
 
 
@@ -645,26 +650,13 @@ def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraC
         limits = limits.concat(ex.limits)
     if not (np.all(np.isfinite(d1)) and np.all(np.isfinite(d2)) and np.all(np.isfinite(d3))):
         raise PlanningFailedError("the path passes a singular configuration (infinite joint rates)")
-    # The map w(u) follows the speed bound, made acceleration-feasible so that following it
-    # at constant speed in w uses at most REPARAM_ACCEL_SHARE of the acceleration budget.
-    acc_u = REPARAM_ACCEL_SHARE * SAFETY * np.min(limits.acceleration / np.maximum(np.abs(d1), 1e-12), axis=1)
-    speed = acceleration_feasible(u, parameter_limits(limits, d1, d2, d3), acc_u)
-    reparam = fit_reparam(u, speed, path.spans)
-    # coordinate derivatives in w (chain rule through u(w))
-    w = reparam.w(u)
-    _, uw, uww, uwww = reparam.invert(w)
-    grid = _Grid(w, *chain3(d1, d2, d3, uw, uww, uwww))
-    n_sec = max(int(SECTIONS_PER_SPAN * path.spans), MIN_SECTIONS)
-    edges = np.searchsorted(w, np.linspace(0.0, w[-1], n_sec + 1)).clip(0, g)
-    edges[0], edges[-1] = 0, g
-    edges = np.unique(edges)
-    sections = [_Section(int(edges[k]), int(edges[k + 1])) for k in range(edges.size - 1)]
     bound = limits.stacked()                                              # (3, m)
-    # Merging the start and stop sections usually helps; where one of them has much
-    # tighter limits than the rest it does not: both are timed, the faster is kept.
-    laws = {m: _plan_with_slack(limits, grid, sections, m) for m in (True, False)}
-    merge = min(laws, key=lambda m: laws[m][0].duration_s)
-    law = _grow_sections(limits, grid, sections, merge, bound, *laws[merge])
+    # Two maps w(u) are timed and the faster first law is refined (see _reparam_candidate).
+    cands = [_reparam_candidate(limits, u, d1, d2, d3, path.spans, velocity_only)
+             for velocity_only in (False, True)]
+    reparam, grid, sections, merge, first = min(cands, key=lambda c: c[4][0].duration_s)
+    w = grid.w
+    law = _grow_sections(limits, grid, sections, merge, bound, *first)
     for round_ in range(max_rounds):
         if round_ > 0:
             law = _plan_with_slack(limits, grid, sections, merge)[0]
@@ -683,6 +675,39 @@ def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraC
                 s.scale *= 0.97 / worst
     raise PlanningFailedError(
         f"time parameterisation did not meet the joint limits after {max_rounds} rounds")
+
+
+def _reparam_candidate(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.ndarray, d3: np.ndarray,
+                       spans: int, velocity_only: bool
+                       ) -> tuple[Reparam, _Grid, list[_Section], bool, tuple[TimeLaw, list[_Section]]]:
+    """A timing parameter w(u), its grid, its sections and the first law timed in it.
+
+    w follows the speed bound along the path (dw/du ~ 1 / V(u)), made acceleration-feasible
+    so that following it at constant speed in w uses at most REPARAM_ACCEL_SHARE of the
+    acceleration budget. With ``velocity_only`` the bound is the joint velocity limits
+    alone: w is then nearly proportional to the angle of the joint that moves fastest, so
+    a constant jerk in w is a constant jerk of that joint -- what a short move, which never
+    reaches a cruise speed, needs. Otherwise the curvature terms lower the bound where the
+    path bends, which long moves need.
+
+    Merging the start and stop sections usually helps; where one of them has much tighter
+    limits than the rest it does not: both are timed, the faster is returned with its flag.
+    """
+    acc_u = REPARAM_ACCEL_SHARE * SAFETY * np.min(limits.acceleration / np.maximum(np.abs(d1), 1e-12), axis=1)
+    cap = parameter_limits(limits, d1, d2, d3, velocity_only=velocity_only)
+    reparam = fit_reparam(u, acceleration_feasible(u, cap, acc_u), spans)
+    w = reparam.w(u)
+    _, uw, uww, uwww = reparam.invert(w)
+    grid = _Grid(w, *chain3(d1, d2, d3, uw, uww, uwww))
+    g = u.size - 1
+    n_sec = max(int(SECTIONS_PER_SPAN * spans), MIN_SECTIONS)
+    edges = np.searchsorted(w, np.linspace(0.0, w[-1], n_sec + 1)).clip(0, g)
+    edges[0], edges[-1] = 0, g
+    edges = np.unique(edges)
+    sections = [_Section(int(edges[k]), int(edges[k + 1])) for k in range(edges.size - 1)]
+    laws = {m: _plan_with_slack(limits, grid, sections, m) for m in (True, False)}
+    merge = min(laws, key=lambda m: laws[m][0].duration_s)
+    return reparam, grid, sections, merge, laws[merge]
 
 
 def _grow_sections(limits: Limits, grid: _Grid, sections: list[_Section], merge: bool,
