@@ -259,30 +259,71 @@ def topp_samples(robot: npl.Robot, pairs: list[tuple[np.ndarray, np.ndarray, str
     return samples
 
 
-def topp_ratio(robot: npl.Robot, results: list[npl.PlanResult]) -> dict[str, float] | None:
+def short_moves(robot: npl.Robot, count: int, seed: int = 11) -> list[npl.PlanResult]:
+    """Plans (mode auto) of random short moves: a start anywhere in the workspace, the goal
+    10 or 40 mm (scale drawn) away in x and y at most, the orientation changed by at most
+    0.01 rad per mm of that scale; requests that are refused are skipped."""
+    rng = np.random.default_rng(seed)
+    out: list[npl.PlanResult] = []
+    while len(out) < count:
+        a = rng.uniform([-150, -150, -1.2], [150, 150, 1.2])
+        b = a + rng.uniform(-1.0, 1.0, 3) * float(rng.choice([10.0, 40.0])) * np.array([1.0, 1.0, 0.01])
+        try:
+            out.append(npl.plan(robot, a, b))
+        except InfeasibleError:
+            pass
+    return out
+
+
+def topp_duration(robot: npl.Robot, r: npl.PlanResult) -> float | None:
+    """TOPP-RA's time-optimal duration (s) along the plan's path under the velocity and
+    acceleration limits alone; None without toppra or when TOPP-RA fails on the path."""
     try:
         import toppra as ta
         import toppra.algorithm as algo
         import toppra.constraint as constraint
     except ImportError:
         return None
-    ta.setup_logging("WARNING")
+    ta.setup_logging("ERROR")
     lim = robot.limits
     vl, al = np.array(lim.max_velocity_rad_s), np.array(lim.max_acceleration_rad_s2)
-    ratios = []
+    u = np.linspace(0.0, r.path.spans, 2001)
+    th = np.unwrap(kin.joint_angles(robot, r.path.evaluate(u), r.mode), axis=0)
+    inst = algo.TOPPRA([constraint.JointVelocityConstraint(np.stack([-vl, vl], 1)),
+                        constraint.JointAccelerationConstraint(np.stack([-al, al], 1))],
+                       ta.SplineInterpolator(u, th), gridpoints=np.linspace(0.0, r.path.spans, 1001),
+                       parametrizer="ParametrizeConstAccel")
+    traj = inst.compute_trajectory()
+    return None if traj is None else float(traj.duration)
+
+
+def duration_references(robot: npl.Robot, results: list[npl.PlanResult]) -> list[dict[str, float | None]]:
+    """Per plan: its duration, TOPP-RA's (velocity + acceleration) and the jerk-limited
+    optimum (benchmarks/jerk_optimum.py), s."""
+    from jerk_optimum import jerk_limited_optimum  # noqa: E402 - a sibling script module
+
+    out = []
     for r in results:
         if r.duration_s <= 0:
             continue
-        u = np.linspace(0.0, r.path.spans, 2001)
-        th = np.unwrap(kin.joint_angles(robot, r.path.evaluate(u), r.mode), axis=0)
-        inst = algo.TOPPRA([constraint.JointVelocityConstraint(np.stack([-vl, vl], 1)),
-                            constraint.JointAccelerationConstraint(np.stack([-al, al], 1))],
-                           ta.SplineInterpolator(u, th), gridpoints=np.linspace(0.0, r.path.spans, 1001),
-                           parametrizer="ParametrizeConstAccel")
-        traj = inst.compute_trajectory()
-        if traj is not None:
-            ratios.append(r.duration_s / traj.duration)
-    return {"paths": len(ratios), "median": statistics.median(ratios), "max": max(ratios)}
+        out.append({"duration_s": r.duration_s, "topp_s": topp_duration(robot, r),
+                    "jerk_optimum_s": jerk_limited_optimum(robot, r.path, r.mode, r.trajectory)})
+    return out
+
+
+def ratio_summary(refs: list[dict[str, float | None]], num: str, den: str) -> dict[str, float] | None:
+    """Median, max and count above 1.3 of refs[num] / refs[den] where both are known."""
+    ratios = [float(x[num]) / float(x[den]) for x in refs if x[num] is not None and x[den] is not None]
+    if not ratios:
+        return None
+    return {"paths": len(ratios), "of": len(refs), "median": statistics.median(ratios), "max": max(ratios),
+            "p90": float(np.percentile(ratios, 90)), "over_1_3": sum(q > 1.3 for q in ratios)}
+
+
+def topp_ratio(robot: npl.Robot, results: list[npl.PlanResult]) -> dict[str, float] | None:
+    """Duration / TOPP-RA optimum over the plans (None without toppra)."""
+    refs = [{"duration_s": r.duration_s, "topp_s": topp_duration(robot, r)} for r in results if r.duration_s > 0]
+    return ratio_summary(refs, "duration_s", "topp_s")
 
 
 def measure(repeats: int = 30, pairs: int = 60, topp_pairs: int = 20, cli_repeats: int = 5,

@@ -3,7 +3,7 @@
 Run from the repository root::
 
     python benchmarks/run_all.py [--quick] [--out benchmarks/RESULTS.md] [--json figures.json]
-                                 [--readme benchmarks/README.md]
+                                 [--readme README.md --readme benchmarks/README.md]
 
 One process runs the in-process benchmarks one after another (IK, workspace, planner, insertion)
 with numpy's thread pools pinned to one thread (``OMP_NUM_THREADS=1``, ``OPENBLAS_NUM_THREADS=1``,
@@ -11,7 +11,7 @@ with numpy's thread pools pinned to one thread (``OMP_NUM_THREADS=1``, ``OPENBLA
 memory. Each ratio's baseline runs in the same run: the pure-Python seed IK, the port of the seed's
 workspace loop, straight line + ruckig, the TOPP-RA optimum, a bare interpreter start. The
 Markdown table (what, figure, goal, baseline/ratio, status) is printed and written to ``--out``,
-under a header with the UTC date, the machine, the versions and this command. ``--readme`` also
+under a header with the UTC date, the machine, the versions and this command. ``--readme`` (repeatable) also
 replaces the block between ``<!-- bench-table:begin -->`` and ``<!-- bench-table:end -->`` in that
 file. ``--quick`` runs small counts for a smoke test (well under a minute); the figures are then
 noisier, but the table has the same rows.
@@ -67,6 +67,8 @@ ROWS = (
     "Whole plan(), seed move, warm median",
     "Duration / TOPP-RA optimum, median",
     "Duration / TOPP-RA optimum, max",
+    "Duration / TOPP-RA optimum, short moves",
+    "Duration / jerk-limited optimum",
     "Connected-but-not-straight pairs, success",
     "Connected-but-not-straight pairs, median time",
     "CLI wall time",
@@ -80,7 +82,7 @@ ROWS = (
 COUNTS = {
     "ik_poses": (1_000_000, 100_000), "ik_repeat": (7, 3), "ik_baseline": (100_000, 10_000),
     "ws_repeat": (20, 3), "ws_port_step": (6, 15), "ws_port_repeat": (3, 1),
-    "plan_repeats": (30, 5), "pairs": (60, 4), "topp_pairs": (20, 4), "cli_repeats": (5, 3),
+    "plan_repeats": (30, 5), "pairs": (60, 4), "topp_pairs": (20, 4), "short_moves": (30, 3), "cli_repeats": (5, 3),
     "ins_repeats": (15, 3),
 }
 
@@ -222,14 +224,38 @@ def topp_rows(tr: dict[str, float] | None, n_plans: int) -> list[Row]:
             Row(ROWS[9], f"{tr['max']:.3f}", "≤ 1.3", base, status(tr["max"], 1.3))]
 
 
+def reference_rows(short: dict[str, Any] | None, floor: dict[str, Any] | None,
+                   jerk: dict[str, Any] | None) -> list[Row]:
+    """Short moves against TOPP-RA, with the jerk-limited optimum as the floor; all plans
+    against the jerk-limited optimum."""
+    if short is None or floor is None:
+        rows = [Row(ROWS[10], "not measured", "≤ 1.3", "toppra not installed: pip install -e '.[bench]'",
+                    "not measured")]
+    else:
+        rows = [Row(f"{ROWS[10]} (10-40 mm, mode auto; {short['paths']} of {short['of']} plans)",
+                    f"median {short['median']:.3f}, max {short['max']:.3f}; {short['over_1_3']} of "
+                    f"{short['paths']} over 1.3", "≤ 1.3",
+                    f"the jerk-limited optimum on the same paths (no time law that keeps the jerk limits "
+                    f"does better): median {floor['median']:.3f}, max {floor['max']:.3f} × TOPP-RA; "
+                    f"{floor['over_1_3']} of {floor['paths']} over 1.3", status(short["max"], 1.3))]
+    if jerk is None:
+        rows.append(Row(ROWS[11], "not measured", "none set", "no jerk-limited optimum converged", "info"))
+    else:
+        rows.append(Row(f"{ROWS[11]} (velocity, acceleration and jerk limits; all {jerk['paths']} plans above)",
+                        f"median {jerk['median']:.3f}, p90 {jerk['p90']:.3f}, max {jerk['max']:.3f}", "none set",
+                        "direct collocation with IPOPT, constant-jerk pieces, limits at the piece boundaries "
+                        "(benchmarks/jerk_optimum.py): at or below the true optimum", "info"))
+    return rows
+
+
 def pairs_rows(hp: dict[str, Any]) -> list[Row]:
     n = hp["pairs"]
     return [
-        Row(f"{ROWS[10]} ({n} random pairs, one mode each; planned and verified at 1 kHz)",
+        Row(f"{ROWS[12]} ({n} random pairs, one mode each; planned and verified at 1 kHz)",
             f"{100 * hp['success_rate']:.1f} % ({hp['planned_and_verified']}/{n})", "≥ 95 %",
             f"straight line + ruckig: {100 * hp['baseline_straight_line_success']:.1f} %",
             status(hp["success_rate"], 0.95, at_least=True)),
-        Row(f"{ROWS[11]} (plan() with its 1 kHz verification, caches warm; p95 {hp['p95_ms']:.0f} ms; "
+        Row(f"{ROWS[13]} (plan() with its 1 kHz verification, caches warm; p95 {hp['p95_ms']:.0f} ms; "
             f"first pass, building the per-mode grids: median {hp['first_pass_median_ms']:.1f} ms)",
             f"{hp['median_ms']:.1f} ms", "≤ 50 ms median",
             f"straight line + ruckig: {hp['baseline_median_ms']:.1f} ms median "
@@ -241,10 +267,10 @@ def pairs_rows(hp: dict[str, Any]) -> list[Row]:
 def cli_rows(c: dict[str, Any]) -> list[Row]:
     mib = c["maxrss_kib_max"] / 1024
     return [
-        Row(f"{ROWS[12]}: `{c['command']}` (median of {c['repeats']} fresh processes)",
+        Row(f"{ROWS[14]}: `{c['command']}` (median of {c['repeats']} fresh processes)",
             f"{c['wall_s_median']:.2f} s", "≤ 1 s",
             f"bare `python -c pass`: {c['bare_python_wall_s_median']:.3f} s", status(c["wall_s_median"], 1.0)),
-        Row(f"{ROWS[15]} (ru_maxrss of the `needleplan plan` child, max over its runs)",
+        Row(f"{ROWS[17]} (ru_maxrss of the `needleplan plan` child, max over its runs)",
             f"{mib:.0f} MiB", "none set",
             f"bare `python -c pass`: {c['bare_python_maxrss_kib_max'] / 1024:.0f} MiB (both started by a "
             f"launcher of {c['launcher_kib_max'] / 1024:.0f} MiB, the floor of either figure)", "info"),
@@ -255,11 +281,11 @@ def insertion_rows(f: dict[str, Any]) -> list[Row]:
     single, seg = f["cases"]["single"], f["cases"]["segment"]
     goal = f"≤ {bench_insertion.GOAL_MS:g} ms"
     return [
-        Row(f"{ROWS[13]}: target (10, 40) mm via entry (0, 0), approach + insertion + retraction, "
+        Row(f"{ROWS[15]}: target (10, 40) mm via entry (0, 0), approach + insertion + retraction, "
             f"median of {f['repeats']}", f"{single['median_ms']:.1f} ms (approach {single['approach_ms']:.0f})",
             goal, f"plan() of the approach alone: {f['baseline_approach_ms']:.1f} ms; "
             f"{f['ratio_to_baseline']:.1f}× its time", status(single["median_ms"], bench_insertion.GOAL_MS)),
-        Row(f"{ROWS[14]}: entry chosen on (-40, 0)-(40, -10) mm, one keep-out circle",
+        Row(f"{ROWS[16]}: entry chosen on (-40, 0)-(40, -10) mm, one keep-out circle",
             f"{seg['median_ms']:.1f} ms (approach {seg['approach_ms']:.0f})", goal,
             f"{seg['median_ms'] / f['baseline_approach_ms']:.1f}× the approach alone",
             status(seg["median_ms"], bench_insertion.GOAL_MS)),
@@ -329,10 +355,22 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
                      f"{hp['refusals'] or 'none'}.")
         return pairs_rows(hp)
 
+    plans: list[Any] = []
+
     def topp() -> list[Row]:
-        samples = bench_plan.topp_samples(robot, hard[:k["topp_pairs"]])
-        tr = figures["topp_ratio"] = bench_plan.topp_ratio(robot, samples)
-        return topp_rows(tr, len(samples))
+        plans.extend(bench_plan.topp_samples(robot, hard[:k["topp_pairs"]]))
+        tr = figures["topp_ratio"] = bench_plan.topp_ratio(robot, plans)
+        return topp_rows(tr, len(plans))
+
+    def references() -> list[Row]:
+        short = bench_plan.duration_references(robot, bench_plan.short_moves(robot, k["short_moves"]))
+        every = bench_plan.duration_references(robot, plans) + short
+        f = figures["references"] = {
+            "short_vs_topp": bench_plan.ratio_summary(short, "duration_s", "topp_s"),
+            "short_floor": bench_plan.ratio_summary(short, "jerk_optimum_s", "topp_s"),
+            "all_vs_jerk_optimum": bench_plan.ratio_summary(every, "duration_s", "jerk_optimum_s"),
+            "plans": every}
+        return reference_rows(f["short_vs_topp"], f["short_floor"], f["all_vs_jerk_optimum"])
 
     def ins() -> list[Row]:
         return insertion_rows(figures.setdefault("insertion", bench_insertion.measure(k["ins_repeats"])))
@@ -340,17 +378,18 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
     section("IK", ROWS[0:2], ik)
     section("workspace", ROWS[2:4], ws)
     section("plan, seed move", ROWS[4:8], seed)     # first plan() in the process: the cold figure
-    section("CLI (subprocesses)", (ROWS[12], ROWS[15]), cli)
-    section("connected-but-not-straight pairs", ROWS[10:12], pairs)
+    section("CLI (subprocesses)", (ROWS[14], ROWS[17]), cli)
+    section("connected-but-not-straight pairs", ROWS[12:14], pairs)
     section("TOPP-RA ratio", ROWS[8:10], topp)
-    section("insertion", ROWS[13:15], ins)
+    section("jerk-limited optimum", ROWS[10:12], references)
+    section("insertion", ROWS[15:17], ins)
     rss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     figures["self_maxrss_kib"] = rss_kib
     figures["self_maxrss_mib_after"] = rss
     peak_in = next((name for name, mib in rss.items() if mib >= rss_kib / 1024), "?")
     notes.append("Peak RSS of the benchmark process after each section: "
                  + ", ".join(f"{name} {mib:.0f} MiB" for name, mib in rss.items()) + ".")
-    rows.append(Row(f"{ROWS[16]} (ru_maxrss of this process after all in-process benchmarks)",
+    rows.append(Row(f"{ROWS[18]} (ru_maxrss of this process after all in-process benchmarks)",
                     f"{rss_kib / 1024:.0f} MiB", "none set",
                     f"peak first reached in the {peak_in} section", "info"))
     rows.sort(key=lambda r: ROWS.index(label_of(r)))
@@ -369,7 +408,8 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="small counts, for a smoke test (under a minute)")
     ap.add_argument("--out", default=os.path.join("benchmarks", "RESULTS.md"), help="Markdown file to write")
     ap.add_argument("--json", help="also write the raw figures to this JSON file")
-    ap.add_argument("--readme", help="replace the bench-table block of this Markdown file with the table")
+    ap.add_argument("--readme", action="append", default=[],
+                    help="replace the bench-table block of this Markdown file with the table (repeatable)")
     args = ap.parse_args()
 
     command = shlex.join(["python", os.path.relpath(sys.argv[0], REPO), *sys.argv[1:]])
@@ -415,15 +455,15 @@ def main() -> None:
             json.dump({"command": command, "started_utc": started.isoformat(), "wall_s": wall,
                        "machine": machine_line(), "load_start": load0, "load_end": load1, **figures},
                       fh, indent=2, default=str)
-    if args.readme:
-        with open(args.readme) as fh:
+    for readme in args.readme:
+        with open(readme) as fh:
             text = fh.read()
         block = f"<!-- bench-table:begin -->\n{md}<!-- bench-table:end -->"
         new, n = re.subn(r"^<!-- bench-table:begin -->$.*?^<!-- bench-table:end -->$", lambda _: block, text,
                          flags=re.S | re.M)
         if n != 1:
-            sys.exit(f"{args.readme}: expected one <!-- bench-table:begin --> ... <!-- bench-table:end --> block")
-        with open(args.readme, "w") as fh:
+            sys.exit(f"{readme}: expected one <!-- bench-table:begin --> ... <!-- bench-table:end --> block")
+        with open(readme, "w") as fh:
             fh.write(new)
     _log(f"[run_all] wrote {args.out}; wall time {wall:.1f} s")
     sys.exit(1 if figures["failed"] else 0)

@@ -25,6 +25,8 @@ ROWS = (
     "Whole plan(), seed move, warm median",
     "Duration / TOPP-RA optimum, median",
     "Duration / TOPP-RA optimum, max",
+    "Duration / TOPP-RA optimum, short moves",
+    "Duration / jerk-limited optimum",
     "Connected-but-not-straight pairs, success",
     "Connected-but-not-straight pairs, median time",
     "CLI wall time",
