@@ -455,10 +455,10 @@ def main() -> None:
             json.dump({"command": command, "started_utc": started.isoformat(), "wall_s": wall,
                        "machine": machine_line(), "load_start": load0, "load_end": load1, **figures},
                       fh, indent=2, default=str)
+    block = f"<!-- bench-table:begin -->\n{md}<!-- bench-table:end -->"
     for readme in args.readme:
         with open(readme) as fh:
             text = fh.read()
-        block = f"<!-- bench-table:begin -->\n{md}<!-- bench-table:end -->"
         new, n = re.subn(r"^<!-- bench-table:begin -->$.*?^<!-- bench-table:end -->$", lambda _: block, text,
                          flags=re.S | re.M)
         if n != 1:
