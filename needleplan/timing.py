@@ -10,6 +10,9 @@ time-parameterises the one-dimensional path parameter u in sections:
    ``theta_dddot = theta''' u_dot**3 + 3 theta'' u_dot u_ddot + theta' u_dddot``, bounds
    (V, A, J) on |u_dot|, |u_ddot|, |u_dddot| that respect every joint's velocity,
    acceleration and jerk limit follow at each grid point (:func:`parameter_limits`).
+   The path parameter is first mapped to a timing parameter w(u) in which the bound on the
+   speed is nearly uniform; two maps are tried and the faster is kept
+   (:func:`_reparam_candidate`). Steps 2-5 work in w.
 2. The grid is cut into sections with the smallest bounds of their points. Section
    boundaries are crossed at a constant speed (zero path acceleration); a forward and a
    backward pass choose the largest boundary speeds from which the neighbouring sections
@@ -47,10 +50,10 @@ GRID_PER_SPAN = 48      # dense grid for the derivative bounds
 _H_U = 1e-4             # finite-difference step in u for theta'' and theta'''
 REPARAM_PER_SPAN = 1
 SMOOTH_MIN_P = 6.0      # exponent of the smooth minimum of the speed caps
-CRUISE_FLATTEN = 0.01     # a section bound within this of its boundary speeds is a cruise
+CRUISE_FLATTEN = 0.01   # a section bound within this of its boundary speeds is a cruise
 SPEED_FRACTIONS = (1.0, 0.8, 0.6, 0.45, 0.3)  # speed bounds tried per section (of the largest)
-SECTIONS_PER_SPAN = 0.5     # timing sections per knot span of the path
-MIN_SECTIONS = 2
+SECTIONS_PER_SPAN = 0.5  # timing sections per knot span of the path
+MIN_SECTIONS = 2        # a start and a stop section at least
 REPARAM_ACCEL_SHARE = 0.4  # share of the acceleration budget the map w(u) may use
 GROW_ROUNDS = 5         # rounds of rescaling sections to the limit share they use
 GROW_TARGET = 0.98      # peak limit ratio a rescaled section aims for
@@ -692,6 +695,17 @@ def _reparam_candidate(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.nda
 
     Merging the start and stop sections usually helps; where one of them has much tighter
     limits than the rest it does not: both are timed, the faster is returned with its flag.
+
+    Parameters
+    ----------
+    u : ndarray, shape (G,)
+        Grid of the path parameter over [0, spans].
+    d1, d2, d3 : ndarray, shape (G, m)
+        First three derivatives in u of every coordinate with limits (joints, extras).
+
+    Returns
+    -------
+    (reparam, grid in w, sections, merge flag, (first law, its timed sections))
     """
     acc_u = REPARAM_ACCEL_SHARE * SAFETY * np.min(limits.acceleration / np.maximum(np.abs(d1), 1e-12), axis=1)
     cap = parameter_limits(limits, d1, d2, d3, velocity_only=velocity_only)
