@@ -297,18 +297,27 @@ def topp_duration(robot: npl.Robot, r: npl.PlanResult) -> float | None:
     return None if traj is None else float(traj.duration)
 
 
-def duration_references(robot: npl.Robot, results: list[npl.PlanResult]) -> list[dict[str, float | None]]:
-    """Per plan: its duration, TOPP-RA's (velocity + acceleration) and the jerk-limited
-    optimum (benchmarks/jerk_optimum.py), s."""
+def _moving(results: list[npl.PlanResult]) -> list[npl.PlanResult]:
+    return [r for r in results if r.duration_s > 0]
+
+
+def duration_references(robot: npl.Robot, results: list[npl.PlanResult],
+                        jerk_optimum: bool = True) -> list[dict[str, float | None]]:
+    """Per plan that moves: its duration, TOPP-RA's (velocity + acceleration) and, with
+    ``jerk_optimum``, the jerk-limited optimum (benchmarks/jerk_optimum.py), s."""
+    refs: list[dict[str, float | None]] = [{"duration_s": r.duration_s, "topp_s": topp_duration(robot, r)}
+                                           for r in _moving(results)]
+    if jerk_optimum:
+        add_jerk_optimum(robot, results, refs)
+    return refs
+
+
+def add_jerk_optimum(robot: npl.Robot, results: list[npl.PlanResult], refs: list[dict[str, float | None]]) -> None:
+    """Add ``jerk_optimum_s`` to the references of ``results`` made by :func:`duration_references`."""
     from jerk_optimum import jerk_limited_optimum  # noqa: E402 - a sibling script module
 
-    out = []
-    for r in results:
-        if r.duration_s <= 0:
-            continue
-        out.append({"duration_s": r.duration_s, "topp_s": topp_duration(robot, r),
-                    "jerk_optimum_s": jerk_limited_optimum(robot, r.path, r.mode, r.trajectory)})
-    return out
+    for r, ref in zip(_moving(results), refs, strict=True):
+        ref["jerk_optimum_s"] = jerk_limited_optimum(robot, r.path, r.mode, r.trajectory)
 
 
 def ratio_summary(refs: list[dict[str, float | None]], num: str, den: str) -> dict[str, float] | None:
@@ -322,8 +331,7 @@ def ratio_summary(refs: list[dict[str, float | None]], num: str, den: str) -> di
 
 def topp_ratio(robot: npl.Robot, results: list[npl.PlanResult]) -> dict[str, float] | None:
     """Duration / TOPP-RA optimum over the plans (None without toppra)."""
-    refs = [{"duration_s": r.duration_s, "topp_s": topp_duration(robot, r)} for r in results if r.duration_s > 0]
-    return ratio_summary(refs, "duration_s", "topp_s")
+    return ratio_summary(duration_references(robot, results, jerk_optimum=False), "duration_s", "topp_s")
 
 
 def measure(repeats: int = 30, pairs: int = 60, topp_pairs: int = 20, cli_repeats: int = 5,

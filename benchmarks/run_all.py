@@ -356,15 +356,18 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
         return pairs_rows(hp)
 
     plans: list[Any] = []
+    plan_refs: list[dict[str, Any]] = []        # TOPP-RA per plan, shared by the next section
 
     def topp() -> list[Row]:
         plans.extend(bench_plan.topp_samples(robot, hard[:k["topp_pairs"]]))
-        tr = figures["topp_ratio"] = bench_plan.topp_ratio(robot, plans)
+        plan_refs.extend(bench_plan.duration_references(robot, plans, jerk_optimum=False))
+        tr = figures["topp_ratio"] = bench_plan.ratio_summary(plan_refs, "duration_s", "topp_s")
         return topp_rows(tr, len(plans))
 
     def references() -> list[Row]:
         short = bench_plan.duration_references(robot, bench_plan.short_moves(robot, k["short_moves"]))
-        every = bench_plan.duration_references(robot, plans) + short
+        bench_plan.add_jerk_optimum(robot, plans, plan_refs)
+        every = plan_refs + short
         f = figures["references"] = {
             "short_vs_topp": bench_plan.ratio_summary(short, "duration_s", "topp_s"),
             "short_floor": bench_plan.ratio_summary(short, "jerk_optimum_s", "topp_s"),

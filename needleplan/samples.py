@@ -61,3 +61,17 @@ class Samples:
     def duration_s(self) -> float:
         """Time of the last sample, s."""
         return float(self.t_s[-1])
+
+
+def sample_times(duration_s: float, rate_hz: float) -> np.ndarray:
+    """Times from 0 at ``rate_hz``, the last exactly at ``duration_s``, shape (K,), s.
+
+    A last step shorter than 1/rate_hz is kept (the end time is always a sample); one
+    within 1e-9 of a whole step moves the last regular sample onto the end.
+    """
+    n = int(np.floor(duration_s * rate_hz + 1e-9))
+    t = np.arange(n + 1) / rate_hz
+    if t[-1] < duration_s - 1e-12:
+        return np.append(t, duration_s)
+    t[-1] = duration_s
+    return t

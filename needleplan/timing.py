@@ -36,6 +36,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 
@@ -43,7 +44,7 @@ from . import kinematics as kin
 from .errors import PlanningFailedError
 from .path import DEGREE, Path, basis_matrix, span_coefficients, span_eval
 from .robot import Robot
-from .samples import Samples
+from .samples import Samples, sample_times
 
 SAFETY = 0.97           # fraction of each joint limit the time law plans for
 GRID_PER_SPAN = 48      # dense grid for the derivative bounds
@@ -84,8 +85,9 @@ def path_joint_derivatives(robot: Robot, path: Path, u: np.ndarray, mode: str) -
     """theta and its first three derivatives in u at parameters u, each (G, 3).
 
     The first derivative is exact, ``-B^-1 A q'(u)``; the second and third are central
-    differences of it with step 1e-4 (truncation error ~1e-8 relative; at a knot, where the
-    third derivative jumps, the average of its two one-sided values).
+    differences of it with step 1e-4: theta'' to ~1e-8 and theta''' to ~1e-6 of their largest
+    values, where rounding dominates (on the seed path, against steps 2e-4 and 1e-3). At a
+    knot, where the third derivative jumps, it is the average of its two one-sided values.
     """
     u = np.asarray(u, dtype=float)
     h = _H_U
@@ -597,13 +599,7 @@ class Trajectory:
 
     def sample_rate(self, rate_hz: float) -> Samples:
         """Samples at ``rate_hz`` from t = 0, the last sample exactly at the end time."""
-        n = int(np.floor(self.duration_s * rate_hz + 1e-9))
-        t = np.arange(n + 1) / rate_hz
-        if t[-1] < self.duration_s - 1e-12:
-            t = np.append(t, self.duration_s)
-        else:
-            t[-1] = self.duration_s
-        return self.sample(t)
+        return self.sample(sample_times(self.duration_s, rate_hz))
 
 
 def _continuous(theta: np.ndarray, theta0: np.ndarray) -> np.ndarray:
@@ -655,11 +651,11 @@ def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraC
         raise PlanningFailedError("the path passes a singular configuration (infinite joint rates)")
     bound = limits.stacked()                                              # (3, m)
     # Two maps w(u) are timed and the faster first law is refined (see _reparam_candidate).
-    cands = [_reparam_candidate(limits, u, d1, d2, d3, path.spans, velocity_only)
-             for velocity_only in (False, True)]
-    reparam, grid, sections, merge, first = min(cands, key=lambda c: c[4][0].duration_s)
+    best = min((_reparam_candidate(limits, u, d1, d2, d3, path.spans, velocity_only)
+                for velocity_only in (False, True)), key=lambda c: c.law.duration_s)
+    reparam, grid, sections, merge = best.reparam, best.grid, best.sections, best.merge
     w = grid.w
-    law = _grow_sections(limits, grid, sections, merge, bound, *first)
+    law = _grow_sections(limits, grid, sections, merge, bound, best.law, best.timed)
     for round_ in range(max_rounds):
         if round_ > 0:
             law = _plan_with_slack(limits, grid, sections, merge)[0]
@@ -680,9 +676,20 @@ def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraC
         f"time parameterisation did not meet the joint limits after {max_rounds} rounds")
 
 
+class _Candidate(NamedTuple):
+    """A timing parameter with its grid, its sections, the merge flag and the first law
+    timed in it (with the sections it was timed in, after merging)."""
+
+    reparam: Reparam
+    grid: _Grid
+    sections: list[_Section]
+    merge: bool
+    law: TimeLaw
+    timed: list[_Section]
+
+
 def _reparam_candidate(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.ndarray, d3: np.ndarray,
-                       spans: int, velocity_only: bool
-                       ) -> tuple[Reparam, _Grid, list[_Section], bool, tuple[TimeLaw, list[_Section]]]:
+                       spans: int, velocity_only: bool) -> _Candidate:
     """A timing parameter w(u), its grid, its sections and the first law timed in it.
 
     w follows the speed bound along the path (dw/du ~ 1 / V(u)), made acceleration-feasible
@@ -702,10 +709,6 @@ def _reparam_candidate(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.nda
         Grid of the path parameter over [0, spans].
     d1, d2, d3 : ndarray, shape (G, m)
         First three derivatives in u of every coordinate with limits (joints, extras).
-
-    Returns
-    -------
-    (reparam, grid in w, sections, merge flag, (first law, its timed sections))
     """
     acc_u = REPARAM_ACCEL_SHARE * SAFETY * np.min(limits.acceleration / np.maximum(np.abs(d1), 1e-12), axis=1)
     cap = parameter_limits(limits, d1, d2, d3, velocity_only=velocity_only)
@@ -721,7 +724,7 @@ def _reparam_candidate(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.nda
     sections = [_Section(int(edges[k]), int(edges[k + 1])) for k in range(edges.size - 1)]
     laws = {m: _plan_with_slack(limits, grid, sections, m) for m in (True, False)}
     merge = min(laws, key=lambda m: laws[m][0].duration_s)
-    return reparam, grid, sections, merge, laws[merge]
+    return _Candidate(reparam, grid, sections, merge, *laws[merge])
 
 
 def _grow_sections(limits: Limits, grid: _Grid, sections: list[_Section], merge: bool,
@@ -738,6 +741,7 @@ def _grow_sections(limits: Limits, grid: _Grid, sections: list[_Section], merge:
     where needed.
     """
     w = grid.w
+    initial = law
     best: tuple[TimeLaw, list[tuple[float, float]]] | None = None
     for round_ in range(GROW_ROUNDS + 1):
         if round_ > 0:
@@ -764,10 +768,10 @@ def _grow_sections(limits: Limits, grid: _Grid, sections: list[_Section], merge:
                     s.vscale = v_total / s.scale
         if settled:
             break
-    if best is None:          # no estimate below GROW_ACCEPT: start from the worst-case bounds
+    if best is None:          # no estimate below GROW_ACCEPT: back to the worst-case bounds
         for s in sections:
             s.scale = s.vscale = 1.0
-        return _plan_with_slack(limits, grid, sections, merge)[0]
+        return initial
     for s, (scale, vscale) in zip(sections, best[1], strict=True):
         s.scale, s.vscale = scale, vscale
     return best[0]
@@ -785,15 +789,19 @@ def _grid_ratio(law: TimeLaw, grid: _Grid, bound: np.ndarray,
     """Estimated limit ratio of ``law`` at ``rate_hz``: the coordinate derivatives in w
     (grid ``w``, each (G, m)) interpolated linearly. Returns w at the samples and the
     ratio, each (K,)."""
-    t = np.append(np.arange(0.0, law.duration_s, 1.0 / rate_hz), law.duration_s)
-    w_t, wd, wdd, wddd = law.evaluate(t)
+    w_t, wd, wdd, wddd = law.evaluate(sample_times(law.duration_s, rate_hz))
     w = grid.w
     k = np.clip(np.searchsorted(w, w_t), 1, w.size - 1)
     f = ((w_t - w[k - 1]) / (w[k] - w[k - 1]))[:, None]
     d1, d2, d3 = ((1.0 - f) * e[k - 1] + f * e[k] for e in (grid.e1, grid.e2, grid.e3))
-    vel, acc, jerk = chain3(d1, d2, d3, wd, wdd, wddd)
+    return (w_t, *_usage(*chain3(d1, d2, d3, wd, wdd, wddd), bound))
+
+
+def _usage(vel: np.ndarray, acc: np.ndarray, jerk: np.ndarray, bound: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Largest |velocity| / limit and largest |acceleration or jerk| / limit over the
+    coordinates at each sample, each (K,), from derivatives (K, m) and ``bound`` (3, m)."""
     r_aj = np.maximum(np.abs(acc) / bound[1], np.abs(jerk) / bound[2])
-    return w_t, np.max(np.abs(vel) / bound[0], axis=1), np.max(r_aj, axis=1)
+    return np.max(np.abs(vel) / bound[0], axis=1), np.max(r_aj, axis=1)
 
 
 def _plan_with_slack(limits: Limits, grid: _Grid, sections: list[_Section],
@@ -843,7 +851,4 @@ def _limit_ratio(traj: Trajectory, smp: Samples, extra: Sequence[ExtraCoordinate
             vel.append(xv[:, None])
             acc.append(xa[:, None])
             jerk.append(xj[:, None])
-    v = np.abs(np.hstack(vel)) / bound[0]
-    a = np.abs(np.hstack(acc)) / bound[1]
-    j = np.abs(np.hstack(jerk)) / bound[2]
-    return np.max(np.maximum(np.maximum(v, a), j), axis=1)
+    return np.maximum(*_usage(np.hstack(vel), np.hstack(acc), np.hstack(jerk), bound))

@@ -310,7 +310,8 @@ def workspace(robot: Robot, phi_rad: float | Sequence[float] | np.ndarray = 0.0,
         (default: the seed's -180 to 180 mm in 1 mm steps).
     mode : str, optional
         Working mode such as ``"+-+"``: also compute the type-2 index and the
-        singularity-free region of that mode (costs about 10x the reach test).
+        singularity-free region of that mode (about 6x the time of the reach test alone
+        over 37 orientations: see the benchmark table).
     type2_sign : {+1, -1}, optional
         Sign of the singularity-free region to report; default: the sign that covers more
         cells with ``|index| >= robot.planning.type2_min`` over all orientations.

@@ -17,7 +17,6 @@ from ..errors import (
     Violation,
 )
 from ..robot import Robot
-from .entry import _segment_distance
 from .geometry import InsertionLine, KeepOut
 
 
@@ -120,10 +119,10 @@ def _line_refusal(robot: Robot, line: InsertionLine, modes: Sequence[tuple[str, 
 def _blocked_refusal(line: InsertionLine, circles: Sequence[KeepOut], clearance_mm: float, prefix: str) -> InsertionError | None:
     bad = []
     for i, c in enumerate(circles):
-        dist = float(_segment_distance(np.asarray(c.centre_mm), line.entry_mm, line.target_mm))
-        short = c.radius_mm + clearance_mm - dist
+        gap = float(c.gap_mm(line.entry_mm, line.target_mm))
+        short = clearance_mm - gap
         if short > 0:
-            bad.append((i, c, dist - c.radius_mm, short))
+            bad.append((i, c, gap, short))
     if not bad:
         return None
     parts = [f"{c.describe(i)} is {gap:.2f} mm from the shaft, {short:.2f} mm short of the {clearance_mm:g} mm clearance"

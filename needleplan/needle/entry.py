@@ -26,20 +26,13 @@ from .geometry import (
     _point,
     _standoff,
     pose_for_tip,
+    segment_distance,
 )
 
 
 # ---------------------------------------------------------------------------------------
 # Margins along insertion lines (vectorised over lines)
 # ---------------------------------------------------------------------------------------
-def _segment_distance(c: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance of points c from segments a-b (broadcast over leading axes), mm."""
-    ab = b - a
-    den = np.maximum(np.sum(ab * ab, axis=-1), 1e-300)
-    s = np.clip(np.sum((c - a) * ab, axis=-1) / den, 0.0, 1.0)
-    return np.linalg.norm(a + s[..., None] * ab - c, axis=-1)
-
-
 @dataclass(frozen=True)
 class EntryScores:
     """Margins of insertion lines, one value per line (all mm; larger is safer).
@@ -111,7 +104,7 @@ def entry_objective(robot: Robot, target_mm: Any, entries_mm: Any, *,
     p0 = tip0[:, None, :] + np.stack([rx, ry], axis=-1)            # pre-insertion
     p1 = t[None, None, :] + np.stack([rx, ry], axis=-1)            # final
     base = robot.base_xy
-    dmin = _segment_distance(base, p0, p1)                          # (K, 3)
+    dmin = segment_distance(base, p0, p1)                          # (K, 3)
     dmax = np.maximum(np.linalg.norm(p0 - base, axis=-1), np.linalg.norm(p1 - base, axis=-1))
     reach = np.min(np.minimum(robot.l1 + robot.l2 - dmax, dmin - np.abs(robot.l1 - robot.l2)), axis=1)
     reach = reach - robot.planning.reach_margin_mm
@@ -139,8 +132,7 @@ def entry_objective(robot: Robot, target_mm: Any, entries_mm: Any, *,
                 best[k] = mode
     clear = np.full(e.shape[0], np.inf)
     for circ in circles:
-        dist = _segment_distance(np.asarray(circ.centre_mm), e, np.broadcast_to(t, e.shape))
-        clear = np.minimum(clear, dist - circ.radius_mm - clearance_mm)
+        clear = np.minimum(clear, circ.gap_mm(e, np.broadcast_to(t, e.shape)) - clearance_mm)
     total = np.minimum(np.minimum(reach, type2), clear)
     total = np.where(ok, total, -np.inf)
     return EntryScores(total, reach, type2, clear, best)

@@ -127,6 +127,14 @@ def _point(value: Any, what: str) -> np.ndarray:
     return a
 
 
+def segment_distance(c: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of points c from segments a-b (broadcast over leading axes), mm."""
+    ab = b - a
+    den = np.maximum(np.sum(ab * ab, axis=-1), 1e-300)
+    s = np.clip(np.sum((c - a) * ab, axis=-1) / den, 0.0, 1.0)
+    return np.linalg.norm(a + s[..., None] * ab - c, axis=-1)
+
+
 @dataclass(frozen=True)
 class KeepOut:
     """A circular structure the needle must miss.
@@ -148,6 +156,10 @@ class KeepOut:
             raise InputError(f"keep-out radius must be a finite number > 0 mm, got {r!r}")
         object.__setattr__(self, "centre_mm", (float(c[0]), float(c[1])))
         object.__setattr__(self, "radius_mm", float(r))
+
+    def gap_mm(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Distance from the circle to the segments a-b (shape (..., 2) each), mm; < 0 inside."""
+        return segment_distance(np.asarray(self.centre_mm), a, b) - self.radius_mm
 
     def describe(self, index: int) -> str:
         """``"circle 2 (centre (10, 40) mm, radius 8 mm)"`` (index 0-based in, 1-based out)."""

@@ -35,11 +35,11 @@ from ..planner import (
     pose_violations,
 )
 from ..robot import Robot
-from ..samples import Samples
+from ..samples import Samples, sample_times
 from ..timing import ExtraCoordinate, Limits, Trajectory, time_parameterize
 from ..verification import VerificationReport, check_samples
 from .diagnosis import _blocked_refusal, _line_refusal
-from .entry import EntryCandidate, EntryChoice, _segment_distance, choose_entry, entry_objective
+from .entry import EntryCandidate, EntryChoice, choose_entry, entry_objective
 from .geometry import (
     DEFAULT_CLEARANCE_MM,
     DEFAULT_STANDOFF_MM,
@@ -94,13 +94,7 @@ class ReversedTrajectory:
         return Samples(t, f.poses, f.theta_rad, -f.dtheta_rad_s, f.ddtheta_rad_s2, -f.jerk_rad_s3)
 
     def sample_rate(self, rate_hz: float) -> Samples:
-        n = int(np.floor(self.duration_s * rate_hz + 1e-9))
-        t = np.arange(n + 1) / rate_hz
-        if t[-1] < self.duration_s - 1e-12:
-            t = np.append(t, self.duration_s)
-        else:
-            t[-1] = self.duration_s
-        return self.sample(t)
+        return self.sample(sample_times(self.duration_s, rate_hz))
 
     def parameter(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """u = spans - u_f(T - t) and its time derivatives."""
@@ -251,7 +245,7 @@ def concatenate_phases(robot: Robot, phases: Sequence[tuple[str, Any]], rate_hz:
     names: list[str] = []
     offset = 0.0
     for k, (name, p) in enumerate(phases):
-        s = p.sample_rate(rate_hz) if not isinstance(p, PlanResult) else p.trajectory.sample_rate(rate_hz)
+        s = p.sample_rate(rate_hz)
         sl = slice(0 if k == 0 else 1, None)
         theta = s.theta_rad[sl]
         if parts:
@@ -288,6 +282,14 @@ def _tip_extra(robot: Robot, line: InsertionLine) -> ExtraCoordinate:
     return ExtraCoordinate("tip", derivatives, Limits(np.array([n.insertion_speed_mm_s]),
                                                       np.array([n.insertion_acceleration_mm_s2]),
                                                       np.array([n.insertion_jerk_mm_s3])))
+
+
+def _tip_over(peak: tuple[float, float, float], robot: Robot) -> list[tuple[str, float, float]]:
+    """The tip's (quantity, peak, limit) over the needle's limits, from :func:`_tip_motion`."""
+    nd = robot.needle
+    limits = (nd.insertion_speed_mm_s, nd.insertion_acceleration_mm_s2, nd.insertion_jerk_mm_s3)
+    return [(what, p, lim) for what, p, lim in zip(("speed", "acceleration", "jerk"), peak, limits, strict=True)
+            if p > lim * (1 + 1e-9)]
 
 
 def _tip_motion(traj: Any, travel: float, rate_hz: float) -> tuple[float, float, float]:
@@ -490,19 +492,19 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
     if approach is None:
         raise PlanningFailedError("no approach to the pre-insertion pose could be planned: " + "; ".join(failures))
     m = approach.mode
-    sign = float(np.sign(kin.type2_index(robot, line.pre_pose, m)))
 
     # -- insertion (and retraction) -----------------------------------------------------
     extra = [_tip_extra(robot, line)]
+    travel = line.depth_mm + line.standoff_mm
+    # The line is timed with its limits checked at 250 Hz (a straight line at a bounded
+    # tip speed), at the default rate when that fails or the tip check below disagrees.
     try:
         ins = time_parameterize(robot, ins_path, m, extra=extra, check_rate_hz=250.0)
+        peak = _tip_motion(ins, travel, verify_rate_hz)
+        coarse_ok = not _tip_over(peak, robot)
     except PlanningFailedError:
-        ins = time_parameterize(robot, ins_path, m, extra=extra)
-    travel = line.depth_mm + line.standoff_mm
-    nd = robot.needle
-    peak = _tip_motion(ins, travel, verify_rate_hz)
-    if peak[0] > nd.insertion_speed_mm_s * (1 + 1e-9) or peak[1] > nd.insertion_acceleration_mm_s2 * (1 + 1e-9) \
-            or peak[2] > nd.insertion_jerk_mm_s3 * (1 + 1e-9):
+        coarse_ok = False
+    if not coarse_ok:
         ins = time_parameterize(robot, ins_path, m, extra=extra)
         peak = _tip_motion(ins, travel, verify_rate_hz)
     ret = ReversedTrajectory(ins) if retract else None
@@ -513,8 +515,7 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
         phases.append(("retract", ret))
     smp = concatenate_phases(robot, phases, verify_rate_hz)
     goal = line.pre_pose if ret is not None else line.final_pose
-    g = q0 + np.array([goal[0] - q0[0], goal[1] - q0[1], math.remainder(goal[2] - q0[2], 2 * math.pi)])
-    report = check_samples(robot, smp, mode=m, start=q0, goal=g)
+    report = check_samples(robot, smp, mode=m, start=q0, goal=normalise_ends(q0, goal)[1])
     on_line = smp.extra["phase"] != "approach"
     on_line[np.searchsorted(smp.t_s, approach.duration_s - 1e-12)] = True      # the pre-insertion sample
     lerr, aerr = line_errors(robot, smp.poses[on_line], line.entry_mm, line.direction)
@@ -523,16 +524,11 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
         raise VerificationError(f"internal error: the tip leaves the insertion line by {max_l:.3g} mm and the axis "
                                 f"misses the entry by {max_a:.3g} mm (tolerance {LINE_TOLERANCE_MM} mm)",
                                 (Violation("line", "tip or axis off the insertion line", None, max(max_l, max_a), "mm"),))
-    tip_bad = [(what, p, lim) for what, p, lim in zip(("speed", "acceleration", "jerk"), peak,
-                                                       (nd.insertion_speed_mm_s, nd.insertion_acceleration_mm_s2,
-                                                        nd.insertion_jerk_mm_s3), strict=True)
-               if p > lim * (1 + 1e-9)]
+    tip_bad = _tip_over(peak, robot)
     if tip_bad:
         raise VerificationError("the insertion breaks the needle's limits: " + "; ".join(
             f"tip {w} {p:.4g} over {lim:g}" for w, p, lim in tip_bad))
-    clear = np.inf
-    for c in circles:
-        clear = min(clear, float(_segment_distance(np.asarray(c.centre_mm), line.entry_mm, line.target_mm)) - c.radius_mm)
+    clear = min((float(c.gap_mm(line.entry_mm, line.target_mm)) for c in circles), default=np.inf)
     return InsertionResult(
         robot=robot, start=Pose(*q0), entry_mm=line.entry_mm, target_mm=line.target_mm, direction=line.direction,
         depth_mm=line.depth_mm, standoff_mm=s_mm, mode=m, pre_pose=Pose(*line.pre_pose),
@@ -560,7 +556,7 @@ def _segment_refusal(robot: Robot, target: np.ndarray, seg: np.ndarray, kw: dict
     if circles and np.max(sc.clearance_mm) < 0:
         parts = []
         for i, c in enumerate(circles):
-            d = _segment_distance(np.asarray(c.centre_mm), e, np.broadcast_to(target, e.shape)) - c.radius_mm - clearance_mm
+            d = c.gap_mm(e, np.broadcast_to(target, e.shape)) - clearance_mm
             hit = d < 0
             if hit.any():
                 k = np.flatnonzero(hit)

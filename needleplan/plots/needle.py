@@ -204,11 +204,7 @@ def plot_insertion_joints(result: InsertionResult, samples: Samples | None = Non
     (:func:`needleplan.plots.trajectory.plot_joints`)."""
     from .trajectory import plot_joints
 
-    s = samples if samples is not None else result.samples(rate_hz)
-    out = plot_joints(s, result.robot, fig=fig, mode=result.mode,
-                      title=f"Needle insertion: joints, mode {result.mode}, {result.duration_s:.2f} s")
-    shade_phases(out, s)
-    return out
+    return _shaded(plot_joints, "joints", result, samples, fig, rate_hz)
 
 
 def plot_insertion_margins(result: InsertionResult, samples: Samples | None = None, *, fig: Any = None,
@@ -217,9 +213,15 @@ def plot_insertion_margins(result: InsertionResult, samples: Samples | None = No
     (:func:`needleplan.plots.trajectory.plot_margins`)."""
     from .trajectory import plot_margins
 
+    return _shaded(plot_margins, "margins", result, samples, fig, rate_hz)
+
+
+def _shaded(plot: Any, what: str, result: InsertionResult, samples: Samples | None, fig: Any,
+            rate_hz: float) -> Any:
+    """``plot`` (a time-stack plot of needleplan.plots.trajectory) of the task, phases shaded."""
     s = samples if samples is not None else result.samples(rate_hz)
-    out = plot_margins(s, result.robot, fig=fig, mode=result.mode,
-                       title=f"Needle insertion: margins, mode {result.mode}, {result.duration_s:.2f} s")
+    out = plot(s, result.robot, fig=fig, mode=result.mode,
+               title=f"Needle insertion: {what}, mode {result.mode}, {result.duration_s:.2f} s")
     shade_phases(out, s)
     return out
 

@@ -41,14 +41,14 @@ PLOT_RATE_HZ = 500.0
 # helpers
 # ---------------------------------------------------------------------------------------
 def _samples_of(source: PlanResult | Samples, robot: Robot | None, mode: str | None,
-                rate_hz: float) -> tuple[Samples, Robot, str | None, float | None]:
-    """(samples, robot, mode, duration or None) of a PlanResult or Samples."""
+                rate_hz: float) -> tuple[Samples, Robot, str | None, float]:
+    """(samples, robot, mode, duration in s) of a PlanResult or Samples."""
     from ..samples import Samples
 
     if isinstance(source, Samples):
         if robot is None:
             raise InputError("plotting Samples needs the robot (robot=...)")
-        return source, robot, mode, None
+        return source, robot, mode, source.duration_s
     sample_rate = getattr(source, "sample_rate", None)
     if not callable(sample_rate):
         raise InputError(f"expected a PlanResult or Samples, got {type(source).__name__}")
@@ -114,6 +114,18 @@ def _new_stack(fig: Any, n: int, height: float) -> tuple[Any, list[Any]]:
     return fig, list(fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0])
 
 
+def _finish_stack(fig: Any, axes: list[Any], t: np.ndarray, title: str | None, what: str, mode: str | None,
+                  duration_s: float) -> Any:
+    """Time label and range on the bottom axes; ``title``, or "what, mode M, T s"."""
+    axes[-1].set_xlabel("time (s)")
+    axes[-1].set_xlim(float(t[0]), float(t[-1]))
+    if title is not None:
+        fig.suptitle(title, fontsize=11)
+    else:
+        _title(fig, what, mode, duration_s)
+    return fig
+
+
 # ---------------------------------------------------------------------------------------
 # joint profiles
 # ---------------------------------------------------------------------------------------
@@ -169,13 +181,7 @@ def plot_joints(source: PlanResult | Samples, robot: Robot | None = None, *, fig
         elif bound is not None:
             ax.legend(handles=[h for h in ax.get_lines() if not h.get_label().startswith(("_", "joint"))],
                       loc="upper right", fontsize=8, framealpha=0.9)
-    axes[-1].set_xlabel("time (s)")
-    axes[-1].set_xlim(float(t[0]), float(t[-1]))
-    if title is not None:
-        fig.suptitle(title, fontsize=11)
-    else:
-        _title(fig, "Joint profiles", mode, dur if dur is not None else s.duration_s)
-    return fig
+    return _finish_stack(fig, axes, t, title, "Joint profiles", mode, dur)
 
 
 # ---------------------------------------------------------------------------------------
@@ -264,13 +270,7 @@ def plot_margins(source: PlanResult | Samples, robot: Robot | None = None, *, fi
 
     for ax in axes:
         ax.grid(True, alpha=0.3)
-    axes[-1].set_xlabel("time (s)")
-    axes[-1].set_xlim(float(t[0]), float(t[-1]))
-    if title is not None:
-        fig.suptitle(title, fontsize=11)
-    else:
-        _title(fig, "Margins over time", mode, dur if dur is not None else s.duration_s)
-    return fig
+    return _finish_stack(fig, axes, t, title, "Margins over time", mode, dur)
 
 
 # ---------------------------------------------------------------------------------------
@@ -313,7 +313,7 @@ def plot_path(result: PlanResult, *, ax: Any = None, rate_hz: float = 200.0, bac
     from .workspace import _FREE_FILL, _LOCUS, _REACH_FILL, plot_orientation
 
     s, robot, mode, dur = _samples_of(result, None, None, rate_hz)
-    assert mode is not None and dur is not None
+    assert mode is not None
     start = np.asarray(result.start.as_array(), dtype=float)
     goal = np.asarray(result.goal.as_array(), dtype=float)
     fig, ax = new_axes(ax, figsize=(7.5, 7.5))
