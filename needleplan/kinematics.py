@@ -72,6 +72,27 @@ class Pose:
         return np.array([self.x_mm, self.y_mm, self.phi_rad])
 
 
+def as_pose(value: Any, what: str) -> np.ndarray:
+    """One pose (a Pose or (x_mm, y_mm, phi_rad)) as a float array, shape (3,).
+
+    Raises
+    ------
+    InputError
+        Not numbers, wrong shape or non-finite values (the message names ``what``).
+    """
+    if isinstance(value, Pose):
+        return value.as_array()
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{what} must be a Pose or (x_mm, y_mm, phi_rad), got {value!r}") from None
+    if a.shape != (3,):
+        raise InputError(f"{what} must be a Pose or (x_mm, y_mm, phi_rad), got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"{what} must be finite, got {value!r}")
+    return a
+
+
 def as_poses(poses: Any) -> np.ndarray:
     """Coerce a Pose, a sequence of Poses or an array of shape (..., 3) to a float array.
 
@@ -133,9 +154,15 @@ def proximal_direction(tx: Any, ty: Any, cos_psi: Any, sin_psi: Any, l1: Any, l2
     return (k1 * tx + k2 * ty) / d_sq, (k1 * ty - k2 * tx) / d_sq
 
 
+def reach_terms(d: Any, l1: Any, l2: Any, ops: Any = NUMPY) -> tuple[Any, Any]:
+    """How far a leg with base-to-platform distance d is inside its outer and its inner reach
+    circle, mm: ``(l1 + l2 - d, d - |l1 - l2|)``; a negative term is out of reach."""
+    return l1 + l2 - d, d - ops.fabs(l1 - l2)
+
+
 def reach_margin(d: Any, l1: Any, l2: Any, ops: Any = NUMPY) -> Any:
-    """Reach margin of a leg, mm: ``min(l1 + l2 - d, d - |l1 - l2|)``; negative: unreachable."""
-    return ops.fmin(l1 + l2 - d, d - ops.fabs(l1 - l2))
+    """Reach margin of a leg, mm: the smaller of :func:`reach_terms`; negative: unreachable."""
+    return ops.fmin(*reach_terms(d, l1, l2, ops))
 
 
 def type2_determinant(u: Any, e: Any, rho: float) -> Any:
@@ -279,15 +306,13 @@ def reach_margins(robot: Robot, poses: Any) -> np.ndarray:
 def unreachable_legs(robot: Robot, pose: Any) -> list[tuple[int, str, float]]:
     """Legs that cannot reach one pose: ``[(leg 1..3, "too far" | "too close", by_mm), ...]``."""
     t = platform_points(robot, pose) - robot.base_xy
-    d = np.hypot(t[..., 0], t[..., 1]).reshape(3)
+    outer, inner = reach_terms(np.hypot(t[..., 0], t[..., 1]).reshape(3), robot.l1, robot.l2)
     out = []
     for i in range(3):
-        outer = robot.l1[i] + robot.l2[i] - d[i]
-        inner = d[i] - abs(robot.l1[i] - robot.l2[i])
-        if outer <= 0:
-            out.append((i + 1, "too far", float(-outer)))
-        elif inner <= 0:
-            out.append((i + 1, "too close", float(-inner)))
+        if outer[i] <= 0:
+            out.append((i + 1, "too far", float(-outer[i])))
+        elif inner[i] <= 0:
+            out.append((i + 1, "too close", float(-inner[i])))
     return out
 
 
@@ -315,8 +340,7 @@ def _legs(robot: Robot, poses: Any, mode: str) -> tuple[np.ndarray, np.ndarray, 
     """Platform points P, elbow points M (..., 3, 2) and the pose array for one mode."""
     q = as_poses(poses)
     p = platform_points(robot, q)
-    th = joint_angles(robot, q, mode)
-    return p, elbow_points(robot, th), q
+    return p, elbow_points(robot, joint_angles_from_points(robot, p, mode)), q
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

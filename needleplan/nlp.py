@@ -89,7 +89,10 @@ class NLPSolution:
     control_points : ndarray, shape (n_ctrl, 3)
     cost : float
     success : bool
-        IPOPT converged and every constraint holds to 1e-6.
+        The last iterate is finite and no constraint is violated by more than 1e-6 times
+        the largest finite bound (for the seed robot the squared outer reach radius less the
+        margin, about 8.7e4 mm², so up to ~0.09 in rows of other units); the dense path
+        check, not this flag, decides whether a path is used.
     status : str
         IPOPT return status.
     iterations : int
@@ -135,7 +138,6 @@ class PathNLP:
     def __init__(self, robot: Robot, size: NLPSize = NLPSize()) -> None:
         import casadi as ca
 
-        t0 = time.perf_counter()
         self.robot = robot
         self.size = size
         self._lock = threading.Lock()
@@ -194,8 +196,7 @@ class PathNLP:
                 e_vec.append((px - x, py - y))
                 g_reach.append(d_sq)
                 d = ops.sqrt(d_sq + EPS_SQRT)
-                outer = l1[i] + l2[i] - d
-                inner = d - abs(l1[i] - l2[i])
+                outer, inner = kin.reach_terms(d, l1[i], l2[i], ops)
                 cost_clear += _soft_hinge_sq(m_soft - outer, 1.0, ops) + _soft_hinge_sq(m_soft - inner, 1.0, ops)
                 if joint_mid is not None:
                     cm, sm = float(np.cos(joint_mid[i])), float(np.sin(joint_mid[i]))
@@ -243,7 +244,6 @@ class PathNLP:
         }
         self._solver = ca.nlpsol("path_nlp", "ipopt", {"x": z, "p": par, "f": cost, "g": g}, opts)
         self._g_fun = ca.Function("g", [z, par], [g, cost])
-        self.build_ms = (time.perf_counter() - t0) * 1e3
 
     # -----------------------------------------------------------------------------------
     def bounds(self, reach_margin_mm: float, reach_buffer_mm: float, type2_min: float,

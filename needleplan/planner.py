@@ -230,24 +230,10 @@ def _fmt_pose(q: np.ndarray) -> str:
     return f"({q[0]:.6g}, {q[1]:.6g}, {math.degrees(q[2]):.6g} deg)"
 
 
-def _as_pose_array(p: Any, what: str) -> np.ndarray:
-    if isinstance(p, Pose):
-        return p.as_array()
-    try:
-        a = np.asarray(p, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"{what} must be a Pose or (x_mm, y_mm, phi_rad), got {p!r}") from None
-    if a.shape != (3,):
-        raise InputError(f"{what} must be a Pose or (x_mm, y_mm, phi_rad), got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise InputError(f"{what} must be finite, got {p!r}")
-    return a
-
-
 def normalise_ends(start: Any, goal: Any) -> tuple[np.ndarray, np.ndarray]:
     """Start rotation into (-pi, pi]; goal rotation to its equivalent nearest the start."""
-    s = _as_pose_array(start, "start").copy()
-    g = _as_pose_array(goal, "goal").copy()
+    s = kin.as_pose(start, "start").copy()
+    g = kin.as_pose(goal, "goal").copy()
     s[2] = math.remainder(s[2], 2 * math.pi)
     if s[2] <= -math.pi:
         s[2] = math.pi

@@ -36,6 +36,29 @@ def numbers(text: str, count: int, what: str, sep: str = ",") -> tuple[float, ..
     return tuple(out)
 
 
+#: Largest --rate, Hz.
+MAX_RATE_HZ = 100_000.0
+
+
+def rate_arg(text: str) -> float:
+    """'--rate' text to a finite rate in (0, MAX_RATE_HZ] Hz (InputError otherwise)."""
+    from needleplan.errors import InputError
+
+    t = text.strip()
+    try:
+        r = float(t)
+    except ValueError:
+        raise InputError(f"--rate: {t!r} is not a number (Hz)") from None
+    if not (math.isfinite(r) and 0.0 < r <= MAX_RATE_HZ):
+        raise InputError(f"--rate: must be a finite number in (0, {MAX_RATE_HZ:g}] Hz, got {t!r}")
+    return r
+
+
+def percents(ratios: Any) -> str:
+    """Ratios as whole percent joined by '/' (``[0.95, 0.5, 0.05]`` -> ``"95/50/5"``)."""
+    return "/".join(f"{100 * float(x):.0f}" for x in ratios)
+
+
 def pose_arg(text: str, what: str = "pose X,Y,PHI (mm, mm, deg)") -> Any:
     """'X,Y,PHI' in mm, mm, deg to a Pose (radians inside)."""
     from needleplan.kinematics import Pose

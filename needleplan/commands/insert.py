@@ -98,7 +98,6 @@ def _point(text: str, what: str) -> tuple[float, float]:
 def parse_request(args: argparse.Namespace) -> dict[str, Any]:
     """Validate every input and output of the command; the keyword arguments of
     :func:`needleplan.needle.plan_insertion` plus the output settings."""
-    import math
 
     from needleplan.errors import InputError
 
@@ -126,9 +125,7 @@ def parse_request(args: argparse.Namespace) -> dict[str, Any]:
     standoff = _nonneg(args.standoff, "--standoff MM")
     clearance = _nonneg(args.clearance, "--clearance MM")
     mode = common.mode_arg(args.mode)
-    (rate,) = common.numbers(args.rate, 1, "--rate HZ")
-    if not (rate > 0 and math.isfinite(rate)) or rate > 100_000:
-        raise InputError(f"--rate: must be > 0 and <= 100000 Hz, got {args.rate.strip()!r}")
+    rate = common.rate_arg(args.rate)
     seen: dict[str, str] = {}
     outputs = {
         "out": _output(args.out, "--out", None, seen),

@@ -32,7 +32,6 @@ if TYPE_CHECKING:
     from needleplan.samples import Samples
 
 #: Largest accepted --rate, Hz.
-MAX_RATE_HZ = 100_000.0
 #: Sampling rate of the figures (smooth curves), Hz.
 PLOT_RATE_HZ = 500.0
 
@@ -67,7 +66,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "the best mode feasible at both ends")
     common.add_robot_option(p)
     p.add_argument("--rate", metavar="HZ", default="100",
-                   help=f"sampling rate of --out and --trajectory-json, Hz (default 100, at most {MAX_RATE_HZ:g})")
+                   help=f"sampling rate of --out and --trajectory-json, Hz (default 100, at most {common.MAX_RATE_HZ:g})")
     p.add_argument("--out", metavar="FILE.csv", help="write the trajectory CSV (mm, deg, s) sampled at --rate")
     p.add_argument("--trajectory-json", metavar="FILE.json",
                    help="write a JointTrajectory-like JSON (rad, s) sampled at --rate")
@@ -79,20 +78,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plot-path", metavar="FILE.png",
                    help="figure: the platform path over the workspace, the robot at start and goal")
     p.set_defaults(run=run)
-
-
-def rate_arg(text: str) -> float:
-    """'--rate' text to a finite rate in (0, MAX_RATE_HZ] Hz (InputError otherwise)."""
-    from needleplan.errors import InputError
-
-    t = text.strip()
-    try:
-        r = float(t)
-    except ValueError:
-        raise InputError(f"--rate: {t!r} is not a number (Hz)") from None
-    if not (math.isfinite(r) and 0.0 < r <= MAX_RATE_HZ):
-        raise InputError(f"--rate: must be a finite number in (0, {MAX_RATE_HZ:g}] Hz, got {t!r}")
-    return r
 
 
 def output_paths(args: argparse.Namespace) -> dict[str, str]:
@@ -125,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     start = common.pose_arg(args.start, "--from X,Y,PHI (mm, mm, deg)")
     goal = common.pose_arg(args.goal, "--to X,Y,PHI (mm, mm, deg)")
     mode = common.mode_arg(args.mode)
-    rate = rate_arg(args.rate)
+    rate = common.rate_arg(args.rate)
     paths = output_paths(args)
     robot = common.load_robot(args.robot)
     try:
@@ -239,9 +224,6 @@ def summary(result: PlanResult, samples: Samples, rate_hz: float, *, auto: bool,
     robot: Robot = result.robot
     v = result.verification
 
-    def pct(r: Any) -> str:
-        return "/".join(f"{100 * float(x):.0f}" for x in r)
-
     how = "given"
     if auto:
         solved = ", ".join(f"{m} {c:.1f}" for m, c in sorted(result.mode_costs.items(), key=lambda kv: kv[1]))
@@ -255,8 +237,8 @@ def summary(result: PlanResult, samples: Samples, rate_hz: float, *, auto: bool,
         f"  duration: {result.duration_s:.3f} s, path length: {result.path_length_mm:.2f} mm",
         f"  smallest reach margin per leg: {margins} mm (required {robot.planning.reach_margin_mm:g} mm)",
         f"  smallest |type-2 index|: {result.min_type2_index:.4f} (required {robot.planning.type2_min:g})",
-        f"  peak % of limit (joints 1/2/3): velocity {pct(v.peak_velocity_ratio)}, acceleration "
-        f"{pct(v.peak_acceleration_ratio)}, jerk {pct(v.peak_jerk_ratio)}",
+        f"  peak % of limit (joints 1/2/3): velocity {common.percents(v.peak_velocity_ratio)}, acceleration "
+        f"{common.percents(v.peak_acceleration_ratio)}, jerk {common.percents(v.peak_jerk_ratio)}",
         f"  start joint angles: theta = ({_deg3(samples.theta_rad[0])}) deg",
         f"  end joint angles:   theta = ({_deg3(samples.theta_rad[-1])}) deg",
         f"  plan time: {result.plan_ms:.1f} ms ({solves} NLP solve{'s' if solves != 1 else ''}, "

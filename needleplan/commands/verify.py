@@ -15,11 +15,11 @@ from needleplan.commands.common import (
     add_robot_option,
     load_robot,
     mode_arg,
+    percents,
     print_json,
 )
 
 if TYPE_CHECKING:
-    import numpy as np
 
     from needleplan.robot import Robot
     from needleplan.verification import VerificationReport
@@ -63,19 +63,14 @@ def run(args: argparse.Namespace) -> int:
     return 3
 
 
-def _pct(ratios: np.ndarray) -> str:
-    return "/".join(f"{100 * float(v):.0f}" for v in ratios)
-
-
 def _summary(report: VerificationReport, robot: Robot) -> None:
     margins = ", ".join(f"{v:.2f}" for v in report.min_reach_margin_mm)
-    pct = _pct
     lines = [
         f"valid: {report.samples} samples, {report.duration_s:.3f} s, mode {report.mode}",
         f"  smallest reach margin per leg: {margins} mm (required {robot.planning.reach_margin_mm:g} mm)",
         f"  smallest |type-2 index|: {report.min_abs_type2_index:.4f} (required {robot.planning.type2_min:g})",
         f"  largest loop-closure error: {report.max_closure_error_mm:.2g} mm",
-        f"  peak % of limit (joints 1/2/3): velocity {pct(report.peak_velocity_ratio)}, acceleration "
-        f"{pct(report.peak_acceleration_ratio)}, jerk {pct(report.peak_jerk_ratio)}",
+        f"  peak % of limit (joints 1/2/3): velocity {percents(report.peak_velocity_ratio)}, acceleration "
+        f"{percents(report.peak_acceleration_ratio)}, jerk {percents(report.peak_jerk_ratio)}",
     ]
     sys.stdout.write("\n".join(lines) + "\n")
