@@ -425,7 +425,8 @@ class Planner:
         tmin = self.robot.planning.type2_min
         for k, mode in enumerate(MODES):
             i0, i1 = float(idx[0, k]), float(idx[1, k])
-            if min(abs(i0), abs(i1)) < tmin or self.robot.limits.has_position_limits:
+            # the mode-dependent checks wherever they can refuse (pose_violations' threshold)
+            if min(abs(i0), abs(i1)) < tmin + END_SLACK_TYPE2 or self.robot.limits.has_position_limits:
                 v = [x for q, what in ends for x in pose_violations(self.robot, q, what, mode)]
                 if v:
                     why[mode] = v[0].message

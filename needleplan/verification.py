@@ -226,15 +226,6 @@ class _Collector:
                      float(a[worst]), unit)
 
 
-def _as_pose(value: Any, what: str) -> np.ndarray:
-    if isinstance(value, Pose):
-        return value.as_array()
-    a = np.asarray(value, dtype=float)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise InputError(f"{what} must be a Pose or 3 finite numbers (x_mm, y_mm, phi_rad), got {value!r}")
-    return a
-
-
 def _wrap(a: np.ndarray) -> np.ndarray:
     """Angles to (-pi, pi]."""
     return np.pi - np.remainder(np.pi - a, 2 * np.pi)
@@ -329,8 +320,8 @@ def verify(
     if not isinstance(samples, Samples):
         raise InputError(f"samples must be a Samples, got {type(samples).__name__}")
     want_sign = kinematics.parse_mode(mode) if mode is not None else None
-    start_q = _as_pose(start, "start") if start is not None else None
-    goal_q = _as_pose(goal, "goal") if goal is not None else None
+    start_q = kinematics.as_pose(start, "start") if start is not None else None
+    goal_q = kinematics.as_pose(goal, "goal") if goal is not None else None
 
     out = _Collector()
     t = np.asarray(samples.t_s, dtype=float)

@@ -125,6 +125,19 @@ def _opposite_pair(mode: str) -> tuple[np.ndarray, np.ndarray]:
     return pos[0], neg[0]
 
 
+def test_auto_mode_lists_only_modes_a_fixed_mode_plan_accepts() -> None:
+    # a start just inside the type-2 slack of mode +++: a plan in +++ refuses it, so the
+    # modes that auto may choose (and the hint of that refusal) must not list +++
+    q, g = np.array([-112.334, 10.0, 0.0]), np.zeros(3)
+    tmin = SEED.planning.type2_min
+    assert tmin < kin.type2_index(SEED, q, "+++") < tmin + 1e-4
+    ok, why = get_planner(SEED).feasible_modes(q, g)
+    assert "+++" not in ok and "within 0.0001" in why["+++"]
+    with pytest.raises(MarginError) as exc:
+        plan(SEED, q, g, mode="+++")
+    assert "+++," not in str(exc.value).split("modes in which both ends are feasible:")[-1]
+
+
 def test_opposite_sides_of_a_singularity_are_refused_before_optimising() -> None:
     a, b = _opposite_pair("+++")
     planner = Planner(SEED)

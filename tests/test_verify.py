@@ -399,6 +399,12 @@ def test_bad_arguments_are_input_errors() -> None:
         verify(ROBOT, base(), mode="++")
     with pytest.raises(InputError):
         verify(ROBOT, base(), tolerances=Tolerances(closure_mm=-1.0))
+    # malformed end poses: not numbers, wrong shape, not finite (a plain ValueError before)
+    for bad in ("abc", (0.0, 1.0), (0.0, float("nan"), 0.0), object()):
+        with pytest.raises(InputError, match="start"):
+            verify(ROBOT, base(), start=bad)
+        with pytest.raises(InputError, match="goal"):
+            verify(ROBOT, base(), goal=bad)
 
 
 def test_custom_robot_limits_from_constructor() -> None:
