@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 import needleplan as npl
-from needleplan.samples import Samples
+from needleplan.samples import Samples, sample_times
 
 #: Waypoints (x mm, y mm, phi deg).
 WAYPOINTS_DEG = [(0.0, 0.0, 0.0), (60.0, 60.0, 30.0), (-20.0, 50.0, 10.0), (-40.0, -30.0, -15.0),
@@ -39,10 +39,7 @@ def output_folder() -> Path:
 def join(results: list[npl.PlanResult], rate_hz: float) -> Samples:
     """One trajectory: the moves back to back, sampled at ``rate_hz`` on one clock."""
     ends = np.cumsum([r.duration_s for r in results])
-    t = np.arange(int(np.floor(ends[-1] * rate_hz + 1e-9)) + 1) / rate_hz
-    if t[-1] < ends[-1] - 1e-12:
-        t = np.append(t, ends[-1])
-    t[-1] = ends[-1]
+    t = sample_times(float(ends[-1]), rate_hz)
     which = np.minimum(np.searchsorted(ends, t, side="left"), len(results) - 1)
     parts = []
     offset = np.zeros(3)                 # whole turns that keep the joint angles continuous
