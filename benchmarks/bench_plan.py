@@ -37,7 +37,7 @@ from needleplan import kinematics as kin
 from needleplan.errors import InfeasibleError
 from needleplan.path import Path, straight_control_points
 from needleplan.planner import check_path, get_planner
-from needleplan.timing import timed_samples
+from needleplan.timing import time_parameterize, timed_samples
 from needleplan.verification import verify
 
 
@@ -45,15 +45,18 @@ def machine() -> str:
     return f"{cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
-def seed_move(robot: npl.Robot, repeats: int) -> dict[str, float]:
+def seed_move(robot: npl.Robot, repeats: int, options: npl.PlanOptions | None = None,
+              cold: bool = True) -> dict[str, float]:
+    """Seed move figures: the first plan() (``cold_plan_ms``; it builds the solvers when it
+    is the first in the process, which ``cold`` asserts), then ``repeats`` warm ones."""
     start, goal = npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30)
     t = time.perf_counter()
-    r = npl.plan(robot, start, goal)
-    cold_ms = (time.perf_counter() - t) * 1e3
+    r = npl.plan(robot, start, goal, options=options)
+    cold_ms = (time.perf_counter() - t) * 1e3 if cold else float("nan")
     whole, nlp_plan, nlp_solve, iters = [], [], [], []
     for _ in range(repeats):
         t = time.perf_counter()
-        r = npl.plan(robot, start, goal)
+        r = npl.plan(robot, start, goal, options=options)
         whole.append((time.perf_counter() - t) * 1e3)
         nlp_plan.append(r.nlp_ms)
         solves = [a for a in r.attempts if a.iterations > 0]
@@ -297,6 +300,15 @@ def topp_duration(robot: npl.Robot, r: npl.PlanResult) -> float | None:
     return None if traj is None else float(traj.duration)
 
 
+def retimed(robot: npl.Robot, results: list[npl.PlanResult], refs: list[dict[str, float | None]],
+            minimum_time: bool | None) -> list[dict[str, float | None]]:
+    """The references of :func:`duration_references` with each moving plan's path timed again
+    (``timing.time_parameterize`` with ``minimum_time``); the path, so TOPP-RA's figure, is
+    the same."""
+    return [{**ref, "duration_s": time_parameterize(robot, r.path, r.mode, minimum_time=minimum_time).duration_s}
+            for r, ref in zip(_moving(results), refs, strict=True)]
+
+
 def _moving(results: list[npl.PlanResult]) -> list[npl.PlanResult]:
     return [r for r in results if r.duration_s > 0]
 
@@ -317,7 +329,11 @@ def add_jerk_optimum(robot: npl.Robot, results: list[npl.PlanResult], refs: list
     from jerk_optimum import jerk_limited_optimum  # noqa: E402 - a sibling script module
 
     for r, ref in zip(_moving(results), refs, strict=True):
-        ref["jerk_optimum_s"] = jerk_limited_optimum(robot, r.path, r.mode, r.trajectory)
+        # started from the plan's law and, where that is the minimum-time NLP's, also from
+        # the sectioned one: the reference must not inherit one start's local optimum
+        sectioned = time_parameterize(robot, r.path, r.mode, minimum_time=False)
+        guesses = [r.trajectory] + ([sectioned] if sectioned.duration_s != r.duration_s else [])
+        ref["jerk_optimum_s"] = jerk_limited_optimum(robot, r.path, r.mode, *guesses)
 
 
 def ratio_summary(refs: list[dict[str, float | None]], num: str, den: str) -> dict[str, float] | None:

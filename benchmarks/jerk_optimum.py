@@ -11,7 +11,9 @@ time law loses:
     u_dot >= 0, and every joint's |theta_dot|, |theta_ddot|, |theta_dddot| within its limit
     at every piece boundary (the chain rule on theta'(u), theta''(u), theta'''(u)).
 
-CasADi's Opti with IPOPT, started from needleplan's own time law. The limits are imposed at
+CasADi's Opti with IPOPT, started from each of the given time laws (the benchmark gives
+needleplan's law and, where that came from needleplan's own minimum-time NLP, also the
+sectioned ruckig law), the best kept. The limits are imposed at
 the piece boundaries only, so the estimate is at or below the true optimum (a ratio
 "ours / this" errs against us). Benchmark-only (about a second per path); needleplan never
 imports it.
@@ -29,11 +31,16 @@ from needleplan.timing import GRID_PER_SPAN, Trajectory, path_joint_derivatives
 PIECES = 60
 
 
-def jerk_limited_optimum(robot: Robot, path: Path, mode: str, guess: Trajectory) -> float | None:
+def jerk_limited_optimum(robot: Robot, path: Path, mode: str, *guesses: Trajectory) -> float | None:
     """Estimated time-optimal duration (s) along ``path`` under the velocity, acceleration
-    and jerk limits; ``guess`` (a timed trajectory on the same path) starts the solver.
-    Tried with PIECES and then 1.5 times as many pieces; None when IPOPT converges on
-    neither (60 pieces agree with 200 within 0.5 % on the paths tried)."""
+    and jerk limits: the shortest found from each of ``guesses`` (timed trajectories on the
+    same path). From each, tried with PIECES and then 1.5 times as many pieces; None when
+    IPOPT converges from none (60 pieces agree with 200 within 0.5 % on the paths tried)."""
+    found = [d for g in guesses if (d := _from(robot, path, mode, g)) is not None]
+    return min(found) if found else None
+
+
+def _from(robot: Robot, path: Path, mode: str, guess: Trajectory) -> float | None:
     for pieces in (PIECES, PIECES * 3 // 2):
         found = _solve(robot, path, mode, guess, pieces)
         if found is not None:

@@ -68,7 +68,9 @@ ROWS = (
     "Duration / TOPP-RA optimum, median",
     "Duration / TOPP-RA optimum, max",
     "Duration / TOPP-RA optimum, short moves",
+    "Duration / TOPP-RA optimum, short moves the jerk limits allow under 1.3",
     "Duration / jerk-limited optimum",
+    "Option minimum_time=True",
     "Connected-but-not-straight pairs, success",
     "Connected-but-not-straight pairs, median time",
     "CLI wall time",
@@ -224,13 +226,13 @@ def topp_rows(tr: dict[str, float] | None, n_plans: int) -> list[Row]:
             Row(ROWS[9], f"{tr['max']:.3f}", "≤ 1.3", base, status(tr["max"], 1.3))]
 
 
-def reference_rows(short: dict[str, Any] | None, floor: dict[str, Any] | None,
+def reference_rows(short: dict[str, Any] | None, floor: dict[str, Any] | None, allowed: dict[str, Any] | None,
                    jerk: dict[str, Any] | None) -> list[Row]:
-    """Short moves against TOPP-RA, with the jerk-limited optimum as the floor; all plans
-    against the jerk-limited optimum."""
+    """Short moves against TOPP-RA, with the jerk-limited optimum as the floor, and those
+    whose floor is within the goal; all plans against the jerk-limited optimum."""
     if short is None or floor is None:
-        rows = [Row(ROWS[10], "not measured", "≤ 1.3", "toppra not installed: pip install -e '.[bench]'",
-                    "not measured")]
+        rows = [Row(label, "not measured", "≤ 1.3", "toppra not installed: pip install -e '.[bench]'",
+                    "not measured") for label in ROWS[10:12]]
     else:
         rows = [Row(f"{ROWS[10]} (10-40 mm, mode auto; {short['paths']} of {short['of']} plans)",
                     f"median {short['median']:.3f}, max {short['max']:.3f}; {short['over_1_3']} of "
@@ -238,24 +240,46 @@ def reference_rows(short: dict[str, Any] | None, floor: dict[str, Any] | None,
                     f"the jerk-limited optimum on the same paths (no time law that keeps the jerk limits "
                     f"does better): median {floor['median']:.3f}, max {floor['max']:.3f} × TOPP-RA; "
                     f"{floor['over_1_3']} of {floor['paths']} over 1.3", status(short["max"], 1.3))]
+        if allowed is None:
+            rows.append(Row(ROWS[11], "none", "≤ 1.3", "every short move's jerk-limited optimum is over 1.3",
+                            "not measured"))
+        else:
+            rows.append(Row(f"{ROWS[11]} ({allowed['paths']} of the {short['paths']} short moves: those whose "
+                            "jerk-limited optimum is within 1.3 × TOPP-RA)",
+                            f"median {allowed['median']:.3f}, max {allowed['max']:.3f}; {allowed['over_1_3']} of "
+                            f"{allowed['paths']} over 1.3", "≤ 1.3",
+                            "the goal where the jerk limits allow it; the others cannot meet it (row above)",
+                            status(allowed["max"], 1.3)))
     if jerk is None:
-        rows.append(Row(ROWS[11], "not measured", "none set", "no jerk-limited optimum converged", "info"))
+        rows.append(Row(ROWS[12], "not measured", "none set", "no jerk-limited optimum converged", "info"))
     else:
-        rows.append(Row(f"{ROWS[11]} (velocity, acceleration and jerk limits; all {jerk['paths']} plans above)",
+        rows.append(Row(f"{ROWS[12]} (velocity, acceleration and jerk limits; all {jerk['paths']} plans above)",
                         f"median {jerk['median']:.3f}, p90 {jerk['p90']:.3f}, max {jerk['max']:.3f}", "none set",
                         "direct collocation with IPOPT, constant-jerk pieces, limits at the piece boundaries "
                         "(benchmarks/jerk_optimum.py): at or below the true optimum", "info"))
     return rows
 
 
+def option_rows(f: dict[str, Any], default_warm_ms: float | None) -> list[Row]:
+    ratio = f["vs_topp"]
+    seed = f["seed_move"]
+    figure = "not measured" if ratio is None else \
+        f"duration / TOPP-RA median {ratio['median']:.3f}, max {ratio['max']:.3f} ({ratio['paths']} plans)"
+    default = "" if default_warm_ms is None else f" (default options: {default_warm_ms:.1f} ms)"
+    return [Row(f"{ROWS[13]} (the minimum-time NLP on every move, not only short ones; the seed move and "
+                "pairs of the TOPP-RA rows, same paths)", figure, "none set",
+                f"seed move: {seed['duration_s']:.3f} s, plan() warm median {seed['warm_plan_ms_median']:.1f} ms"
+                + default, "info")]
+
+
 def pairs_rows(hp: dict[str, Any]) -> list[Row]:
     n = hp["pairs"]
     return [
-        Row(f"{ROWS[12]} ({n} random pairs, one mode each; planned and verified at 1 kHz)",
+        Row(f"{ROWS[14]} ({n} random pairs, one mode each; planned and verified at 1 kHz)",
             f"{100 * hp['success_rate']:.1f} % ({hp['planned_and_verified']}/{n})", "≥ 95 %",
             f"straight line + ruckig: {100 * hp['baseline_straight_line_success']:.1f} %",
             status(hp["success_rate"], 0.95, at_least=True)),
-        Row(f"{ROWS[13]} (plan() with its 1 kHz verification, caches warm; p95 {hp['p95_ms']:.0f} ms; "
+        Row(f"{ROWS[15]} (plan() with its 1 kHz verification, caches warm; p95 {hp['p95_ms']:.0f} ms; "
             f"first pass, building the per-mode grids: median {hp['first_pass_median_ms']:.1f} ms)",
             f"{hp['median_ms']:.1f} ms", "≤ 50 ms median",
             f"straight line + ruckig: {hp['baseline_median_ms']:.1f} ms median "
@@ -267,10 +291,10 @@ def pairs_rows(hp: dict[str, Any]) -> list[Row]:
 def cli_rows(c: dict[str, Any]) -> list[Row]:
     mib = c["maxrss_kib_max"] / 1024
     return [
-        Row(f"{ROWS[14]}: `{c['command']}` (median of {c['repeats']} fresh processes)",
+        Row(f"{ROWS[16]}: `{c['command']}` (median of {c['repeats']} fresh processes)",
             f"{c['wall_s_median']:.2f} s", "≤ 1 s",
             f"bare `python -c pass`: {c['bare_python_wall_s_median']:.3f} s", status(c["wall_s_median"], 1.0)),
-        Row(f"{ROWS[17]} (ru_maxrss of the `needleplan plan` child, max over its runs)",
+        Row(f"{ROWS[19]} (ru_maxrss of the `needleplan plan` child, max over its runs)",
             f"{mib:.0f} MiB", "none set",
             f"bare `python -c pass`: {c['bare_python_maxrss_kib_max'] / 1024:.0f} MiB (both started by a "
             f"launcher of {c['launcher_kib_max'] / 1024:.0f} MiB, the floor of either figure)", "info"),
@@ -281,11 +305,11 @@ def insertion_rows(f: dict[str, Any]) -> list[Row]:
     single, seg = f["cases"]["single"], f["cases"]["segment"]
     goal = f"≤ {bench_insertion.GOAL_MS:g} ms"
     return [
-        Row(f"{ROWS[15]}: target (10, 40) mm via entry (0, 0), approach + insertion + retraction, "
+        Row(f"{ROWS[17]}: target (10, 40) mm via entry (0, 0), approach + insertion + retraction, "
             f"median of {f['repeats']}", f"{single['median_ms']:.1f} ms (approach {single['approach_ms']:.0f})",
             goal, f"plan() of the approach alone: {f['baseline_approach_ms']:.1f} ms; "
             f"{f['ratio_to_baseline']:.1f}× its time", status(single["median_ms"], bench_insertion.GOAL_MS)),
-        Row(f"{ROWS[16]}: entry chosen on (-40, 0)-(40, -10) mm, one keep-out circle",
+        Row(f"{ROWS[18]}: entry chosen on (-40, 0)-(40, -10) mm, one keep-out circle",
             f"{seg['median_ms']:.1f} ms (approach {seg['approach_ms']:.0f})", goal,
             f"{seg['median_ms'] / f['baseline_approach_ms']:.1f}× the approach alone",
             status(seg["median_ms"], bench_insertion.GOAL_MS)),
@@ -373,7 +397,19 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
             "short_floor": bench_plan.ratio_summary(short, "jerk_optimum_s", "topp_s"),
             "all_vs_jerk_optimum": bench_plan.ratio_summary(every, "duration_s", "jerk_optimum_s"),
             "plans": every}
-        return reference_rows(f["short_vs_topp"], f["short_floor"], f["all_vs_jerk_optimum"])
+        allowed = [x for x in short if x["topp_s"] is not None and x["jerk_optimum_s"] is not None
+                   and float(x["jerk_optimum_s"]) <= 1.3 * float(x["topp_s"])]
+        f["short_allowed"] = bench_plan.ratio_summary(allowed, "duration_s", "topp_s")
+        return reference_rows(f["short_vs_topp"], f["short_floor"], f["short_allowed"], f["all_vs_jerk_optimum"])
+
+    def option() -> list[Row]:
+        options = npl.PlanOptions(minimum_time=True)
+        f = figures["minimum_time_option"] = {
+            "seed_move": bench_plan.seed_move(robot, k["plan_repeats"], options, cold=False),
+            "vs_topp": bench_plan.ratio_summary(bench_plan.retimed(robot, plans, plan_refs, minimum_time=True),
+                                                "duration_s", "topp_s")}
+        default = figures.get("seed_move", {}).get("warm_plan_ms_median")
+        return option_rows(f, default)
 
     def ins() -> list[Row]:
         return insertion_rows(figures.setdefault("insertion", bench_insertion.measure(k["ins_repeats"])))
@@ -381,18 +417,19 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
     section("IK", ROWS[0:2], ik)
     section("workspace", ROWS[2:4], ws)
     section("plan, seed move", ROWS[4:8], seed)     # first plan() in the process: the cold figure
-    section("CLI (subprocesses)", (ROWS[14], ROWS[17]), cli)
-    section("connected-but-not-straight pairs", ROWS[12:14], pairs)
+    section("CLI (subprocesses)", (ROWS[16], ROWS[19]), cli)
+    section("connected-but-not-straight pairs", ROWS[14:16], pairs)
     section("TOPP-RA ratio", ROWS[8:10], topp)
-    section("jerk-limited optimum", ROWS[10:12], references)
-    section("insertion", ROWS[15:17], ins)
+    section("jerk-limited optimum", ROWS[10:13], references)
+    section("minimum-time option", ROWS[13:14], option)
+    section("insertion", ROWS[17:19], ins)
     rss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     figures["self_maxrss_kib"] = rss_kib
     figures["self_maxrss_mib_after"] = rss
     peak_in = next((name for name, mib in rss.items() if mib >= rss_kib / 1024), "?")
     notes.append("Peak RSS of the benchmark process after each section: "
                  + ", ".join(f"{name} {mib:.0f} MiB" for name, mib in rss.items()) + ".")
-    rows.append(Row(f"{ROWS[18]} (ru_maxrss of this process after all in-process benchmarks)",
+    rows.append(Row(f"{ROWS[20]} (ru_maxrss of this process after all in-process benchmarks)",
                     f"{rss_kib / 1024:.0f} MiB", "none set",
                     f"peak first reached in the {peak_in} section", "info"))
     rows.sort(key=lambda r: ROWS.index(label_of(r)))

@@ -24,7 +24,7 @@ _EXPORTS = {
     "type2_index": "kinematics", "reach_margins": "kinematics", "joint_angles": "kinematics",
     "velocity_conditioning": "kinematics",
     "workspace": "workspace_analysis", "WorkspaceResult": "workspace_analysis", "orientation_workspace": "workspace_analysis",
-    "plan": "planner", "Planner": "planner", "PlanResult": "planner",
+    "plan": "planner", "Planner": "planner", "PlanResult": "planner", "PlanOptions": "planner",
     "Trajectory": "timing",
     "verify": "verification", "VerificationReport": "verification",
     "plan_insertion": "needle", "InsertionResult": "needle",

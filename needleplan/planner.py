@@ -75,6 +75,9 @@ class PlanOptions:
         Sampling rate of the final independent verification (>= 1000).
     step_factor : float
         Each knot span may move at most this many times the straight line's span.
+    minimum_time : bool or None
+        Time the path by the minimum-time NLP (True), by rescaled ruckig sections (False),
+        or the NLP for short moves only (None; see :func:`needleplan.timing.time_parameterize`).
     """
 
     size: NLPSize = NLPSize()
@@ -84,6 +87,7 @@ class PlanOptions:
     max_hubs: int = 4
     verify_rate_hz: float = 1000.0
     step_factor: float = 3.0
+    minimum_time: bool | None = None
 
 
 @dataclass(frozen=True)
@@ -654,7 +658,8 @@ class Planner:
             chk = check_path(robot, path, mode, float(np.sign(kin.type2_index(robot, s, mode))))
             if not chk.ok:  # pragma: no cover - a still path at a feasible pose always passes
                 raise PlanningFailedError("; ".join(v.message for v in chk.violations))
-        traj, smp = timed_samples(robot, path, mode, check_rate_hz=max(self.options.verify_rate_hz, 1000.0))
+        traj, smp = timed_samples(robot, path, mode, check_rate_hz=max(self.options.verify_rate_hz, 1000.0),
+                                  minimum_time=self.options.minimum_time)
         report = check_samples(robot, smp, mode=mode, start=s, goal=g)
         return PlanResult(
             robot=robot, start=Pose(*s), goal=Pose(*g), mode=mode, path=path, trajectory=traj,

@@ -28,6 +28,14 @@ time-parameterises the one-dimensional path parameter u in sections:
    a section that exceeds a limit (possible between grid points) has its bounds scaled down
    and the time law is recomputed. Only a law that passes this check is returned.
 
+Short moves take another way after step 2 (:func:`_minimum_time`). Each ruckig section runs
+with the bounds of its tightest point and meets its neighbours at zero path acceleration,
+which costs most where the start and stop phases are the whole move (up to 1.5x the
+jerk-limited optimum in the benchmark). So the first law starts a minimum-time NLP
+(:mod:`needleplan.jerk_nlp`) whose constant-jerk pieces join at nodes in w, with the limits
+at every node; the result is checked exactly as in step 5, its excess removed by tightening
+nodes or running it slower. Where the NLP fails, steps 3-5 follow as above.
+
 Units: radians and seconds; the path parameter u is dimensionless (one unit per knot span).
 """
 
@@ -42,6 +50,7 @@ import numpy as np
 
 from . import kinematics as kin
 from .errors import PlanningFailedError
+from .jerk_nlp import DT_MIN_S, MotionAtNodes, NodeDerivatives, minimum_time_nlp
 from .path import DEGREE, Path, basis_matrix, span_coefficients, span_eval
 from .robot import Robot
 from .samples import Samples, sample_times
@@ -64,6 +73,12 @@ GROW_MAX = 2.0          # largest scale of a section's worst-case limits
 GROW_SETTLED = 0.01     # rescaling stops when no factor differs from 1 by more than this
 GROW_RATE_HZ = 250.0    # sampling rate of the usage estimate
 CRUISE_SHARE = 0.5      # share of the acceleration and jerk budgets the cruise speed may use
+REFINE_MAX_W_S = 1.0    # moves refined by default: at most this long at their speed bound
+REFINE_PIECES = 30      # pieces of the minimum-time NLP (the path's knots among its nodes)
+REFINE_SHARE = 0.995    # share of each limit the NLP plans for at its nodes
+REFINE_TIGHTEN = 1.03   # exact limit ratio above which nodes are tightened and the NLP solved again
+REFINE_SLOW_ROUNDS = 3  # rounds of slowing the refined law down to the exact limits
+KNOT_OFFSET = 2e-4      # one-sided derivatives at a knot, clear of the difference stencil (1e-4)
 
 
 # ---------------------------------------------------------------------------------------
@@ -317,6 +332,25 @@ class TimeLaw:
         udd = np.where((t >= self.duration_s) | (t <= 0.0), 0.0, udd)
         j = np.where((t >= self.duration_s) | (t <= 0.0), 0.0, j)
         return u, ud, udd, j.astype(float)
+
+    def slowed(self, factor: float) -> TimeLaw:
+        """The same motion run ``factor`` (>= 1) times slower: every time derivative of w of
+        order n is divided by factor**n, so each joint's velocity, acceleration and jerk at a
+        point of the path are too (the chain rule is homogeneous in time)."""
+        c = float(factor)
+        return TimeLaw(self.t0_s * c, self.u0, self.v0 / c, self.a0 / c ** 2, self.jerk / c ** 3,
+                       self.duration_s * c, self.u_end)
+
+    def min_speed(self) -> float:
+        """Smallest speed of w over the law (each piece's speed is a quadratic in time)."""
+        dt = np.diff(np.append(self.t0_s, self.duration_s))
+        j, a, v = self.jerk, self.a0, self.v0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_min = np.where(j != 0.0, -a / j, -1.0)
+        inside = (t_min > 0.0) & (t_min < dt)
+        v_min = np.where(inside, v + a * t_min + 0.5 * j * t_min ** 2, np.inf)
+        v_end = v + a * dt + 0.5 * j * dt ** 2
+        return float(min(np.min(v), np.min(v_end), np.min(v_min)))
 
 
 def _ruckig_section(u_a: float, u_b: float, v_a: float, v_b: float, vmax: float, amax: float,
@@ -611,8 +645,20 @@ def _continuous(theta: np.ndarray, theta0: np.ndarray) -> np.ndarray:
     return out
 
 
+def _coordinate_derivatives(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoordinate],
+                            u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """First three derivatives in u of the joints and the extra coordinates at parameters
+    ``u`` (G,), each shape (G, 3 + len(extra))."""
+    _, d1, d2, d3 = path_joint_derivatives(robot, path, u, mode)
+    for ex in extra:
+        x1, x2, x3 = ex.derivatives(u)
+        d1, d2, d3 = (np.column_stack([d, x]) for d, x in ((d1, x1), (d2, x2), (d3, x3)))
+    return d1, d2, d3
+
+
 def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraCoordinate] = (),
-                      max_rounds: int = 6, check_rate_hz: float = 1000.0) -> Trajectory:
+                      max_rounds: int = 6, check_rate_hz: float = 1000.0,
+                      minimum_time: bool | None = None) -> Trajectory:
     """Time the path under the joints' velocity, acceleration and jerk limits.
 
     Parameters
@@ -623,15 +669,24 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
         More coordinates with limits of their own (e.g. the needle tip speed).
     check_rate_hz : float
         Rate at which the result is checked against the limits (exact chain rule).
+    minimum_time : bool or None
+        Refine the sectioned ruckig law by the minimum-time NLP (:func:`_minimum_time`);
+        without it (or where it fails) the sections are rescaled (:func:`_grow_sections`).
+        None (the default): only moves that would take at most ``REFINE_MAX_W_S`` at their
+        speed bound all along. Those are the moves the start and stop phases dominate,
+        where the sectioned law is furthest from the jerk-limited optimum (up to 1.5x it
+        in the benchmark); on the benchmark's longer moves it is within 1.17x (median
+        1.04x), and the NLP's ~8 ms would not fit the seed move's 30 ms plan budget.
 
     Starts and ends at rest. Raises PlanningFailedError when the limits cannot be met.
     """
     return timed_samples(robot, path, mode, extra=extra, max_rounds=max_rounds,
-                         check_rate_hz=check_rate_hz)[0]
+                         check_rate_hz=check_rate_hz, minimum_time=minimum_time)[0]
 
 
 def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraCoordinate] = (),
-                  max_rounds: int = 6, check_rate_hz: float = 1000.0) -> tuple[Trajectory, Samples]:
+                  max_rounds: int = 6, check_rate_hz: float = 1000.0,
+                  minimum_time: bool | None = None) -> tuple[Trajectory, Samples]:
     """:func:`time_parameterize`, also returning the samples (at ``check_rate_hz``, as
     :meth:`Trajectory.sample_rate`) on which the limits were checked."""
     if float(np.max(np.ptp(path.control_points, axis=0))) < 1e-12:
@@ -641,11 +696,9 @@ def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraC
         return traj, traj.sample_rate(check_rate_hz)
     g = max(GRID_PER_SPAN * path.spans, 16)
     u = np.linspace(0.0, path.spans, g + 1)
-    _, d1, d2, d3 = path_joint_derivatives(robot, path, u, mode)
+    d1, d2, d3 = _coordinate_derivatives(robot, path, mode, extra, u)
     limits = Limits.of_joints(robot)
     for ex in extra:
-        x1, x2, x3 = ex.derivatives(u)
-        d1, d2, d3 = (np.column_stack([d, x]) for d, x in ((d1, x1), (d2, x2), (d3, x3)))
         limits = limits.concat(ex.limits)
     if not (np.all(np.isfinite(d1)) and np.all(np.isfinite(d2)) and np.all(np.isfinite(d3))):
         raise PlanningFailedError("the path passes a singular configuration (infinite joint rates)")
@@ -653,6 +706,12 @@ def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraC
     # Two maps w(u) are timed and the faster first law is refined (see _reparam_candidate).
     best = min((_reparam_candidate(limits, u, d1, d2, d3, path.spans, velocity_only)
                 for velocity_only in (False, True)), key=lambda c: c.law.duration_s)
+    if minimum_time is None:
+        minimum_time = best.law.u_end <= REFINE_MAX_W_S
+    if minimum_time:
+        refined = _minimum_time(robot, path, mode, extra, best, bound, check_rate_hz)
+        if refined is not None:
+            return refined
     reparam, grid, sections, merge = best.reparam, best.grid, best.sections, best.merge
     w = grid.w
     law = _grow_sections(limits, grid, sections, merge, bound, best.law, best.timed)
@@ -797,11 +856,125 @@ def _grid_ratio(law: TimeLaw, grid: _Grid, bound: np.ndarray,
     return (w_t, *_usage(*chain3(d1, d2, d3, wd, wdd, wddd), bound))
 
 
+def _ratios(vel: np.ndarray, acc: np.ndarray, jerk: np.ndarray, bound: np.ndarray) -> np.ndarray:
+    """Largest |velocity|, |acceleration| and |jerk| / limit over the coordinates at each
+    sample, shape (3, K), from derivatives (K, m) and ``bound`` (3, m)."""
+    return np.stack([np.max(np.abs(d) / b, axis=1) for d, b in zip((vel, acc, jerk), bound, strict=True)])
+
+
 def _usage(vel: np.ndarray, acc: np.ndarray, jerk: np.ndarray, bound: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Largest |velocity| / limit and largest |acceleration or jerk| / limit over the
     coordinates at each sample, each (K,), from derivatives (K, m) and ``bound`` (3, m)."""
-    r_aj = np.maximum(np.abs(acc) / bound[1], np.abs(jerk) / bound[2])
-    return np.max(np.abs(vel) / bound[0], axis=1), np.max(r_aj, axis=1)
+    r = _ratios(vel, acc, jerk, bound)
+    return r[0], np.maximum(r[1], r[2])
+
+
+# ---------------------------------------------------------------------------------------
+# Minimum-time refinement
+# ---------------------------------------------------------------------------------------
+def _minimum_time(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoordinate], cand: _Candidate,
+                  bound: np.ndarray, check_rate_hz: float) -> tuple[Trajectory, Samples] | None:
+    """The minimum-time jerk-limited law through nodes in w (:mod:`needleplan.jerk_nlp`),
+    started from the candidate's first law, checked exactly at ``check_rate_hz``.
+
+    The NLP keeps the limits at its nodes only. Where the exact check finds a limit
+    exceeded by more than ``REFINE_TIGHTEN``, the nodes of those pieces are tightened by
+    the excess and the NLP is solved once more; a smaller excess is removed by running the
+    law slower (:meth:`TimeLaw.slowed`), which scales every joint's velocity, acceleration
+    and jerk down exactly. Returns the trajectory with its check samples, or None when the
+    NLP fails or its law is not faster than the first law (the caller then rescales the
+    ruckig sections instead).
+    """
+    nodes = _refine_nodes(robot, path, mode, extra, cand)
+    nlp = minimum_time_nlp(REFINE_PIECES, bound.shape[1])
+    share = np.full((3, REFINE_PIECES + 1), REFINE_SHARE)
+    guess = _motion_at(cand.law, nodes.w)
+    for attempt in range(2):
+        sol = nlp.solve(nodes, share[:, :, None] * bound[:, None, :], guess)
+        if sol is None:
+            return None
+        law = TimeLaw(np.concatenate([[0.0], np.cumsum(sol.dt_s)[:-1]]), nodes.w[:-1].copy(), sol.v[:-1],
+                      sol.a[:-1], sol.jerk, float(np.sum(sol.dt_s)), float(nodes.w[-1]))
+        if not _joins_up(law) or law.min_speed() < -1e-9 * float(np.max(sol.v)):
+            return None
+        traj = Trajectory(robot, path, mode, cand.reparam, law)
+        smp = traj.sample_rate(check_rate_hz)
+        ratio = _limit_ratios(traj, smp, extra, bound)                     # (3, K)
+        if _slowdown(ratio) <= REFINE_TIGHTEN or attempt == 1:
+            break
+        piece = np.clip(np.searchsorted(law.t0_s, smp.t_s, side="right") - 1, 0, REFINE_PIECES - 1)
+        for kind in range(3):
+            worst = np.ones(REFINE_PIECES)
+            np.maximum.at(worst, piece, ratio[kind])
+            # a node takes the tighter of its two pieces' factors
+            share[kind] *= np.minimum(np.append(1.0 / worst, 1.0), np.insert(1.0 / worst, 0, 1.0))
+        guess = sol
+    for _ in range(REFINE_SLOW_ROUNDS):
+        slow = _slowdown(ratio)
+        if slow <= 1.0:
+            return (traj, smp) if law.duration_s < cand.law.duration_s else None
+        law = law.slowed(slow * (1.0 + 1e-3))
+        traj = Trajectory(robot, path, mode, cand.reparam, law)
+        smp = traj.sample_rate(check_rate_hz)
+        ratio = _limit_ratios(traj, smp, extra, bound)
+    return None
+
+
+def _slowdown(ratio: np.ndarray) -> float:
+    """Smallest time scale (>= 1) that brings limit ratios (3, K) of velocity, acceleration
+    and jerk to 1: they fall as its first, second and third power."""
+    return max(1.0, float(np.max(ratio[0])), float(np.sqrt(np.max(ratio[1]))), float(np.cbrt(np.max(ratio[2]))))
+
+
+def _refine_nodes(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoordinate],
+                  cand: _Candidate) -> NodeDerivatives:
+    """Nodes of the minimum-time NLP with the coordinate derivatives in w there.
+
+    Every interior knot of the path is a node (the path's third derivative, so the joints'
+    jerk, jumps there; each side gets its own); the others are evenly spaced in the time of
+    the first law, which puts them close together where the motion is slow or changes fast.
+    """
+    law, reparam = cand.law, cand.reparam
+    knots_u = np.arange(1.0, float(path.spans))
+    if knots_u.size > REFINE_PIECES // 2:
+        knots_u = knots_u[:0]
+    w_knots = reparam.w(knots_u) if knots_u.size else np.zeros(0)
+    w_time = law.evaluate(np.linspace(0.0, law.duration_s, REFINE_PIECES - knots_u.size + 1))[0]
+    w_time[0], w_time[-1] = 0.0, law.u_end
+    # a time node next to a knot would leave a piece of no length: move it halfway to the
+    # next node on its other side
+    for wk in w_knots:
+        k = int(np.argmin(np.abs(w_time - wk)))
+        if 0 < k < w_time.size - 1 and abs(w_time[k] - wk) < 1e-3 * (w_time[k + 1] - w_time[k - 1]):
+            w_time[k] = 0.5 * (w_time[k + 1] + wk) if w_time[k] >= wk else 0.5 * (w_time[k - 1] + wk)
+    w = np.sort(np.concatenate([w_time, w_knots]))
+    u = reparam.invert(w)[0]
+    at_knot = np.isin(w, w_knots)
+    u[at_knot] = knots_u
+    e1, e2, e3 = _w_derivatives(robot, path, mode, extra, reparam, u)
+    e3_before, e3_after = e3.copy(), e3.copy()
+    if knots_u.size:
+        e3_before[at_knot] = _w_derivatives(robot, path, mode, extra, reparam, knots_u - KNOT_OFFSET)[2]
+        e3_after[at_knot] = _w_derivatives(robot, path, mode, extra, reparam, knots_u + KNOT_OFFSET)[2]
+    return NodeDerivatives(w, e1, e2, e3_before, e3_after)
+
+
+def _w_derivatives(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoordinate], reparam: Reparam,
+                   u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """First three derivatives in w of every coordinate at parameters ``u``, each (G, m)."""
+    d1, d2, d3 = _coordinate_derivatives(robot, path, mode, extra, u)
+    _, uw, uww, uwww = reparam.invert(reparam.w(u))
+    return chain3(d1, d2, d3, uw, uww, uwww)
+
+
+def _motion_at(law: TimeLaw, w_nodes: np.ndarray) -> MotionAtNodes:
+    """The motion of ``law`` through the nodes: times by interpolation of w(t) (increasing)."""
+    t_dense = np.linspace(0.0, law.duration_s, 2049)
+    t = np.interp(w_nodes, law.evaluate(t_dense)[0], t_dense)
+    t[0], t[-1] = 0.0, law.duration_s
+    _, v, a, _ = law.evaluate(t)
+    dt = np.maximum(np.diff(t), DT_MIN_S)
+    return MotionAtNodes(dt, v, a, np.diff(a) / dt)
 
 
 def _plan_with_slack(limits: Limits, grid: _Grid, sections: list[_Section],
@@ -822,6 +995,13 @@ def _plan_with_slack(limits: Limits, grid: _Grid, sections: list[_Section],
 
 def _check_law(law: TimeLaw) -> None:
     """The pieces join up (position, speed, acceleration) and the motion ends at rest at the end."""
+    if not _joins_up(law):
+        raise PlanningFailedError("internal: the time law does not join up or does not end at rest")
+
+
+def _joins_up(law: TimeLaw) -> bool:
+    """Whether the pieces join up (position, speed, acceleration) to 1e-9 of their scale and
+    the motion ends at rest at the end."""
     dt = np.diff(np.append(law.t0_s, law.duration_s))
     j, a, v, u = law.jerk, law.a0, law.v0, law.u0
     u_end = u + dt * (v + dt * (a / 2.0 + dt * j / 6.0))
@@ -834,13 +1014,19 @@ def _check_law(law: TimeLaw) -> None:
           and np.all(np.abs(a_end[:-1] - a[1:]) <= 1e-9 * scale_a + 1e-12)
           and abs(u_end[-1] - law.u_end) <= 1e-9 * scale_u + 1e-12
           and abs(v_end[-1]) <= 1e-9 * scale_v + 1e-12 and abs(a_end[-1]) <= 1e-9 * scale_a + 1e-12)
-    if not ok:
-        raise PlanningFailedError("internal: the time law does not join up or does not end at rest")
+    return bool(ok)
 
 
 def _limit_ratio(traj: Trajectory, smp: Samples, extra: Sequence[ExtraCoordinate],
                  bound: np.ndarray) -> np.ndarray:
     """Largest |derivative| / limit over all coordinates at each sample, shape (K,)."""
+    return np.max(_limit_ratios(traj, smp, extra, bound), axis=0)
+
+
+def _limit_ratios(traj: Trajectory, smp: Samples, extra: Sequence[ExtraCoordinate],
+                  bound: np.ndarray) -> np.ndarray:
+    """Largest |velocity|, |acceleration| and |jerk| / limit over all coordinates at each
+    sample, shape (3, K)."""
     t = smp.t_s
     assert smp.dtheta_rad_s is not None and smp.ddtheta_rad_s2 is not None and smp.jerk_rad_s3 is not None
     vel, acc, jerk = [smp.dtheta_rad_s], [smp.ddtheta_rad_s2], [smp.jerk_rad_s3]
@@ -851,4 +1037,4 @@ def _limit_ratio(traj: Trajectory, smp: Samples, extra: Sequence[ExtraCoordinate
             vel.append(xv[:, None])
             acc.append(xa[:, None])
             jerk.append(xj[:, None])
-    return np.maximum(*_usage(np.hstack(vel), np.hstack(acc), np.hstack(jerk), bound))
+    return _ratios(np.hstack(vel), np.hstack(acc), np.hstack(jerk), bound)

@@ -29,17 +29,23 @@ def _paths() -> dict[str, tuple[Path, str]]:
     seed = npl.plan(SEED, npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30))
     short = Path(straight_control_points(np.array([-45.0, 23.0, -0.63]), np.array([-49.4, 16.7, -0.68]), 10))
     bend = Path(polyline_control_points(np.array([[-40.0, -20.0, 0.1], [10.0, -40.0, 0.3], [40.0, 20.0, -0.2]]), 10))
-    return {"seed move": (seed.path, seed.mode), "short straight move": (short, "+++"), "bent path": (bend, "+++")}
+    # 41 mm whose joint motion bends: the sectioned law is furthest from the optimum here
+    corner = Path(straight_control_points(np.array([-11.5, -7.4, -0.58]), np.array([-31.2, 28.9, -0.73]), 10))
+    return {"seed move": (seed.path, seed.mode), "short straight move": (short, "+++"), "bent path": (bend, "+++"),
+            "short move with bending joints": (corner, "+--")}
 
 
 PATHS = _paths()
+#: The two time laws: rescaled ruckig sections, and the minimum-time NLP started from them.
+LAWS = {"sectioned": False, "minimum-time": True}
 
 
-@pytest.fixture(scope="module", params=sorted(PATHS))
+@pytest.fixture(scope="module", params=[(p, law) for p in sorted(PATHS) for law in LAWS])
 def timed(request: pytest.FixtureRequest) -> tuple[str, Path, str, timing.Trajectory, npl.Samples]:
-    path, mode = PATHS[request.param]
-    traj, smp = timing.timed_samples(SEED, path, mode)
-    return request.param, path, mode, traj, smp
+    name, law = request.param
+    path, mode = PATHS[name]
+    traj, smp = timing.timed_samples(SEED, path, mode, minimum_time=LAWS[law])
+    return f"{name}, {law}", path, mode, traj, smp
 
 
 # ---------------------------------------------------------------------------------------
@@ -219,7 +225,8 @@ def test_rescaling_never_lengthens_the_law(monkeypatch: pytest.MonkeyPatch) -> N
     durations = {}
     for rounds in (0, timing.GROW_ROUNDS):
         monkeypatch.setattr(timing, "GROW_ROUNDS", rounds)
-        durations[rounds] = {k: timing.time_parameterize(SEED, p, m).duration_s for k, (p, m) in PATHS.items()}
+        durations[rounds] = {k: timing.time_parameterize(SEED, p, m, minimum_time=False).duration_s
+                             for k, (p, m) in PATHS.items()}
     for k in PATHS:
         assert durations[timing.GROW_ROUNDS][k] <= durations[0][k] * (1 + 1e-9), k
     # and it gains where the worst-case section bounds are loose: on long moves, whose

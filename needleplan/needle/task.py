@@ -499,13 +499,14 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
     # The line is timed with its limits checked at 250 Hz (a straight line at a bounded
     # tip speed), at the default rate when that fails or the tip check below disagrees.
     try:
-        ins = time_parameterize(robot, ins_path, m, extra=extra, check_rate_hz=250.0)
+        ins = time_parameterize(robot, ins_path, m, extra=extra, check_rate_hz=250.0,
+                                minimum_time=planner.options.minimum_time)
         peak = _tip_motion(ins, travel, verify_rate_hz)
         coarse_ok = not _tip_over(peak, robot)
     except PlanningFailedError:
         coarse_ok = False
     if not coarse_ok:
-        ins = time_parameterize(robot, ins_path, m, extra=extra)
+        ins = time_parameterize(robot, ins_path, m, extra=extra, minimum_time=planner.options.minimum_time)
         peak = _tip_motion(ins, travel, verify_rate_hz)
     ret = ReversedTrajectory(ins) if retract else None
 

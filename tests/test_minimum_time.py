@@ -1,0 +1,157 @@
+"""The minimum-time NLP (needleplan.jerk_nlp) and the time law it gives (needleplan.timing):
+against ruckig's one-dimensional optimum, the sectioned law, the joint limits and its own
+building blocks."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import needleplan as npl
+from needleplan import jerk_nlp, timing
+from needleplan.path import Path, straight_control_points
+from needleplan.robot import Robot
+
+SEED = Robot.default()
+#: 41 mm whose joint motion bends (its start and stop phases are the whole move)
+CORNER = (Path(straight_control_points(np.array([-11.5, -7.4, -0.58]), np.array([-31.2, 28.9, -0.73]), 10)), "+--")
+
+
+def _ruckig_law(distance: float, vmax: float, amax: float, jmax: float) -> timing.TimeLaw:
+    pieces, duration = timing._ruckig_section(0.0, distance, 0.0, 0.0, vmax, amax, jmax)
+    p = np.array(pieces)
+    t0 = np.concatenate([[0.0], np.cumsum(p[:, 0])[:-1]])
+    return timing.TimeLaw(t0, p[:, 1], p[:, 2], p[:, 3], p[:, 4], duration, distance)
+
+
+@pytest.mark.parametrize("distance", [0.05, 0.4, 3.0])
+def test_nlp_meets_ruckig_s_optimum_on_one_straight_coordinate(distance: float) -> None:
+    # one coordinate equal to w itself (e1 = 1, e2 = e3 = 0): the NLP's problem is ruckig's
+    # rest-to-rest problem; distances from jerk-limited to cruising
+    vmax, amax, jmax = 1.0, 4.0, 40.0
+    optimum = _ruckig_law(distance, vmax, amax, jmax)
+    pieces = timing.REFINE_PIECES
+    w = optimum.evaluate(np.linspace(0.0, optimum.duration_s, pieces + 1))[0]
+    w[0], w[-1] = 0.0, distance
+    one, zero = np.ones((pieces + 1, 1)), np.zeros((pieces + 1, 1))
+    nodes = jerk_nlp.NodeDerivatives(w, one, zero, zero, zero)
+    limits = np.stack([one * vmax, one * amax, one * jmax])
+    guess = timing._motion_at(_ruckig_law(distance, vmax / 2, amax / 2, jmax / 2), w)   # a slower start
+    sol = jerk_nlp.minimum_time_nlp(pieces, 1).solve(nodes, limits, guess)
+    assert sol is not None
+    # acceleration and jerk are exact at the nodes (linear and constant in a piece); the
+    # speed may peak between two nodes, so the NLP may be a hair faster than ruckig
+    assert float(np.sum(sol.dt_s)) == pytest.approx(optimum.duration_s, rel=0.01)
+    assert np.all(np.abs(sol.a) <= amax * (1 + 1e-6)) and np.all(np.abs(sol.jerk) <= jmax * (1 + 1e-6))
+    assert sol.v[0] == sol.v[-1] == sol.a[0] == sol.a[-1] == 0.0
+
+
+def test_nlp_refuses_node_data_of_the_wrong_size() -> None:
+    nlp = jerk_nlp.minimum_time_nlp(timing.REFINE_PIECES, 3)
+    z = np.zeros((5, 3))
+    with pytest.raises(ValueError, match="size"):
+        nlp.solve(jerk_nlp.NodeDerivatives(np.zeros(5), z, z, z, z), np.ones((3, 5, 3)),
+                  jerk_nlp.MotionAtNodes(np.ones(4), np.zeros(5), np.zeros(5), np.zeros(4)))
+
+
+def test_minimum_time_law_beats_the_sectioned_law_where_it_is_weak() -> None:
+    path, mode = CORNER
+    sectioned = timing.time_parameterize(SEED, path, mode, minimum_time=False).duration_s
+    minimum = timing.time_parameterize(SEED, path, mode, minimum_time=True).duration_s
+    assert minimum < 0.9 * sectioned, (minimum, sectioned)
+
+
+def test_by_default_only_short_moves_are_refined() -> None:
+    seed = npl.plan(SEED, npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30))
+    for (path, mode), refined in ((CORNER, True), ((seed.path, seed.mode), False)):
+        auto = timing.time_parameterize(SEED, path, mode)
+        assert (auto.law.u_end <= timing.REFINE_MAX_W_S) == refined
+        forced = timing.time_parameterize(SEED, path, mode, minimum_time=refined)
+        assert auto.duration_s == forced.duration_s
+
+
+def test_a_failed_nlp_falls_back_to_the_sectioned_law(monkeypatch: pytest.MonkeyPatch) -> None:
+    path, mode = CORNER
+    sectioned = timing.time_parameterize(SEED, path, mode, minimum_time=False)
+    monkeypatch.setattr(jerk_nlp.MinimumTimeNLP, "solve", lambda *args: None)
+    fallback = timing.time_parameterize(SEED, path, mode, minimum_time=True)
+    assert fallback.duration_s == sectioned.duration_s
+
+
+def test_minimum_time_with_an_extra_coordinate_keeps_its_limit() -> None:
+    # the platform's x as a fourth coordinate with a tight speed limit (as the needle tip's)
+    path, mode = CORNER
+    x_speed = 20.0                                       # mm/s; the move is 19.7 mm in x
+    extra = timing.ExtraCoordinate("x", lambda u: tuple(path.evaluate(u, d)[:, 0] for d in (1, 2, 3)),
+                                   timing.Limits(np.array([x_speed]), np.array([200.0]), np.array([2000.0])))
+    traj, smp = timing.timed_samples(SEED, path, mode, extra=[extra], minimum_time=True)
+    u, ud, _, _ = traj.parameter(smp.t_s)
+    assert np.max(np.abs(path.evaluate(u, 1)[:, 0] * ud)) <= x_speed * (1 + 1e-9)
+    assert np.all(np.abs(smp.dtheta_rad_s) <= np.array(SEED.limits.max_velocity_rad_s) * (1 + 1e-9))
+    assert traj.duration_s > timing.time_parameterize(SEED, path, mode, minimum_time=True).duration_s
+
+
+def test_plan_passes_the_option_on_and_verifies() -> None:
+    start, goal = npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30)
+    fast = npl.plan(SEED, start, goal, options=npl.PlanOptions(minimum_time=True))
+    default = npl.plan(SEED, start, goal)
+    assert fast.verification.ok
+    assert fast.duration_s < 0.95 * default.duration_s
+
+
+@settings(max_examples=25, deadline=None)
+@given(factor=st.floats(1.0, 4.0))
+def test_a_slowed_law_scales_each_joint_derivative_by_its_power(factor: float) -> None:
+    path, mode = CORNER
+    traj = timing.time_parameterize(SEED, path, mode, minimum_time=True)
+    slow = timing.Trajectory(SEED, path, mode, traj.reparam, traj.law.slowed(factor))
+    t = np.linspace(0.0, traj.duration_s, 301)
+    a, b = traj.sample(t), slow.sample(t * factor)
+    np.testing.assert_allclose(b.poses, a.poses, atol=1e-9)
+    # the joint jerk comes from differences of theta' with step 1e-4 (timing.path_joint_derivatives):
+    # moving u by rounding changes it by ~1e-5 of its largest value, hence its tolerance
+    for n, (x, y), tol in zip((1, 2, 3), ((a.dtheta_rad_s, b.dtheta_rad_s), (a.ddtheta_rad_s2, b.ddtheta_rad_s2),
+                                          (a.jerk_rad_s3, b.jerk_rad_s3)), (1e-9, 1e-7, 1e-4), strict=True):
+        assert x is not None and y is not None
+        np.testing.assert_allclose(y * factor ** n, x, rtol=0, atol=tol * float(np.max(np.abs(x))))
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=st.integers(0, 10_000))
+def test_min_speed_is_the_smallest_speed_of_the_pieces(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 6))
+    dt, v0, a0, jerk = rng.uniform(0.05, 1.0, n), rng.uniform(-1, 1, n), rng.uniform(-3, 3, n), rng.uniform(-20, 20, n)
+    t0 = np.concatenate([[0.0], np.cumsum(dt)[:-1]])
+    law = timing.TimeLaw(t0, np.zeros(n), v0, a0, jerk, float(np.sum(dt)), 1.0)
+    # dense sampling of each piece's speed quadratic, independently of the law's evaluate
+    s = np.linspace(0.0, 1.0, 20001)[None, :] * dt[:, None]
+    dense = np.min(v0[:, None] + a0[:, None] * s + 0.5 * jerk[:, None] * s ** 2)
+    assert law.min_speed() <= dense + 1e-12
+    assert law.min_speed() == pytest.approx(dense, abs=1e-6)
+
+
+def test_concurrent_refinements_agree() -> None:
+    path, mode = CORNER
+    expected = timing.time_parameterize(SEED, path, mode, minimum_time=True).duration_s
+    out: list[float] = []
+    errors: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            for _ in range(3):
+                out.append(timing.time_parameterize(SEED, path, mode, minimum_time=True).duration_s)
+        except BaseException as e:   # reported below
+            errors.append(e)
+
+    threads = [threading.Thread(target=run) for _ in range(4)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert not errors
+    assert out == [expected] * 12
