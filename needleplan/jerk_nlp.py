@@ -9,9 +9,9 @@ the speed v and acceleration a at every node (K + 1,) and the jerks j (K,)::
     subject to w_{k+1} - w_k = v_k dt_k + a_k dt_k**2 / 2 + j_k dt_k**3 / 6   (exact cubic)
                v_{k+1} = v_k + a_k dt_k + j_k dt_k**2 / 2
                a_{k+1} = a_k + j_k dt_k
-               v_0 = a_0 = v_K = a_K = 0,  v_k >= 0,  dt_k >= DT_MIN_S
+               v_0 = a_0 = v_K = a_K = 0,  v_k >= 0,  dt_k >= DT_MIN T0
                and at every node, for every coordinate i with derivatives e1, e2, e3 in w
-               there (the chain rule of timing.chain3):
+               there (the chain rule, jerk_pieces.chain_rule3):
                |e1 v|                      <= V_i     (a bound on v_k)
                |e2 v**2 + e1 a|            <= A_i
                |e3 v**3 + 3 e2 v a + e1 j| <= J_i     (the jerk of the piece before and after)
@@ -20,9 +20,12 @@ Where the path's third derivative jumps (at its knots, where the caller puts nod
 jerk row of each side uses that side's e3. The limits hold at the nodes only; the caller
 checks the timed motion densely and tightens nodes or slows time where needed.
 
-The solver for a (K, m) is built once (~0.2 s for K = 30, m = 3) and shared between
-threads, one solve at a time. From a first law that meets the limits, IPOPT takes 12-16
-iterations (~7 ms for K = 30, m = 3 on the 2-core benchmark machine).
+The problem is solved in units that make it O(1) whatever the move's size: w over its end
+W and time over the guess's duration T0 (so a move of a micrometre converges as one of a
+decimetre). The solver for a (K, m) is built once (~0.1 s for K = 30, m = 3) and shared
+between threads, one solve at a time. From a first law that meets the limits, IPOPT takes
+10-17 iterations (~8 ms for K = 30, m = 3 on the 2-core benchmark machine); it is stopped
+after MAX_ITER.
 
 Units: seconds and units of w; limits in units of the coordinates per s, s**2, s**3.
 """
@@ -35,8 +38,10 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .cache import BuildOnce
+from .jerk_pieces import chain_rule3, piece_state
 
-DT_MIN_S = 1e-5        # shortest piece: keeps the jerk rows finite
+DT_MIN = 1e-5          # shortest piece, as a share of the guess's duration: keeps the jerk rows finite
+MAX_ITER = 50          # IPOPT iterations; a normal solve takes 10-17
 
 
 class MotionAtNodes(NamedTuple):
@@ -93,26 +98,25 @@ class MinimumTimeNLP:
                                        for n in ("e1", "e2", "e3b", "e3a", "A", "J"))
         rows: list[Any] = []
         for k in range(k_n):
-            h = dt[k]
-            rows += [v[k] * h + a[k] * h ** 2 / 2 + j[k] * h ** 3 / 6 - (w[k + 1] - w[k]),
-                     v[k] + a[k] * h + j[k] * h ** 2 / 2 - v[k + 1],
-                     a[k] + j[k] * h - a[k + 1]]
-        self._n_eq = len(rows)
+            end = piece_state(w[k], v[k], a[k], j[k], dt[k])
+            rows += [end[0] - w[k + 1], end[1] - v[k + 1], end[2] - a[k + 1]]
+        n_eq = len(rows)
         for k in range(k_n + 1):
             for i in range(m):
-                curv = 3.0 * e2[k, i] * v[k] * a[k]
-                rows.append((e2[k, i] * v[k] ** 2 + e1[k, i] * a[k]) / acc[k, i])
-                if k > 0:
-                    rows.append((e3b[k, i] * v[k] ** 3 + curv + e1[k, i] * j[k - 1]) / jerk[k, i])
-                if k < k_n:
-                    rows.append((e3a[k, i] * v[k] ** 3 + curv + e1[k, i] * j[k]) / jerk[k, i])
+                sides = ([(e3b, j[k - 1])] if k > 0 else []) + ([(e3a, j[k])] if k < k_n else [])
+                for n, (e3, jk) in enumerate(sides):
+                    _, joint_acc, joint_jerk = chain_rule3(e1[k, i], e2[k, i], e3[k, i], v[k], a[k], jk)
+                    if n == 0:
+                        rows.append(joint_acc / acc[k, i])
+                    rows.append(joint_jerk / jerk[k, i])
         g = ca.vertcat(*rows)
-        self._lbg = np.concatenate([np.zeros(self._n_eq), -np.ones(g.numel() - self._n_eq)])
-        self._ubg = np.concatenate([np.zeros(self._n_eq), np.ones(g.numel() - self._n_eq)])
+        self._lbg = np.concatenate([np.zeros(n_eq), -np.ones(g.numel() - n_eq)])
+        self._ubg = np.concatenate([np.zeros(n_eq), np.ones(g.numel() - n_eq)])
         x = ca.vertcat(dt, v, a, j)
         p = ca.vertcat(w, *(ca.vec(s) for s in (e1, e2, e3b, e3a, acc, jerk)))
         opts: dict[str, Any] = {
-            "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": 100,
+            "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": MAX_ITER,
+            "show_eval_warnings": False, "calc_lam_p": False,
             # the first law is feasible, so a small monotone barrier suffices; feasibility is
             # tight so that the pieces join up to rounding (the law is checked to 1e-9)
             "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-3, "ipopt.tol": 1e-4,
@@ -122,34 +126,48 @@ class MinimumTimeNLP:
         self._lock = threading.Lock()
 
     def solve(self, nodes: NodeDerivatives, limits: np.ndarray, guess: MotionAtNodes) -> MotionAtNodes | None:
-        """Minimum-time motion through ``nodes``; None when IPOPT does not converge.
+        """Minimum-time motion through ``nodes``; None when IPOPT does not converge or the
+        data are not finite.
 
         Parameters
         ----------
-        nodes : NodeDerivatives with K + 1 nodes and m coordinates.
+        nodes : NodeDerivatives with K + 1 nodes (increasing, from 0) and m coordinates.
         limits : ndarray, shape (3, K + 1, m)
             Velocity, acceleration and jerk limits of every coordinate at every node.
         guess : MotionAtNodes
-            Initial guess (speeds above the velocity bound are lowered to it).
+            Initial guess; its duration sets the time unit, its speeds are lowered to the
+            velocity bound and its pieces lengthened to the shortest allowed.
         """
-        k_n = self.pieces
-        if nodes.e1.shape != (k_n + 1, self.coordinates) or limits.shape != (3, k_n + 1, self.coordinates):
-            raise ValueError("node data do not match the NLP's size")
-        v_cap = np.min(limits[0] / np.maximum(np.abs(nodes.e1), 1e-300), axis=1)
+        k_n, m = self.pieces, self.coordinates
+        shapes = [(nodes.w, (k_n + 1,)), (limits, (3, k_n + 1, m)), (guess.dt_s, (k_n,)), (guess.v, (k_n + 1,)),
+                  (guess.a, (k_n + 1,)), (guess.jerk, (k_n,))]
+        shapes += [(e, (k_n + 1, m)) for e in (nodes.e1, nodes.e2, nodes.e3_before, nodes.e3_after)]
+        if any(np.shape(x) != shape for x, shape in shapes):
+            raise ValueError(f"node data do not match the NLP's size ({k_n} pieces, {m} coordinates)")
+        w_end, t_end = float(nodes.w[-1]), float(np.sum(guess.dt_s))
+        if not (w_end > 0.0 and t_end > 0.0 and all(np.all(np.isfinite(x)) for x, _ in shapes)):
+            return None
+        # units: w / w_end and t / t_end, so that every variable and row is of order one
+        e1, e2 = nodes.e1 * w_end, nodes.e2 * w_end ** 2
+        e3b, e3a = nodes.e3_before * w_end ** 3, nodes.e3_after * w_end ** 3
+        lim = limits * np.array([t_end, t_end ** 2, t_end ** 3])[:, None, None]
+        v_scale, a_scale, j_scale = w_end / t_end, w_end / t_end ** 2, w_end / t_end ** 3
+        v_cap = np.min(lim[0] / np.maximum(np.abs(e1), 1e-300), axis=1)
         v_cap[0] = v_cap[-1] = 0.0
         inf = np.full(k_n, np.inf)
-        lbx = np.concatenate([np.full(k_n, DT_MIN_S), np.zeros(k_n + 1), [0.0], -inf[1:], [0.0], -inf])
+        lbx = np.concatenate([np.full(k_n, DT_MIN), np.zeros(k_n + 1), [0.0], -inf[1:], [0.0], -inf])
         ubx = np.concatenate([inf, v_cap, [0.0], inf[1:], [0.0], inf])
-        x0 = np.concatenate([np.maximum(guess.dt_s, DT_MIN_S), np.minimum(guess.v, v_cap), guess.a, guess.jerk])
-        p = np.concatenate([nodes.w] + [np.ravel(s, order="F") for s in
-                                        (nodes.e1, nodes.e2, nodes.e3_before, nodes.e3_after, limits[1], limits[2])])
+        x0 = np.concatenate([np.maximum(guess.dt_s / t_end, DT_MIN), np.minimum(guess.v / v_scale, v_cap),
+                             guess.a / a_scale, guess.jerk / j_scale])
+        p = np.concatenate([nodes.w / w_end] + [np.ravel(s, order="F") for s in (e1, e2, e3b, e3a, lim[1], lim[2])])
         with self._lock:
             sol = self._solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg)
             ok = bool(self._solver.stats()["success"])
         x = np.asarray(sol["x"]).ravel()
         if not ok or not np.all(np.isfinite(x)):
             return None
-        return MotionAtNodes(x[:k_n], x[k_n:2 * k_n + 1], x[2 * k_n + 1:3 * k_n + 2], x[3 * k_n + 2:])
+        return MotionAtNodes(x[:k_n] * t_end, x[k_n:2 * k_n + 1] * v_scale, x[2 * k_n + 1:3 * k_n + 2] * a_scale,
+                             x[3 * k_n + 2:] * j_scale)
 
 
 _NLPS: BuildOnce[tuple[int, int], MinimumTimeNLP] = BuildOnce(lambda key: MinimumTimeNLP(*key))

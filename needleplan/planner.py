@@ -76,8 +76,9 @@ class PlanOptions:
     step_factor : float
         Each knot span may move at most this many times the straight line's span.
     minimum_time : bool or None
-        Time the path by the minimum-time NLP (True), by rescaled ruckig sections (False),
-        or the NLP for short moves only (None; see :func:`needleplan.timing.time_parameterize`).
+        Time the path by the minimum-time NLP (True; rescaled ruckig sections where it fails
+        or is not faster), by rescaled ruckig sections (False), or by the NLP for short moves
+        only (None; see :func:`needleplan.timing.time_parameterize`).
     """
 
     size: NLPSize = NLPSize()
@@ -88,6 +89,10 @@ class PlanOptions:
     verify_rate_hz: float = 1000.0
     step_factor: float = 3.0
     minimum_time: bool | None = None
+
+    def __post_init__(self) -> None:
+        if not (self.minimum_time is None or isinstance(self.minimum_time, bool)):
+            raise InputError(f"minimum_time must be True, False or None, got {self.minimum_time!r}")
 
 
 @dataclass(frozen=True)

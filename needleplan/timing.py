@@ -50,7 +50,8 @@ import numpy as np
 
 from . import kinematics as kin
 from .errors import PlanningFailedError
-from .jerk_nlp import DT_MIN_S, MotionAtNodes, NodeDerivatives, minimum_time_nlp
+from .jerk_nlp import DT_MIN, MotionAtNodes, NodeDerivatives, minimum_time_nlp
+from .jerk_pieces import chain_rule3, piece_state
 from .path import DEGREE, Path, basis_matrix, span_coefficients, span_eval
 from .robot import Robot
 from .samples import Samples, sample_times
@@ -93,7 +94,7 @@ def chain3(d1: np.ndarray, d2: np.ndarray, d3: np.ndarray, s1: np.ndarray, s2: n
     """
     if np.ndim(d1) > np.ndim(s1):
         s1, s2, s3 = s1[:, None], s2[:, None], s3[:, None]
-    return d1 * s1, d2 * s1 ** 2 + d1 * s2, d3 * s1 ** 3 + 3.0 * d2 * s1 * s2 + d1 * s3
+    return chain_rule3(d1, d2, d3, s1, s2, s3)
 
 
 def path_joint_derivatives(robot: Robot, path: Path, u: np.ndarray, mode: str) -> tuple[np.ndarray, ...]:
@@ -253,12 +254,15 @@ class Reparam:
         u = np.interp(wq, tw, tu)
         for _ in range(2):   # from the 64-per-span table, two steps reach ~1e-15
             u = np.clip(u - (self.w(u) - wq) / self.w(u, 1), 0.0, self.u_end)
-        w1, w2, w3 = self.w(u, 1), self.w(u, 2), self.w(u, 3)
-        uw = 1.0 / w1
-        uww = -w2 * uw ** 3
-        uwww = (3.0 * w2 * w2 - w1 * w3) * uw ** 5
+        uw, uww, uwww = self.inverse_derivatives(u)
         u = np.where(wq >= self.w_end, self.u_end, np.where(wq <= 0.0, 0.0, u))
         return u, uw, uww, uwww
+
+    def inverse_derivatives(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """du/dw, d2u/dw2, d3u/dw3 of the inverse map at parameters ``u``, each (G,)."""
+        w1, w2, w3 = self.w(u, 1), self.w(u, 2), self.w(u, 3)
+        uw = 1.0 / w1
+        return uw, -w2 * uw ** 3, (3.0 * w2 * w2 - w1 * w3) * uw ** 5
 
 
 def acceleration_feasible(u: np.ndarray, speed_cap: np.ndarray, accel_cap: np.ndarray) -> np.ndarray:
@@ -317,15 +321,30 @@ class TimeLaw:
     duration_s: float
     u_end: float
 
+    @classmethod
+    def from_pieces(cls, dt_s: np.ndarray, u0: np.ndarray, v0: np.ndarray, a0: np.ndarray, jerk: np.ndarray,
+                    u_end: float) -> TimeLaw:
+        """The law of consecutive pieces of durations ``dt_s`` (P,) starting at t = 0."""
+        dt = np.asarray(dt_s, dtype=float)
+        return cls(np.concatenate([[0.0], np.cumsum(dt)[:-1]]), np.asarray(u0, dtype=float),
+                   np.asarray(v0, dtype=float), np.asarray(a0, dtype=float), np.asarray(jerk, dtype=float),
+                   float(np.sum(dt)), float(u_end))
+
+    @property
+    def piece_durations(self) -> np.ndarray:
+        """Duration of each piece, s, shape (P,)."""
+        return np.diff(np.append(self.t0_s, self.duration_s))
+
+    def piece_index(self, t_s: np.ndarray) -> np.ndarray:
+        """Index of the piece running at each time of ``t_s`` (clamped to the first and last)."""
+        return np.clip(np.searchsorted(self.t0_s, t_s, side="right") - 1, 0, self.t0_s.size - 1)
+
     def evaluate(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """w, w_dot, w_ddot, w_dddot at times ``t_s`` (clamped to [0, duration])."""
         t = np.clip(np.asarray(t_s, dtype=float), 0.0, self.duration_s)
-        k = np.clip(np.searchsorted(self.t0_s, t, side="right") - 1, 0, self.t0_s.size - 1)
-        dt = t - self.t0_s[k]
-        j, a, v = self.jerk[k], self.a0[k], self.v0[k]
-        u = self.u0[k] + dt * (v + dt * (a / 2.0 + dt * j / 6.0))
-        ud = v + dt * (a + dt * j / 2.0)
-        udd = a + dt * j
+        k = self.piece_index(t)
+        j = self.jerk[k]
+        u, ud, udd = piece_state(self.u0[k], self.v0[k], self.a0[k], j, t - self.t0_s[k])
         u = np.clip(u, 0.0, self.u_end)
         u = np.where(t >= self.duration_s, self.u_end, np.where(t <= 0.0, 0.0, u))
         ud = np.where((t >= self.duration_s) | (t <= 0.0), 0.0, ud)
@@ -343,13 +362,13 @@ class TimeLaw:
 
     def min_speed(self) -> float:
         """Smallest speed of w over the law (each piece's speed is a quadratic in time)."""
-        dt = np.diff(np.append(self.t0_s, self.duration_s))
+        dt = self.piece_durations
         j, a, v = self.jerk, self.a0, self.v0
         with np.errstate(divide="ignore", invalid="ignore"):
             t_min = np.where(j != 0.0, -a / j, -1.0)
         inside = (t_min > 0.0) & (t_min < dt)
-        v_min = np.where(inside, v + a * t_min + 0.5 * j * t_min ** 2, np.inf)
-        v_end = v + a * dt + 0.5 * j * dt ** 2
+        v_min = np.where(inside, piece_state(self.u0, v, a, j, t_min)[1], np.inf)
+        v_end = piece_state(self.u0, v, a, j, dt)[1]
         return float(min(np.min(v), np.min(v_end), np.min(v_min)))
 
 
@@ -565,10 +584,8 @@ def _plan_sections(limits: Limits, grid: _Grid, sections: list[_Section], merge_
             raise _Overshoot()
         v_start = best[2]
         pieces.extend(best[0])
-    dur = np.array([p[0] for p in pieces])
-    t0 = np.concatenate([[0.0], np.cumsum(dur)[:-1]])
-    arr = np.array([p[1:] for p in pieces])
-    return TimeLaw(t0, arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], float(np.sum(dur)), float(u[-1]))
+    arr = np.array(pieces)
+    return TimeLaw.from_pieces(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], arr[:, 4], float(u[-1]))
 
 
 # ---------------------------------------------------------------------------------------
@@ -675,8 +692,9 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
         None (the default): only moves that would take at most ``REFINE_MAX_W_S`` at their
         speed bound all along. Those are the moves the start and stop phases dominate,
         where the sectioned law is furthest from the jerk-limited optimum (up to 1.5x it
-        in the benchmark); on the benchmark's longer moves it is within 1.17x (median
-        1.04x), and the NLP's ~8 ms would not fit the seed move's 30 ms plan budget.
+        in the benchmark); on the benchmark's 21 longer moves it is within 1.17x (median
+        1.04x), and the NLP with its checks (about 15 ms more on the seed move) would not
+        fit the seed move's 30 ms plan budget.
 
     Starts and ends at rest. Raises PlanningFailedError when the limits cannot be met.
     """
@@ -718,12 +736,11 @@ def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraC
     for round_ in range(max_rounds):
         if round_ > 0:
             law = _plan_with_slack(limits, grid, sections, merge)[0]
-        traj = Trajectory(robot, path, mode, reparam, law)
-        smp = traj.sample_rate(check_rate_hz)
-        t = smp.t_s
-        ratio = _limit_ratio(traj, smp, extra, bound)                      # (K,)
+        checked = _check(robot, path, mode, extra, reparam, law, bound, check_rate_hz)
+        t = checked.samples.t_s
+        ratio = np.max(checked.ratio, axis=0)                              # (K,)
         if np.max(ratio) <= 1.0:
-            return traj, smp
+            return checked.traj, checked.samples
         # scale down every section in which a limit was exceeded
         w_bad = law.evaluate(t[ratio > 1.0])[0]
         for s in sections:
@@ -773,8 +790,7 @@ def _reparam_candidate(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.nda
     cap = parameter_limits(limits, d1, d2, d3, velocity_only=velocity_only)
     reparam = fit_reparam(u, acceleration_feasible(u, cap, acc_u), spans)
     w = reparam.w(u)
-    _, uw, uww, uwww = reparam.invert(w)
-    grid = _Grid(w, *chain3(d1, d2, d3, uw, uww, uwww))
+    grid = _Grid(w, *chain3(d1, d2, d3, *reparam.inverse_derivatives(u)))
     g = u.size - 1
     n_sec = max(int(SECTIONS_PER_SPAN * spans), MIN_SECTIONS)
     edges = np.searchsorted(w, np.linspace(0.0, w[-1], n_sec + 1)).clip(0, g)
@@ -878,8 +894,9 @@ def _minimum_time(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoor
     started from the candidate's first law, checked exactly at ``check_rate_hz``.
 
     The NLP keeps the limits at its nodes only. Where the exact check finds a limit
-    exceeded by more than ``REFINE_TIGHTEN``, the nodes of those pieces are tightened by
-    the excess and the NLP is solved once more; a smaller excess is removed by running the
+    exceeded by more than ``REFINE_TIGHTEN`` (a limit ratio), the nodes of those pieces are
+    tightened by the excess and the NLP is solved once more; of the two, the law that is
+    shorter once slowed to the limits is kept. A remaining excess is removed by running the
     law slower (:meth:`TimeLaw.slowed`), which scales every joint's velocity, acceleration
     and jerk down exactly. Returns the trajectory with its check samples, or None when the
     NLP fails or its law is not faster than the first law (the caller then rescales the
@@ -889,35 +906,62 @@ def _minimum_time(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoor
     nlp = minimum_time_nlp(REFINE_PIECES, bound.shape[1])
     share = np.full((3, REFINE_PIECES + 1), REFINE_SHARE)
     guess = _motion_at(cand.law, nodes.w)
-    for attempt in range(2):
+    best: _Checked | None = None
+    for _ in range(2):
         sol = nlp.solve(nodes, share[:, :, None] * bound[:, None, :], guess)
         if sol is None:
-            return None
-        law = TimeLaw(np.concatenate([[0.0], np.cumsum(sol.dt_s)[:-1]]), nodes.w[:-1].copy(), sol.v[:-1],
-                      sol.a[:-1], sol.jerk, float(np.sum(sol.dt_s)), float(nodes.w[-1]))
-        if not _joins_up(law) or law.min_speed() < -1e-9 * float(np.max(sol.v)):
-            return None
-        traj = Trajectory(robot, path, mode, cand.reparam, law)
-        smp = traj.sample_rate(check_rate_hz)
-        ratio = _limit_ratios(traj, smp, extra, bound)                     # (3, K)
-        if _slowdown(ratio) <= REFINE_TIGHTEN or attempt == 1:
             break
-        piece = np.clip(np.searchsorted(law.t0_s, smp.t_s, side="right") - 1, 0, REFINE_PIECES - 1)
+        law = TimeLaw.from_pieces(sol.dt_s, nodes.w[:-1], sol.v[:-1], sol.a[:-1], sol.jerk, nodes.w[-1])
+        # tightening only lengthens a law: one that is not faster than the first law is done
+        if not _joins_up(law) or law.min_speed() < -1e-9 * float(np.max(sol.v)) \
+                or law.duration_s >= cand.law.duration_s:
+            break
+        checked = _check(robot, path, mode, extra, cand.reparam, law, bound, check_rate_hz)
+        if best is None or checked.slowed_s < best.slowed_s:
+            best = checked
+        if np.max(checked.ratio) <= REFINE_TIGHTEN:
+            break
+        piece = law.piece_index(checked.samples.t_s)
         for kind in range(3):
             worst = np.ones(REFINE_PIECES)
-            np.maximum.at(worst, piece, ratio[kind])
+            np.maximum.at(worst, piece, checked.ratio[kind])
             # a node takes the tighter of its two pieces' factors
             share[kind] *= np.minimum(np.append(1.0 / worst, 1.0), np.insert(1.0 / worst, 0, 1.0))
         guess = sol
-    for _ in range(REFINE_SLOW_ROUNDS):
-        slow = _slowdown(ratio)
+    if best is None:
+        return None
+    checked = best
+    for round_ in range(REFINE_SLOW_ROUNDS + 1):
+        slow = _slowdown(checked.ratio)
         if slow <= 1.0:
-            return (traj, smp) if law.duration_s < cand.law.duration_s else None
-        law = law.slowed(slow * (1.0 + 1e-3))
-        traj = Trajectory(robot, path, mode, cand.reparam, law)
-        smp = traj.sample_rate(check_rate_hz)
-        ratio = _limit_ratios(traj, smp, extra, bound)
+            return (checked.traj, checked.samples) if checked.law.duration_s < cand.law.duration_s else None
+        if round_ < REFINE_SLOW_ROUNDS:
+            checked = _check(robot, path, mode, extra, cand.reparam, checked.law.slowed(slow * (1.0 + 1e-3)),
+                             bound, check_rate_hz)
     return None
+
+
+class _Checked(NamedTuple):
+    """A time law with its trajectory, the samples it was checked on and their limit
+    ratios (3, K): velocity, acceleration, jerk."""
+
+    law: TimeLaw
+    traj: Trajectory
+    samples: Samples
+    ratio: np.ndarray
+
+    @property
+    def slowed_s(self) -> float:
+        """Duration once slowed down to the limits, s."""
+        return self.law.duration_s * _slowdown(self.ratio)
+
+
+def _check(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoordinate], reparam: Reparam,
+           law: TimeLaw, bound: np.ndarray, rate_hz: float) -> _Checked:
+    """The law sampled at ``rate_hz`` and its limit ratios by the exact chain rule."""
+    traj = Trajectory(robot, path, mode, reparam, law)
+    smp = traj.sample_rate(rate_hz)
+    return _Checked(law, traj, smp, _limit_ratios(traj, smp, extra, bound))
 
 
 def _slowdown(ratio: np.ndarray) -> float:
@@ -931,7 +975,8 @@ def _refine_nodes(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoor
     """Nodes of the minimum-time NLP with the coordinate derivatives in w there.
 
     Every interior knot of the path is a node (the path's third derivative, so the joints'
-    jerk, jumps there; each side gets its own); the others are evenly spaced in the time of
+    jerk, jumps there; each side gets its own) when there are at most REFINE_PIECES // 2 of
+    them. The other nodes (all, on a path with more knots) are evenly spaced in the time of
     the first law, which puts them close together where the motion is slow or changes fast.
     """
     law, reparam = cand.law, cand.reparam
@@ -947,10 +992,11 @@ def _refine_nodes(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoor
         k = int(np.argmin(np.abs(w_time - wk)))
         if 0 < k < w_time.size - 1 and abs(w_time[k] - wk) < 1e-3 * (w_time[k + 1] - w_time[k - 1]):
             w_time[k] = 0.5 * (w_time[k + 1] + wk) if w_time[k] >= wk else 0.5 * (w_time[k - 1] + wk)
-    w = np.sort(np.concatenate([w_time, w_knots]))
+    order = np.argsort(np.concatenate([w_time, w_knots]), kind="stable")
+    w = np.concatenate([w_time, w_knots])[order]
+    at_knot = np.concatenate([np.zeros(w_time.size, bool), np.ones(knots_u.size, bool)])[order]
     u = reparam.invert(w)[0]
-    at_knot = np.isin(w, w_knots)
-    u[at_knot] = knots_u
+    u[at_knot] = knots_u            # in order: the knots are increasing, and so is w
     e1, e2, e3 = _w_derivatives(robot, path, mode, extra, reparam, u)
     e3_before, e3_after = e3.copy(), e3.copy()
     if knots_u.size:
@@ -963,8 +1009,7 @@ def _w_derivatives(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoo
                    u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """First three derivatives in w of every coordinate at parameters ``u``, each (G, m)."""
     d1, d2, d3 = _coordinate_derivatives(robot, path, mode, extra, u)
-    _, uw, uww, uwww = reparam.invert(reparam.w(u))
-    return chain3(d1, d2, d3, uw, uww, uwww)
+    return chain3(d1, d2, d3, *reparam.inverse_derivatives(u))
 
 
 def _motion_at(law: TimeLaw, w_nodes: np.ndarray) -> MotionAtNodes:
@@ -973,7 +1018,7 @@ def _motion_at(law: TimeLaw, w_nodes: np.ndarray) -> MotionAtNodes:
     t = np.interp(w_nodes, law.evaluate(t_dense)[0], t_dense)
     t[0], t[-1] = 0.0, law.duration_s
     _, v, a, _ = law.evaluate(t)
-    dt = np.maximum(np.diff(t), DT_MIN_S)
+    dt = np.maximum(np.diff(t), DT_MIN * law.duration_s)
     return MotionAtNodes(dt, v, a, np.diff(a) / dt)
 
 
@@ -1002,11 +1047,8 @@ def _check_law(law: TimeLaw) -> None:
 def _joins_up(law: TimeLaw) -> bool:
     """Whether the pieces join up (position, speed, acceleration) to 1e-9 of their scale and
     the motion ends at rest at the end."""
-    dt = np.diff(np.append(law.t0_s, law.duration_s))
-    j, a, v, u = law.jerk, law.a0, law.v0, law.u0
-    u_end = u + dt * (v + dt * (a / 2.0 + dt * j / 6.0))
-    v_end = v + dt * (a + dt * j / 2.0)
-    a_end = a + dt * j
+    a, v, u = law.a0, law.v0, law.u0
+    u_end, v_end, a_end = piece_state(u, v, a, law.jerk, law.piece_durations)
     scale_u, scale_v = max(law.u_end, 1e-12), max(float(np.max(np.abs(v))), 1e-12)
     scale_a = max(float(np.max(np.abs(a))), 1e-12)
     ok = (np.all(np.abs(u_end[:-1] - u[1:]) <= 1e-9 * scale_u + 1e-12)
@@ -1015,12 +1057,6 @@ def _joins_up(law: TimeLaw) -> bool:
           and abs(u_end[-1] - law.u_end) <= 1e-9 * scale_u + 1e-12
           and abs(v_end[-1]) <= 1e-9 * scale_v + 1e-12 and abs(a_end[-1]) <= 1e-9 * scale_a + 1e-12)
     return bool(ok)
-
-
-def _limit_ratio(traj: Trajectory, smp: Samples, extra: Sequence[ExtraCoordinate],
-                 bound: np.ndarray) -> np.ndarray:
-    """Largest |derivative| / limit over all coordinates at each sample, shape (K,)."""
-    return np.max(_limit_ratios(traj, smp, extra, bound), axis=0)
 
 
 def _limit_ratios(traj: Trajectory, smp: Samples, extra: Sequence[ExtraCoordinate],

@@ -28,24 +28,29 @@ def _ruckig_law(distance: float, vmax: float, amax: float, jmax: float) -> timin
     return timing.TimeLaw(t0, p[:, 1], p[:, 2], p[:, 3], p[:, 4], duration, distance)
 
 
-@pytest.mark.parametrize("distance", [0.05, 0.4, 3.0])
-def test_nlp_meets_ruckig_s_optimum_on_one_straight_coordinate(distance: float) -> None:
+# (distance, largest excess over ruckig): the short moves the NLP is for, and a long cruise,
+# where its fixed nodes resolve the ramps coarsely (why long moves keep the sections)
+@pytest.mark.parametrize(("distance", "excess"), [(0.05, 0.01), (0.4, 0.01), (3.0, 0.05)])
+def test_nlp_meets_ruckig_s_optimum_on_one_straight_coordinate(distance: float, excess: float) -> None:
     # one coordinate equal to w itself (e1 = 1, e2 = e3 = 0): the NLP's problem is ruckig's
     # rest-to-rest problem; distances from jerk-limited to cruising
     vmax, amax, jmax = 1.0, 4.0, 40.0
     optimum = _ruckig_law(distance, vmax, amax, jmax)
     pieces = timing.REFINE_PIECES
-    w = optimum.evaluate(np.linspace(0.0, optimum.duration_s, pieces + 1))[0]
+    # nodes and start as the library makes them: from a first law (here one with half the
+    # limits), not from the answer
+    slow = _ruckig_law(distance, vmax / 2, amax / 2, jmax / 2)
+    w = slow.evaluate(np.linspace(0.0, slow.duration_s, pieces + 1))[0]
     w[0], w[-1] = 0.0, distance
     one, zero = np.ones((pieces + 1, 1)), np.zeros((pieces + 1, 1))
     nodes = jerk_nlp.NodeDerivatives(w, one, zero, zero, zero)
     limits = np.stack([one * vmax, one * amax, one * jmax])
-    guess = timing._motion_at(_ruckig_law(distance, vmax / 2, amax / 2, jmax / 2), w)   # a slower start
-    sol = jerk_nlp.minimum_time_nlp(pieces, 1).solve(nodes, limits, guess)
+    sol = jerk_nlp.minimum_time_nlp(pieces, 1).solve(nodes, limits, timing._motion_at(slow, w))
     assert sol is not None
     # acceleration and jerk are exact at the nodes (linear and constant in a piece); the
-    # speed may peak between two nodes, so the NLP may be a hair faster than ruckig
-    assert float(np.sum(sol.dt_s)) == pytest.approx(optimum.duration_s, rel=0.01)
+    # speed may peak between two nodes, so the NLP may be a hair faster than ruckig; fixed
+    # nodes cost a little where ruckig switches its jerk between them
+    assert 0.995 * optimum.duration_s <= float(np.sum(sol.dt_s)) <= (1 + excess) * optimum.duration_s
     assert np.all(np.abs(sol.a) <= amax * (1 + 1e-6)) and np.all(np.abs(sol.jerk) <= jmax * (1 + 1e-6))
     assert sol.v[0] == sol.v[-1] == sol.a[0] == sol.a[-1] == 0.0
 
@@ -72,6 +77,9 @@ def test_by_default_only_short_moves_are_refined() -> None:
         assert (auto.law.u_end <= timing.REFINE_MAX_W_S) == refined
         forced = timing.time_parameterize(SEED, path, mode, minimum_time=refined)
         assert auto.duration_s == forced.duration_s
+    # ... and the refinement really ran (a fallback would equal the sectioned law)
+    sectioned = timing.time_parameterize(SEED, *CORNER, minimum_time=False)
+    assert timing.time_parameterize(SEED, *CORNER).duration_s < 0.9 * sectioned.duration_s
 
 
 def test_a_failed_nlp_falls_back_to_the_sectioned_law(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -89,10 +97,18 @@ def test_minimum_time_with_an_extra_coordinate_keeps_its_limit() -> None:
     extra = timing.ExtraCoordinate("x", lambda u: tuple(path.evaluate(u, d)[:, 0] for d in (1, 2, 3)),
                                    timing.Limits(np.array([x_speed]), np.array([200.0]), np.array([2000.0])))
     traj, smp = timing.timed_samples(SEED, path, mode, extra=[extra], minimum_time=True)
-    u, ud, _, _ = traj.parameter(smp.t_s)
-    assert np.max(np.abs(path.evaluate(u, 1)[:, 0] * ud)) <= x_speed * (1 + 1e-9)
-    assert np.all(np.abs(smp.dtheta_rad_s) <= np.array(SEED.limits.max_velocity_rad_s) * (1 + 1e-9))
+    u, ud, udd, uddd = traj.parameter(smp.t_s)
+    x_rates = timing.chain3(*(path.evaluate(u, d)[:, 0] for d in (1, 2, 3)), ud, udd, uddd)
+    for rate, limit in zip(x_rates, (x_speed, 200.0, 2000.0), strict=True):
+        assert np.max(np.abs(rate)) <= limit * (1 + 1e-9)
+    lim = SEED.limits
+    for rate, limit in ((smp.dtheta_rad_s, lim.max_velocity_rad_s), (smp.ddtheta_rad_s2, lim.max_acceleration_rad_s2),
+                        (smp.jerk_rad_s3, lim.max_jerk_rad_s3)):
+        assert np.all(np.abs(rate) <= np.array(limit) * (1 + 1e-9))
+    # slower than without the x limit, faster than the sections with it (the NLP ran)
     assert traj.duration_s > timing.time_parameterize(SEED, path, mode, minimum_time=True).duration_s
+    sectioned = timing.time_parameterize(SEED, path, mode, extra=[extra], minimum_time=False)
+    assert traj.duration_s < sectioned.duration_s
 
 
 def test_plan_passes_the_option_on_and_verifies() -> None:
@@ -101,6 +117,88 @@ def test_plan_passes_the_option_on_and_verifies() -> None:
     default = npl.plan(SEED, start, goal)
     assert fast.verification.ok
     assert fast.duration_s < 0.95 * default.duration_s
+
+
+def _unusual_paths() -> dict[str, tuple[Path, str]]:
+    a, b = np.array([-11.5, -7.4, -0.58]), np.array([-31.2, 28.9, -0.73])
+    doubled = straight_control_points(a, b, 10)
+    doubled = np.vstack([doubled[:1], doubled, doubled[-1:]])       # zero path speed at both ends
+    return {"one span": (Path(straight_control_points(a, b, 4)), "+--"),
+            "17 spans (more knots than nodes allow)": (Path(straight_control_points(a, b, 20)), "+--"),
+            "doubled end points": (Path(doubled), "+--"),
+            "a micrometre": (Path(straight_control_points(a, a + np.array([1e-3, 1e-3, 0.0]), 10)), "+--")}
+
+
+UNUSUAL = _unusual_paths()
+
+
+def _assert_within_limits(path: Path, mode: str, traj: timing.Trajectory, smp: npl.Samples) -> None:
+    lim = SEED.limits
+    for rate, limit in ((smp.dtheta_rad_s, lim.max_velocity_rad_s), (smp.ddtheta_rad_s2, lim.max_acceleration_rad_s2),
+                        (smp.jerk_rad_s3, lim.max_jerk_rad_s3)):
+        assert rate is not None and np.all(np.abs(rate) <= np.array(limit) * (1 + 1e-9))
+    u = traj.parameter(smp.t_s)[0]
+    assert np.all(np.diff(u) >= -1e-12) and u[0] == 0.0 and u[-1] == path.spans
+    assert smp.dtheta_rad_s is not None and smp.ddtheta_rad_s2 is not None
+    assert np.max(np.abs(smp.dtheta_rad_s[[0, -1]])) < 1e-9 and np.max(np.abs(smp.ddtheta_rad_s2[[0, -1]])) < 1e-9
+
+
+@pytest.mark.parametrize("name", sorted(UNUSUAL))
+def test_unusual_paths_are_timed_within_the_limits_and_not_slower(name: str) -> None:
+    path, mode = UNUSUAL[name]
+    traj, smp = timing.timed_samples(SEED, path, mode, minimum_time=True)
+    _assert_within_limits(path, mode, traj, smp)
+    assert traj.duration_s <= timing.time_parameterize(SEED, path, mode, minimum_time=False).duration_s
+
+
+def test_tightening_and_a_second_solve_keep_the_limits(monkeypatch: pytest.MonkeyPatch) -> None:
+    # any excess between the nodes now tightens them and solves again (the default only
+    # does so above 3 %)
+    calls: list[int] = []
+    solve = jerk_nlp.MinimumTimeNLP.solve
+    monkeypatch.setattr(jerk_nlp.MinimumTimeNLP, "solve", lambda *a: calls.append(1) or solve(*a))
+    monkeypatch.setattr(timing, "REFINE_TIGHTEN", 1.0)
+    sectioned = timing.time_parameterize(SEED, *CORNER, minimum_time=False).duration_s
+    traj, smp = timing.timed_samples(SEED, *CORNER, minimum_time=True)
+    assert len(calls) == 2
+    _assert_within_limits(*CORNER, traj, smp)
+    assert traj.duration_s < 0.9 * sectioned
+
+
+def test_without_slowing_down_a_law_over_a_limit_is_not_returned(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(timing, "REFINE_SLOW_ROUNDS", 0)
+    for path, mode in (CORNER, UNUSUAL["one span"]):
+        traj, smp = timing.timed_samples(SEED, path, mode, minimum_time=True)
+        _assert_within_limits(path, mode, traj, smp)
+
+
+def test_a_law_not_faster_than_the_first_is_not_kept(monkeypatch: pytest.MonkeyPatch) -> None:
+    # the NLP's answer made slower than any first law: the sections are used instead
+    solve = jerk_nlp.MinimumTimeNLP.solve
+
+    def slow(*args: object) -> jerk_nlp.MotionAtNodes | None:
+        sol = solve(*args)                              # type: ignore[arg-type]
+        if sol is None:
+            return None
+        c = 10.0
+        return jerk_nlp.MotionAtNodes(sol.dt_s * c, sol.v / c, sol.a / c ** 2, sol.jerk / c ** 3)
+
+    monkeypatch.setattr(jerk_nlp.MinimumTimeNLP, "solve", slow)
+    sectioned = timing.time_parameterize(SEED, *CORNER, minimum_time=False)
+    assert timing.time_parameterize(SEED, *CORNER, minimum_time=True).duration_s == sectioned.duration_s
+
+
+def test_plan_options_refuse_a_non_boolean_minimum_time() -> None:
+    with pytest.raises(npl.InputError, match="minimum_time"):
+        npl.PlanOptions(minimum_time="no")  # type: ignore[arg-type]
+
+
+def test_insertion_with_the_minimum_time_law_verifies() -> None:
+    options = npl.PlanOptions(minimum_time=True)
+    r = npl.plan_insertion(SEED, (10.0, 40.0), entry=(0.0, 0.0), retract=True, options=options)
+    default = npl.plan_insertion(SEED, (10.0, 40.0), entry=(0.0, 0.0), retract=True)
+    assert r.verification.ok
+    assert r.duration_s <= default.duration_s
 
 
 @settings(max_examples=25, deadline=None)

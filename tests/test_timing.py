@@ -246,5 +246,5 @@ def test_usage_estimate_agrees_with_the_exact_check(timed) -> None:
     grid = timing._Grid(w, *timing.chain3(d1, d2, d3, uw, uww, uwww))
     bound = timing.Limits.of_joints(SEED).stacked()
     _, r_v, r_aj = timing._grid_ratio(traj.law, grid, bound, rate_hz=1000.0)
-    exact = timing._limit_ratio(traj, smp, (), bound)
+    exact = timing._limit_ratios(traj, smp, (), bound)
     assert max(r_v.max(), r_aj.max()) == pytest.approx(exact.max(), abs=0.03), name
