@@ -420,9 +420,11 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
     section("CLI (subprocesses)", (ROWS[16], ROWS[19]), cli)
     section("connected-but-not-straight pairs", ROWS[14:16], pairs)
     section("TOPP-RA ratio", ROWS[8:10], topp)
-    section("jerk-limited optimum", ROWS[10:13], references)
     section("minimum-time option", ROWS[13:14], option)
     section("insertion", ROWS[17:19], ins)
+    # last: its dozens of IPOPT problems built with Opti leave the process slower for
+    # plan() (measured: the option's seed move 51 ms after it, 34 ms before it)
+    section("jerk-limited optimum", ROWS[10:13], references)
     rss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     figures["self_maxrss_kib"] = rss_kib
     figures["self_maxrss_mib_after"] = rss
