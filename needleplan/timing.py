@@ -916,12 +916,12 @@ def _minimum_time(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoor
         if not _joins_up(law) or law.min_speed() < -1e-9 * float(np.max(sol.v)) \
                 or law.duration_s >= cand.law.duration_s:
             break
-        checked = _check(robot, path, mode, extra, cand.reparam, law, bound, check_rate_hz)
+        checked = _check(robot, path, mode, extra, cand.reparam, law, bound, check_rate_hz, pieces=True)
         if best is None or checked.slowed_s < best.slowed_s:
             best = checked
         if np.max(checked.ratio) <= REFINE_TIGHTEN:
             break
-        piece = law.piece_index(checked.samples.t_s)
+        piece = law.piece_index(checked.t_ratio_s)
         for kind in range(3):
             worst = np.ones(REFINE_PIECES)
             np.maximum.at(worst, piece, checked.ratio[kind])
@@ -937,18 +937,19 @@ def _minimum_time(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoor
             return (checked.traj, checked.samples) if checked.law.duration_s < cand.law.duration_s else None
         if round_ < REFINE_SLOW_ROUNDS:
             checked = _check(robot, path, mode, extra, cand.reparam, checked.law.slowed(slow * (1.0 + 1e-3)),
-                             bound, check_rate_hz)
+                             bound, check_rate_hz, pieces=True)
     return None
 
 
 class _Checked(NamedTuple):
-    """A time law with its trajectory, the samples it was checked on and their limit
-    ratios (3, K): velocity, acceleration, jerk."""
+    """A time law with its trajectory, the samples it was checked on, the limit ratios
+    (3, N: velocity, acceleration, jerk) and the times (N,) they were found at."""
 
     law: TimeLaw
     traj: Trajectory
     samples: Samples
     ratio: np.ndarray
+    t_ratio_s: np.ndarray
 
     @property
     def slowed_s(self) -> float:
@@ -957,11 +958,23 @@ class _Checked(NamedTuple):
 
 
 def _check(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoordinate], reparam: Reparam,
-           law: TimeLaw, bound: np.ndarray, rate_hz: float) -> _Checked:
-    """The law sampled at ``rate_hz`` and its limit ratios by the exact chain rule."""
+           law: TimeLaw, bound: np.ndarray, rate_hz: float, pieces: bool = False) -> _Checked:
+    """The law sampled at ``rate_hz`` and its limit ratios by the exact chain rule; with
+    ``pieces``, also at both ends and the middle of every piece of the law.
+
+    A piece shorter than the sampling interval may lie between two samples, and with its
+    own jerk: the samples alone would miss it (as a check of the differences of the
+    sampled accelerations would not).
+    """
     traj = Trajectory(robot, path, mode, reparam, law)
     smp = traj.sample_rate(rate_hz)
-    return _Checked(law, traj, smp, _limit_ratios(traj, smp, extra, bound))
+    ratio, t_ratio = _limit_ratios(traj, smp, extra, bound), smp.t_s
+    if pieces:
+        t_pieces = (law.t0_s[:, None] + law.piece_durations[:, None] * np.array([1e-9, 0.5, 1.0 - 1e-9])).ravel()
+        at_pieces = traj.sample(t_pieces)
+        ratio = np.hstack([ratio, _limit_ratios(traj, at_pieces, extra, bound)])
+        t_ratio = np.concatenate([t_ratio, t_pieces])
+    return _Checked(law, traj, smp, ratio, t_ratio)
 
 
 def _slowdown(ratio: np.ndarray) -> float:

@@ -102,3 +102,24 @@ def test_timeout_kills_a_hanging_request(campaign: ModuleType, monkeypatch: pyte
     assert [r["id"] for r in out] == [0, 1, 2, 3]
     assert out[1]["status"] == "timeout"
     assert all(r["status"] in ("planned", "refused") for k, r in enumerate(out) if k != 1)
+
+
+# Two micrometre-scale moves the 10,000-request campaign once returned with a jerk between
+# two 1 kHz samples 0.2 % over its limit: the minimum-time law's pieces were shorter than a
+# sampling interval, so the check at the samples missed the one in between (it now also
+# checks every piece's ends and middle).
+SHORT_PIECES = [
+    {"kind": "plan", "start_deg": [-109.83950093303895, 17.687656793765637, -20.603362866139804],
+     "goal_deg": [-109.83851982037673, 17.687656793765637, -20.603362866139804], "mode": "auto", "id": 1931,
+     "geometry": "irregular"},
+    {"kind": "plan", "start_deg": [-147.37815888244094, -120.5227019587381, -6.209671742041422],
+     "goal_deg": [-147.37822616756517, -120.5227019587381, -6.209671742041422], "mode": "auto", "id": 7809,
+     "geometry": "long_distal"},
+]
+
+
+@pytest.mark.parametrize("request_", SHORT_PIECES, ids=lambda r: f"#{r['id']}")
+def test_micrometre_moves_with_pieces_shorter_than_a_sample_verify(campaign: ModuleType,
+                                                                   request_: dict[str, object]) -> None:
+    out = campaign.run_request(request_)
+    assert out["status"] == "planned", out.get("reason")

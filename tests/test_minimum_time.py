@@ -137,6 +137,11 @@ def _assert_within_limits(path: Path, mode: str, traj: timing.Trajectory, smp: n
     for rate, limit in ((smp.dtheta_rad_s, lim.max_velocity_rad_s), (smp.ddtheta_rad_s2, lim.max_acceleration_rad_s2),
                         (smp.jerk_rad_s3, lim.max_jerk_rad_s3)):
         assert rate is not None and np.all(np.abs(rate) <= np.array(limit) * (1 + 1e-9))
+    # and by the independent verifier, which also checks the differences of the sampled
+    # accelerations (a jerk between two samples)
+    report = npl.verify(SEED, smp, mode=mode)
+    for peak in (report.peak_velocity_ratio, report.peak_acceleration_ratio, report.peak_jerk_ratio):
+        assert np.all(peak <= 1.0 + 1e-9), report
     u = traj.parameter(smp.t_s)[0]
     assert np.all(np.diff(u) >= -1e-12) and u[0] == 0.0 and u[-1] == path.spans
     assert smp.dtheta_rad_s is not None and smp.ddtheta_rad_s2 is not None
