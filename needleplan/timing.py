@@ -24,9 +24,13 @@ time-parameterises the one-dimensional path parameter u in sections:
    and of the acceleration/jerk limits from the grid derivatives and rescale its bounds
    towards 98 % of each (:func:`_grow_sections`); the fastest law estimated below 99.5 %
    is kept.
-5. The sampled joint trajectory is checked against the limits with the exact chain rule;
-   a section that exceeds a limit (possible between grid points) has its bounds scaled down
-   and the time law is recomputed. Only a law that passes this check is returned.
+5. The sampled joint trajectory is checked against the limits with the exact chain rule,
+   at the check rate and also at both ends and the middle of every constant-jerk piece
+   and on both sides of every knot of the path (:func:`_check`): a short piece, or the
+   stretch between a knot and the next sample, could otherwise exceed a limit between two
+   samples. A section that exceeds a limit (possible between grid points) has its bounds
+   scaled down and the time law is recomputed. Only a law that passes this check is
+   returned.
 
 Short moves take another way after step 2 (:func:`_minimum_time`). Each ruckig section runs
 with the bounds of its tightest point and meets its neighbours at zero path acceleration,
@@ -736,8 +740,8 @@ def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraC
     for round_ in range(max_rounds):
         if round_ > 0:
             law = _plan_with_slack(limits, grid, sections, merge)[0]
-        checked = _check(robot, path, mode, extra, reparam, law, bound, check_rate_hz)
-        t = checked.samples.t_s
+        checked = _check(robot, path, mode, extra, reparam, law, bound, check_rate_hz, pieces=True)
+        t = checked.t_ratio_s
         ratio = np.max(checked.ratio, axis=0)                              # (K,)
         if np.max(ratio) <= 1.0:
             return checked.traj, checked.samples
@@ -962,19 +966,41 @@ def _check(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoordinate]
     """The law sampled at ``rate_hz`` and its limit ratios by the exact chain rule; with
     ``pieces``, also at both ends and the middle of every piece of the law.
 
-    A piece shorter than the sampling interval may lie between two samples, and with its
-    own jerk: the samples alone would miss it (as a check of the differences of the
-    sampled accelerations would not).
+    A piece shorter than the sampling interval (ruckig's jerk phases can be, as can the
+    NLP's pieces on tiny moves) may lie between two samples, with its own jerk: the
+    samples alone would miss it, the differences of the sampled accelerations would not.
     """
     traj = Trajectory(robot, path, mode, reparam, law)
     smp = traj.sample_rate(rate_hz)
     ratio, t_ratio = _limit_ratios(traj, smp, extra, bound), smp.t_s
     if pieces:
-        t_pieces = (law.t0_s[:, None] + law.piece_durations[:, None] * np.array([1e-9, 0.5, 1.0 - 1e-9])).ravel()
-        at_pieces = traj.sample(t_pieces)
-        ratio = np.hstack([ratio, _limit_ratios(traj, at_pieces, extra, bound)])
-        t_ratio = np.concatenate([t_ratio, t_pieces])
+        t_more = np.sort(np.concatenate([
+            (law.t0_s[:, None] + law.piece_durations[:, None] * np.array([1e-9, 0.5, 1.0 - 1e-9])).ravel(),
+            _knot_side_times(law, reparam, path.spans)]))
+        ratio = np.hstack([ratio, _limit_ratios(traj, traj.sample(t_more), extra, bound)])
+        t_ratio = np.concatenate([t_ratio, t_more])
     return _Checked(law, traj, smp, ratio, t_ratio)
+
+
+def _knot_side_times(law: TimeLaw, reparam: Reparam, spans: int) -> np.ndarray:
+    """Times at which the path parameter passes KNOT_OFFSET before and after each interior
+    knot: bisection on the cubic of the piece that passes it.
+
+    The joints' jerk jumps at a knot, and a sample within the differences' stencil of it
+    sees a blend of the two sides: a stretch between a knot and the next sample can exceed
+    a limit unseen (the differences of the sampled accelerations would see it).
+    """
+    knots = np.arange(1.0, float(spans))
+    if knots.size == 0:
+        return np.zeros(0)
+    target = reparam.w(np.concatenate([knots - KNOT_OFFSET, knots + KNOT_OFFSET]))
+    k = np.clip(np.searchsorted(law.u0, target, side="right") - 1, 0, law.u0.size - 1)
+    lo, hi = np.zeros(target.size), law.piece_durations[k]
+    for _ in range(40):                 # 2**-40 of a piece
+        mid = 0.5 * (lo + hi)
+        below = piece_state(law.u0[k], law.v0[k], law.a0[k], law.jerk[k], mid)[0] < target
+        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+    return law.t0_s[k] + 0.5 * (lo + hi)
 
 
 def _slowdown(ratio: np.ndarray) -> float:

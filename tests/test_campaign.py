@@ -118,8 +118,18 @@ SHORT_PIECES = [
 ]
 
 
-@pytest.mark.parametrize("request_", SHORT_PIECES, ids=lambda r: f"#{r['id']}")
-def test_micrometre_moves_with_pieces_shorter_than_a_sample_verify(campaign: ModuleType,
-                                                                   request_: dict[str, object]) -> None:
+# A move of the seed-1 campaign whose sectioned law reached 1440 deg/s^3 (limit 1200) for
+# half a millisecond between a ruckig phase boundary and a knot of the path, both between
+# two 1 kHz samples; the verifier saw the mean jerk, 1220 deg/s^3. The check now also looks
+# at every piece's ends and middle and at both sides of every knot.
+KNOT_BETWEEN_SAMPLES = [
+    {"kind": "plan", "start_deg": [-107.41572295982711, -14.921697889114501, 25.4943657759337],
+     "goal_deg": [4.545816319477571, 52.040449755619115, 9.74112894972589], "mode": "--+", "id": 307,
+     "geometry": "irregular"},
+]
+
+
+@pytest.mark.parametrize("request_", SHORT_PIECES + KNOT_BETWEEN_SAMPLES, ids=lambda r: f"#{r['id']}")
+def test_moves_with_excesses_between_two_samples_verify(campaign: ModuleType, request_: dict[str, object]) -> None:
     out = campaign.run_request(request_)
     assert out["status"] == "planned", out.get("reason")

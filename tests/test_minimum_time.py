@@ -193,6 +193,16 @@ def test_a_law_not_faster_than_the_first_is_not_kept(monkeypatch: pytest.MonkeyP
     assert timing.time_parameterize(SEED, *CORNER, minimum_time=True).duration_s == sectioned.duration_s
 
 
+@pytest.mark.parametrize("minimum_time", [False, True])
+def test_knot_side_times_are_where_the_path_passes_beside_each_knot(minimum_time: bool) -> None:
+    seed = npl.plan(SEED, npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30))
+    traj = timing.time_parameterize(SEED, seed.path, seed.mode, minimum_time=minimum_time)
+    t = timing._knot_side_times(traj.law, traj.reparam, seed.path.spans)
+    knots = np.arange(1.0, float(seed.path.spans))
+    expected = np.concatenate([knots - timing.KNOT_OFFSET, knots + timing.KNOT_OFFSET])
+    np.testing.assert_allclose(traj.parameter(t)[0], expected, atol=1e-9)
+
+
 def test_plan_options_refuse_a_non_boolean_minimum_time() -> None:
     with pytest.raises(npl.InputError, match="minimum_time"):
         npl.PlanOptions(minimum_time="no")  # type: ignore[arg-type]
