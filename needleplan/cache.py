@@ -14,7 +14,10 @@ class BuildOnce(Generic[K, V]):
     """``get(key)`` returns the value built by ``build(key)`` on the first request.
 
     Builds run under the map's lock, so concurrent first requests build a value once and
-    every thread gets the same object.
+    every thread gets the same object. One lock for all keys, not one per key: it also keeps
+    two path NLPs from being built at once, which CasADi does not survive (eight threads
+    building PathNLPs at once abort the process; a lock per key aborted
+    tests/test_concurrency.py).
     """
 
     def __init__(self, build: Callable[[K], V]) -> None:
@@ -24,8 +27,6 @@ class BuildOnce(Generic[K, V]):
 
     def get(self, key: K) -> V:
         with self._lock:
-            value = self._values.get(key)
-            if value is None:
-                value = self._build(key)
-                self._values[key] = value
-            return value
+            if key not in self._values:
+                self._values[key] = self._build(key)
+            return self._values[key]

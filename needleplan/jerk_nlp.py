@@ -24,8 +24,8 @@ The problem is solved in units that make it O(1) whatever the move's size: w ove
 W and time over the guess's duration T0 (so a move of a micrometre converges as one of a
 decimetre). The solver for a (K, m) is built once (~0.1 s for K = 30, m = 3) and shared
 between threads, one solve at a time. From a first law that meets the limits, IPOPT takes
-10-17 iterations (~8 ms for K = 30, m = 3 on the 2-core benchmark machine); it is stopped
-after MAX_ITER.
+7-18 iterations, median 14 (about 8 ms for K = 30, m = 3 on the 2-core benchmark machine,
+measured on the benchmark's 30 short moves); it is stopped after MAX_ITER.
 
 Units: seconds and units of w; limits in units of the coordinates per s, s**2, s**3.
 """
@@ -38,10 +38,15 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .cache import BuildOnce
+from .errors import PlanningFailedError
 from .jerk_pieces import chain_rule3, piece_state
 
-DT_MIN = 1e-5          # shortest piece, as a share of the guess's duration: keeps the jerk rows finite
-MAX_ITER = 50          # IPOPT iterations; a normal solve takes 10-17
+DT_MIN = 1e-5          # shortest piece, as a share of the guess's duration: no piece collapses
+MAX_ITER = 50          # IPOPT iterations (see the module docstring for a normal solve)
+
+
+class MinimumTimeFailed(PlanningFailedError):
+    """The minimum-time NLP has no answer: IPOPT did not converge, or the data are not finite."""
 
 
 class MotionAtNodes(NamedTuple):
@@ -125,9 +130,8 @@ class MinimumTimeNLP:
         self._solver = ca.nlpsol("minimum_time", "ipopt", {"x": x, "p": p, "f": ca.sum1(dt), "g": g}, opts)
         self._lock = threading.Lock()
 
-    def solve(self, nodes: NodeDerivatives, limits: np.ndarray, guess: MotionAtNodes) -> MotionAtNodes | None:
-        """Minimum-time motion through ``nodes``; None when IPOPT does not converge or the
-        data are not finite.
+    def solve(self, nodes: NodeDerivatives, limits: np.ndarray, guess: MotionAtNodes) -> MotionAtNodes:
+        """Minimum-time motion through ``nodes``.
 
         Parameters
         ----------
@@ -137,6 +141,9 @@ class MinimumTimeNLP:
         guess : MotionAtNodes
             Initial guess; its duration sets the time unit, its speeds are lowered to the
             velocity bound and its pieces lengthened to the shortest allowed.
+
+        Raises ValueError when the arrays do not match the NLP's size, MinimumTimeFailed when
+        they are not finite or IPOPT does not converge.
         """
         k_n, m = self.pieces, self.coordinates
         shapes = [(nodes.w, (k_n + 1,)), (limits, (3, k_n + 1, m)), (guess.dt_s, (k_n,)), (guess.v, (k_n + 1,)),
@@ -146,7 +153,7 @@ class MinimumTimeNLP:
             raise ValueError(f"node data do not match the NLP's size ({k_n} pieces, {m} coordinates)")
         w_end, t_end = float(nodes.w[-1]), float(np.sum(guess.dt_s))
         if not (w_end > 0.0 and t_end > 0.0 and all(np.all(np.isfinite(x)) for x, _ in shapes)):
-            return None
+            raise MinimumTimeFailed("minimum-time NLP: node data or guess not finite, or of no length")
         # units: w / w_end and t / t_end, so that every variable and row is of order one
         e1, e2 = nodes.e1 * w_end, nodes.e2 * w_end ** 2
         e3b, e3a = nodes.e3_before * w_end ** 3, nodes.e3_after * w_end ** 3
@@ -162,10 +169,10 @@ class MinimumTimeNLP:
         p = np.concatenate([nodes.w / w_end] + [np.ravel(s, order="F") for s in (e1, e2, e3b, e3a, lim[1], lim[2])])
         with self._lock:
             sol = self._solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg)
-            ok = bool(self._solver.stats()["success"])
+            stats = self._solver.stats()
         x = np.asarray(sol["x"]).ravel()
-        if not ok or not np.all(np.isfinite(x)):
-            return None
+        if not stats["success"] or not np.all(np.isfinite(x)):
+            raise MinimumTimeFailed(f"minimum-time NLP: IPOPT did not converge ({stats['return_status']})")
         return MotionAtNodes(x[:k_n] * t_end, x[k_n:2 * k_n + 1] * v_scale, x[2 * k_n + 1:3 * k_n + 2] * a_scale,
                              x[3 * k_n + 2:] * j_scale)
 

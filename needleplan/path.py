@@ -159,25 +159,6 @@ def span_eval(coef: np.ndarray, u: np.ndarray, deriv: int = 0) -> np.ndarray:
     return out
 
 
-def spline_eval(ctrl: np.ndarray, u: np.ndarray, deriv: int = 0) -> np.ndarray:
-    """A clamped uniform cubic B-spline (or its ``deriv``-th derivative) at parameters u.
-
-    Vectorised through the per-span polynomials (:func:`span_coefficients`), for the hot
-    paths; :func:`basis_matrix` gives the same values as a matrix (used to build the NLP).
-
-    Parameters
-    ----------
-    ctrl : ndarray, shape (n, D)
-    u : ndarray, shape (G,), values in [0, n - 3] (clamped)
-    deriv : int, 0..3 (higher derivatives are zero)
-
-    Returns
-    -------
-    ndarray, shape (G, D)
-    """
-    return span_eval(span_coefficients(ctrl), u, deriv)
-
-
 @lru_cache(maxsize=64)
 def _cached_basis(n_ctrl: int, samples: int, deriv: int) -> np.ndarray:
     u = np.linspace(0.0, n_ctrl - DEGREE, samples)

@@ -11,14 +11,15 @@ time-parameterises the one-dimensional path parameter u in sections:
    (V, A, J) on |u_dot|, |u_ddot|, |u_dddot| that respect every joint's velocity,
    acceleration and jerk limit follow at each grid point (:func:`parameter_limits`).
    The path parameter is first mapped to a timing parameter w(u) in which the bound on the
-   speed is nearly uniform; two maps are tried and the faster is kept
-   (:func:`_reparam_candidate`). Steps 2-5 work in w.
+   speed is nearly uniform; two maps are tried (steps 2-3 in each) and the one with the
+   faster first law is kept (:func:`_reparam_candidate`). Steps 2-5 work in w.
 2. The grid is cut into sections with the smallest bounds of their points. Section
-   boundaries are crossed at a constant speed (zero path acceleration); a forward and a
-   backward pass choose the largest boundary speeds from which the neighbouring sections
+   boundaries are crossed at a constant speed (zero path acceleration); a backward and a
+   forward pass choose the largest boundary speeds from which the neighbouring sections
    can still be reached, and sections whose boundary is not at cruise speed are merged so
    that no acceleration phase is cut in two.
-3. ruckig computes the time-optimal jerk-limited motion of u through each section.
+3. ruckig computes the time-optimal jerk-limited motion of u through each section: the
+   first law.
 4. A section's bounds are worst cases over the section, so the motion usually stays well
    below the joint limits. A few rounds estimate each section's peak use of the velocity
    and of the acceleration/jerk limits from the grid derivatives and rescale its bounds
@@ -32,13 +33,16 @@ time-parameterises the one-dimensional path parameter u in sections:
    scaled down and the time law is recomputed. Only a law that passes this check is
    returned.
 
-Short moves take another way after step 2 (:func:`_minimum_time`). Each ruckig section runs
-with the bounds of its tightest point and meets its neighbours at zero path acceleration,
-which costs most where the start and stop phases are the whole move (up to 1.5x the
-jerk-limited optimum in the benchmark). So the first law starts a minimum-time NLP
-(:mod:`needleplan.jerk_nlp`) whose constant-jerk pieces join at nodes in w, with the limits
-at every node; the result is checked exactly as in step 5, its excess removed by tightening
-nodes or running it slower. Where the NLP fails, steps 3-5 follow as above.
+Short moves take another way after step 3 (:func:`_minimum_time`): those whose timing
+parameter ends at most ``REFINE_MAX_W_S`` (they would take at most that long at their speed
+bound all along), or every move with ``minimum_time=True``. Each ruckig section runs with
+the bounds of its tightest point and meets its neighbours at zero path acceleration, which
+costs most where the start and stop phases are the whole move. So the first law starts a
+minimum-time NLP (:mod:`needleplan.jerk_nlp`) whose constant-jerk pieces join at nodes in
+w, with the limits at every node; the result is checked as in step 5, its excess removed by
+tightening nodes or running it slower. Where the NLP fails, its law is not faster than the
+first law or it still exceeds a limit after ``REFINE_SLOW_ROUNDS``, steps 4-5 follow from
+the first law.
 
 Units: radians and seconds; the path parameter u is dimensionless (one unit per knot span).
 """
@@ -54,7 +58,7 @@ import numpy as np
 
 from . import kinematics as kin
 from .errors import PlanningFailedError
-from .jerk_nlp import DT_MIN, MotionAtNodes, NodeDerivatives, minimum_time_nlp
+from .jerk_nlp import DT_MIN, MinimumTimeFailed, MotionAtNodes, NodeDerivatives, minimum_time_nlp
 from .jerk_pieces import chain_rule3, piece_state
 from .path import DEGREE, Path, basis_matrix, span_coefficients, span_eval
 from .robot import Robot
@@ -83,7 +87,7 @@ REFINE_PIECES = 30      # pieces of the minimum-time NLP (the path's knots among
 REFINE_SHARE = 0.995    # share of each limit the NLP plans for at its nodes
 REFINE_TIGHTEN = 1.03   # exact limit ratio above which nodes are tightened and the NLP solved again
 REFINE_SLOW_ROUNDS = 3  # rounds of slowing the refined law down to the exact limits
-KNOT_OFFSET = 2e-4      # one-sided derivatives at a knot, clear of the difference stencil (1e-4)
+KNOT_OFFSET = 2 * _H_U  # one-sided derivatives at a knot, clear of the difference stencil
 
 
 # ---------------------------------------------------------------------------------------
@@ -91,11 +95,8 @@ KNOT_OFFSET = 2e-4      # one-sided derivatives at a knot, clear of the differen
 # ---------------------------------------------------------------------------------------
 def chain3(d1: np.ndarray, d2: np.ndarray, d3: np.ndarray, s1: np.ndarray, s2: np.ndarray,
            s3: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """First three derivatives of f(s(t)) from those of f in s (d1..d3) and of s in t (s1..s3).
-
-    first = d1 s1, second = d2 s1**2 + d1 s2, third = d3 s1**3 + 3 d2 s1 s2 + d1 s3.
-    The d's may carry a trailing coordinate axis, shape (G, m), against s's of shape (G,).
-    """
+    """:func:`needleplan.jerk_pieces.chain_rule3` for arrays: the d's may carry a trailing
+    coordinate axis, shape (G, m), against s's of shape (G,)."""
     if np.ndim(d1) > np.ndim(s1):
         s1, s2, s3 = s1[:, None], s2[:, None], s3[:, None]
     return chain_rule3(d1, d2, d3, s1, s2, s3)
@@ -306,7 +307,8 @@ def fit_reparam(u: np.ndarray, speed_bound: np.ndarray, spans: int) -> Reparam:
 # ---------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class TimeLaw:
-    """w(t) as constant-jerk pieces (from ruckig's profiles); w is the timing parameter.
+    """w(t) as constant-jerk pieces (ruckig's profiles, or the minimum-time NLP's); w is the
+    timing parameter (the fields named u hold w).
 
     Attributes
     ----------
@@ -731,16 +733,17 @@ def timed_samples(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraC
     if minimum_time is None:
         minimum_time = best.law.u_end <= REFINE_MAX_W_S
     if minimum_time:
-        refined = _minimum_time(robot, path, mode, extra, best, bound, check_rate_hz)
-        if refined is not None:
-            return refined
+        try:
+            return _minimum_time(robot, path, mode, extra, best, bound, check_rate_hz)
+        except _NoRefinement:
+            pass
     reparam, grid, sections, merge = best.reparam, best.grid, best.sections, best.merge
     w = grid.w
     law = _grow_sections(limits, grid, sections, merge, bound, best.law, best.timed)
     for round_ in range(max_rounds):
         if round_ > 0:
             law = _plan_with_slack(limits, grid, sections, merge)[0]
-        checked = _check(robot, path, mode, extra, reparam, law, bound, check_rate_hz, pieces=True)
+        checked = _check(robot, path, mode, extra, reparam, law, bound, check_rate_hz)
         t = checked.t_ratio_s
         ratio = np.max(checked.ratio, axis=0)                              # (K,)
         if np.max(ratio) <= 1.0:
@@ -801,9 +804,13 @@ def _reparam_candidate(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.nda
     edges[0], edges[-1] = 0, g
     edges = np.unique(edges)
     sections = [_Section(int(edges[k]), int(edges[k + 1])) for k in range(edges.size - 1)]
-    laws = {m: _plan_with_slack(limits, grid, sections, m) for m in (True, False)}
-    merge = min(laws, key=lambda m: laws[m][0].duration_s)
-    return _Candidate(reparam, grid, sections, merge, *laws[merge])
+    merged = _plan_with_slack(limits, grid, sections, True)
+    if len(merged[1]) == len(sections):      # nothing was merged: the same law either way
+        return _Candidate(reparam, grid, sections, True, *merged)
+    unmerged = _plan_with_slack(limits, grid, sections, False)
+    if unmerged[0].duration_s < merged[0].duration_s:
+        return _Candidate(reparam, grid, sections, False, *unmerged)
+    return _Candidate(reparam, grid, sections, True, *merged)
 
 
 def _grow_sections(limits: Limits, grid: _Grid, sections: list[_Section], merge: bool,
@@ -865,9 +872,9 @@ def _growth(usage: float) -> float:
 
 def _grid_ratio(law: TimeLaw, grid: _Grid, bound: np.ndarray,
                 rate_hz: float = GROW_RATE_HZ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Estimated limit ratio of ``law`` at ``rate_hz``: the coordinate derivatives in w
-    (grid ``w``, each (G, m)) interpolated linearly. Returns w at the samples and the
-    ratio, each (K,)."""
+    """Estimated limit ratios of ``law`` at ``rate_hz``, from the grid's coordinate
+    derivatives in w interpolated linearly. Returns w at the samples, the velocity ratio
+    and the acceleration-or-jerk ratio, each (K,)."""
     w_t, wd, wdd, wddd = law.evaluate(sample_times(law.duration_s, rate_hz))
     w = grid.w
     k = np.clip(np.searchsorted(w, w_t), 1, w.size - 1)
@@ -893,18 +900,20 @@ def _usage(vel: np.ndarray, acc: np.ndarray, jerk: np.ndarray, bound: np.ndarray
 # Minimum-time refinement
 # ---------------------------------------------------------------------------------------
 def _minimum_time(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoordinate], cand: _Candidate,
-                  bound: np.ndarray, check_rate_hz: float) -> tuple[Trajectory, Samples] | None:
+                  bound: np.ndarray, check_rate_hz: float) -> tuple[Trajectory, Samples]:
     """The minimum-time jerk-limited law through nodes in w (:mod:`needleplan.jerk_nlp`),
-    started from the candidate's first law, checked exactly at ``check_rate_hz``.
+    started from the candidate's first law, checked exactly (:func:`_check`).
 
     The NLP keeps the limits at its nodes only. Where the exact check finds a limit
     exceeded by more than ``REFINE_TIGHTEN`` (a limit ratio), the nodes of those pieces are
     tightened by the excess and the NLP is solved once more; of the two, the law that is
     shorter once slowed to the limits is kept. A remaining excess is removed by running the
     law slower (:meth:`TimeLaw.slowed`), which scales every joint's velocity, acceleration
-    and jerk down exactly. Returns the trajectory with its check samples, or None when the
-    NLP fails or its law is not faster than the first law (the caller then rescales the
-    ruckig sections instead).
+    and jerk down exactly. Returns the trajectory with its check samples.
+
+    Raises _NoRefinement (the caller then rescales the ruckig sections) when the NLP fails,
+    its law does not join up or would move backwards, it is not faster than the first law,
+    or it still exceeds a limit after ``REFINE_SLOW_ROUNDS`` slow-downs.
     """
     nodes = _refine_nodes(robot, path, mode, extra, cand)
     nlp = minimum_time_nlp(REFINE_PIECES, bound.shape[1])
@@ -912,15 +921,16 @@ def _minimum_time(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoor
     guess = _motion_at(cand.law, nodes.w)
     best: _Checked | None = None
     for _ in range(2):
-        sol = nlp.solve(nodes, share[:, :, None] * bound[:, None, :], guess)
-        if sol is None:
+        try:
+            sol = nlp.solve(nodes, share[:, :, None] * bound[:, None, :], guess)
+        except MinimumTimeFailed:
             break
         law = TimeLaw.from_pieces(sol.dt_s, nodes.w[:-1], sol.v[:-1], sol.a[:-1], sol.jerk, nodes.w[-1])
         # tightening only lengthens a law: one that is not faster than the first law is done
         if not _joins_up(law) or law.min_speed() < -1e-9 * float(np.max(sol.v)) \
                 or law.duration_s >= cand.law.duration_s:
             break
-        checked = _check(robot, path, mode, extra, cand.reparam, law, bound, check_rate_hz, pieces=True)
+        checked = _check(robot, path, mode, extra, cand.reparam, law, bound, check_rate_hz)
         if best is None or checked.slowed_s < best.slowed_s:
             best = checked
         if np.max(checked.ratio) <= REFINE_TIGHTEN:
@@ -933,23 +943,27 @@ def _minimum_time(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoor
             share[kind] *= np.minimum(np.append(1.0 / worst, 1.0), np.insert(1.0 / worst, 0, 1.0))
         guess = sol
     if best is None:
-        return None
+        raise _NoRefinement()
     checked = best
-    for round_ in range(REFINE_SLOW_ROUNDS + 1):
+    for _ in range(REFINE_SLOW_ROUNDS):
         slow = _slowdown(checked.ratio)
         if slow <= 1.0:
-            return (checked.traj, checked.samples) if checked.law.duration_s < cand.law.duration_s else None
-        if round_ < REFINE_SLOW_ROUNDS:
-            checked = _check(robot, path, mode, extra, cand.reparam, checked.law.slowed(slow * (1.0 + 1e-3)),
-                             bound, check_rate_hz, pieces=True)
-    return None
+            break
+        checked = _check(robot, path, mode, extra, cand.reparam, checked.traj.law.slowed(slow * (1.0 + 1e-3)),
+                         bound, check_rate_hz)
+    if _slowdown(checked.ratio) > 1.0 or checked.traj.law.duration_s >= cand.law.duration_s:
+        raise _NoRefinement()
+    return checked.traj, checked.samples
+
+
+class _NoRefinement(Exception):
+    """The minimum-time law is not used for this path (see :func:`_minimum_time`)."""
 
 
 class _Checked(NamedTuple):
-    """A time law with its trajectory, the samples it was checked on, the limit ratios
-    (3, N: velocity, acceleration, jerk) and the times (N,) they were found at."""
+    """A trajectory, the samples it was checked on, the limit ratios (3, N: velocity,
+    acceleration, jerk) and the times (N,) they were found at."""
 
-    law: TimeLaw
     traj: Trajectory
     samples: Samples
     ratio: np.ndarray
@@ -958,28 +972,26 @@ class _Checked(NamedTuple):
     @property
     def slowed_s(self) -> float:
         """Duration once slowed down to the limits, s."""
-        return self.law.duration_s * _slowdown(self.ratio)
+        return self.traj.duration_s * _slowdown(self.ratio)
 
 
 def _check(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoordinate], reparam: Reparam,
-           law: TimeLaw, bound: np.ndarray, rate_hz: float, pieces: bool = False) -> _Checked:
-    """The law sampled at ``rate_hz`` and its limit ratios by the exact chain rule; with
-    ``pieces``, also at both ends and the middle of every piece of the law.
+           law: TimeLaw, bound: np.ndarray, rate_hz: float) -> _Checked:
+    """The law's limit ratios by the exact chain rule: at ``rate_hz``, at both ends and the
+    middle of every constant-jerk piece, and on both sides of every interior knot of the
+    path (:func:`_knot_side_times`).
 
-    A piece shorter than the sampling interval (ruckig's jerk phases can be, as can the
-    NLP's pieces on tiny moves) may lie between two samples, with its own jerk: the
-    samples alone would miss it, the differences of the sampled accelerations would not.
+    Between two samples a piece shorter than the sampling interval (ruckig's jerk phases
+    can be, as can the NLP's pieces on tiny moves), or the stretch between a knot, where
+    the joints' jerk jumps, and the next sample, could otherwise exceed a limit unseen.
     """
     traj = Trajectory(robot, path, mode, reparam, law)
     smp = traj.sample_rate(rate_hz)
-    ratio, t_ratio = _limit_ratios(traj, smp, extra, bound), smp.t_s
-    if pieces:
-        t_more = np.sort(np.concatenate([
-            (law.t0_s[:, None] + law.piece_durations[:, None] * np.array([1e-9, 0.5, 1.0 - 1e-9])).ravel(),
-            _knot_side_times(law, reparam, path.spans)]))
-        ratio = np.hstack([ratio, _limit_ratios(traj, traj.sample(t_more), extra, bound)])
-        t_ratio = np.concatenate([t_ratio, t_more])
-    return _Checked(law, traj, smp, ratio, t_ratio)
+    t_more = np.sort(np.concatenate([
+        (law.t0_s[:, None] + law.piece_durations[:, None] * np.array([1e-9, 0.5, 1.0 - 1e-9])).ravel(),
+        _knot_side_times(law, reparam, path.spans)]))
+    ratio = np.hstack([_limit_ratios(traj, smp, extra, bound), _limit_ratios(traj, traj.sample(t_more), extra, bound)])
+    return _Checked(traj, smp, ratio, np.concatenate([smp.t_s, t_more]))
 
 
 def _knot_side_times(law: TimeLaw, reparam: Reparam, spans: int) -> np.ndarray:
@@ -991,8 +1003,6 @@ def _knot_side_times(law: TimeLaw, reparam: Reparam, spans: int) -> np.ndarray:
     a limit unseen (the differences of the sampled accelerations would see it).
     """
     knots = np.arange(1.0, float(spans))
-    if knots.size == 0:
-        return np.zeros(0)
     target = reparam.w(np.concatenate([knots - KNOT_OFFSET, knots + KNOT_OFFSET]))
     k = np.clip(np.searchsorted(law.u0, target, side="right") - 1, 0, law.u0.size - 1)
     lo, hi = np.zeros(target.size), law.piece_durations[k]
@@ -1022,7 +1032,7 @@ def _refine_nodes(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoor
     knots_u = np.arange(1.0, float(path.spans))
     if knots_u.size > REFINE_PIECES // 2:
         knots_u = knots_u[:0]
-    w_knots = reparam.w(knots_u) if knots_u.size else np.zeros(0)
+    w_knots = reparam.w(knots_u)
     w_time = law.evaluate(np.linspace(0.0, law.duration_s, REFINE_PIECES - knots_u.size + 1))[0]
     w_time[0], w_time[-1] = 0.0, law.u_end
     # a time node next to a knot would leave a piece of no length: move it halfway to the
@@ -1036,12 +1046,13 @@ def _refine_nodes(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoor
     at_knot = np.concatenate([np.zeros(w_time.size, bool), np.ones(knots_u.size, bool)])[order]
     u = reparam.invert(w)[0]
     u[at_knot] = knots_u            # in order: the knots are increasing, and so is w
-    e1, e2, e3 = _w_derivatives(robot, path, mode, extra, reparam, u)
-    e3_before, e3_after = e3.copy(), e3.copy()
-    if knots_u.size:
-        e3_before[at_knot] = _w_derivatives(robot, path, mode, extra, reparam, knots_u - KNOT_OFFSET)[2]
-        e3_after[at_knot] = _w_derivatives(robot, path, mode, extra, reparam, knots_u + KNOT_OFFSET)[2]
-    return NodeDerivatives(w, e1, e2, e3_before, e3_after)
+    n, k = u.size, knots_u.size
+    # one pass: the nodes, then each knot's two sides
+    e1, e2, e3 = _w_derivatives(robot, path, mode, extra, reparam,
+                                np.concatenate([u, knots_u - KNOT_OFFSET, knots_u + KNOT_OFFSET]))
+    e3_before, e3_after = e3[:n].copy(), e3[:n].copy()
+    e3_before[at_knot], e3_after[at_knot] = e3[n:n + k], e3[n + k:]
+    return NodeDerivatives(w, e1[:n], e2[:n], e3_before, e3_after)
 
 
 def _w_derivatives(robot: Robot, path: Path, mode: str, extra: Sequence[ExtraCoordinate], reparam: Reparam,

@@ -46,7 +46,6 @@ def test_nlp_meets_ruckig_s_optimum_on_one_straight_coordinate(distance: float, 
     nodes = jerk_nlp.NodeDerivatives(w, one, zero, zero, zero)
     limits = np.stack([one * vmax, one * amax, one * jmax])
     sol = jerk_nlp.minimum_time_nlp(pieces, 1).solve(nodes, limits, timing._motion_at(slow, w))
-    assert sol is not None
     # acceleration and jerk are exact at the nodes (linear and constant in a piece); the
     # speed may peak between two nodes, so the NLP may be a hair faster than ruckig; fixed
     # nodes cost a little where ruckig switches its jerk between them
@@ -85,7 +84,10 @@ def test_by_default_only_short_moves_are_refined() -> None:
 def test_a_failed_nlp_falls_back_to_the_sectioned_law(monkeypatch: pytest.MonkeyPatch) -> None:
     path, mode = CORNER
     sectioned = timing.time_parameterize(SEED, path, mode, minimum_time=False)
-    monkeypatch.setattr(jerk_nlp.MinimumTimeNLP, "solve", lambda *args: None)
+    def fail(*args: object) -> jerk_nlp.MotionAtNodes:
+        raise jerk_nlp.MinimumTimeFailed("IPOPT did not converge")
+
+    monkeypatch.setattr(jerk_nlp.MinimumTimeNLP, "solve", fail)
     fallback = timing.time_parameterize(SEED, path, mode, minimum_time=True)
     assert fallback.duration_s == sectioned.duration_s
 
@@ -181,10 +183,8 @@ def test_a_law_not_faster_than_the_first_is_not_kept(monkeypatch: pytest.MonkeyP
     # the NLP's answer made slower than any first law: the sections are used instead
     solve = jerk_nlp.MinimumTimeNLP.solve
 
-    def slow(*args: object) -> jerk_nlp.MotionAtNodes | None:
+    def slow(*args: object) -> jerk_nlp.MotionAtNodes:
         sol = solve(*args)                              # type: ignore[arg-type]
-        if sol is None:
-            return None
         c = 10.0
         return jerk_nlp.MotionAtNodes(sol.dt_s * c, sol.v / c, sol.a / c ** 2, sol.jerk / c ** 3)
 

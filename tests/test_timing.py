@@ -17,7 +17,8 @@ from needleplan.path import (
     Path,
     basis_matrix,
     polyline_control_points,
-    spline_eval,
+    span_coefficients,
+    span_eval,
     straight_control_points,
 )
 from needleplan.robot import Robot
@@ -107,7 +108,7 @@ def test_span_polynomials_equal_the_b_spline_basis(n_ctrl: int, deriv: int, seed
     rng = np.random.default_rng(seed)
     ctrl = rng.normal(size=(n_ctrl, 3))
     u = np.concatenate([[0.0, n_ctrl - 3.0], rng.uniform(0.0, n_ctrl - 3.0, 50)])
-    np.testing.assert_allclose(spline_eval(ctrl, u, deriv), basis_matrix(n_ctrl, u, deriv) @ ctrl,
+    np.testing.assert_allclose(span_eval(span_coefficients(ctrl), u, deriv), basis_matrix(n_ctrl, u, deriv) @ ctrl,
                                rtol=1e-10, atol=1e-10)
 
 
