@@ -5,7 +5,7 @@ Units: millimetres and radians. Poses are ``(x_mm, y_mm, phi_rad)``; arrays of p
 shape ``(..., 3)``. Leg axes come last but one: per-leg arrays have shape ``(N, 3)``.
 
 One formula, one place: the scalar formulas at the top (``platform_point``,
-``elbow_cosine``, ``proximal_direction``, ``reach_margin``, ``type2_determinant``) take an
+``elbow_cosine``, ``proximal_direction``, ``reach_terms``, ``type2_determinant``) take an
 ``ops`` namespace and work element-wise on numpy arrays (``NUMPY``) or on CasADi symbols
 (the planner passes its own ``ops``). The numpy functions below and the NLP constraints are
 built from them, so the two cannot drift apart.
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Any
@@ -158,6 +159,13 @@ def reach_terms(d: Any, l1: Any, l2: Any, ops: Any = NUMPY) -> tuple[Any, Any]:
     """How far a leg with base-to-platform distance d is inside its outer and its inner reach
     circle, mm: ``(l1 + l2 - d, d - |l1 - l2|)``; a negative term is out of reach."""
     return l1 + l2 - d, d - ops.fabs(l1 - l2)
+
+
+def reach_radii(l1: Any, l2: Any, margin_mm: Any) -> tuple[Any, Any]:
+    """The inner and outer radius, mm, between which a leg's base-to-platform distance
+    keeps ``margin_mm`` of reach: ``(|l1 - l2| + m, l1 + l2 - m)`` (the inverse of
+    :func:`reach_terms`)."""
+    return abs(l1 - l2) + margin_mm, l1 + l2 - margin_mm
 
 
 def reach_margin(d: Any, l1: Any, l2: Any, ops: Any = NUMPY) -> Any:
@@ -409,17 +417,17 @@ def type2_index_from_points(robot: Robot, p: np.ndarray, m: np.ndarray, q: np.nd
     )
 
 
-def type2_indices(robot: Robot, poses: Any) -> np.ndarray:
-    """Type-2 index of every working mode, shape (..., 8), modes in the order of MODES.
+def type2_indices(robot: Robot, poses: Any, modes: Sequence[str] = MODES) -> np.ndarray:
+    """Type-2 index of each of ``modes``, shape (..., len(modes)), in their order.
 
-    One IK evaluation serves all eight modes.
+    One IK evaluation serves all of them.
     """
     q = as_poses(poses)
     p = platform_points(robot, q)
     t = p - robot.base_xy
     th_p, th_m, *_ = leg_ik(t[..., 0], t[..., 1], robot.l1, robot.l2)
     out = []
-    for mode in MODES:
+    for mode in modes:
         th = np.where(parse_mode(mode) > 0, th_p, th_m)
         out.append(type2_index_from_points(robot, p, elbow_points(robot, th), q))
     return np.stack(out, axis=-1)

@@ -90,8 +90,9 @@ class NLPSolution:
     cost : float
     success : bool
         The last iterate is finite and no constraint is violated by more than 1e-6 times
-        the largest finite bound (for the seed robot the squared outer reach radius less the
-        margin, about 8.7e4 mm², so up to ~0.09 in rows of other units); the dense path
+        the largest finite bound: the squared outer reach radius less the margin (about
+        8.7e4 mm² for the seed robot), or the step bound of a long move when that is larger,
+        so about 0.1 or more in rows of other units such as the type-2 index; the dense path
         check, not this flag, decides whether a path is used.
     status : str
         IPOPT return status.
@@ -238,8 +239,9 @@ class PathNLP:
             "ipopt.max_iter": 250, "ipopt.tol": 1e-4, "ipopt.constr_viol_tol": 1e-7,
             "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
             # monotone barrier from a small mu: the initial guesses are good (often feasible),
-            # so there is little to gain from starting far inside (measured 7 % faster on the seed
-            # move, 12 % on the connected-but-not-straight pairs, with the same successes)
+            # so there is little to gain from starting far inside. Measured against IPOPT's
+            # adaptive default (plan(), NLP per plan, medians): seed move 9.5 against 10.4 ms,
+            # 20 connected-but-not-straight pairs 11.5 against 14.1 ms, 21 of 21 planned either way
             "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-2,
         }
         self._solver = ca.nlpsol("path_nlp", "ipopt", {"x": z, "p": par, "f": cost, "g": g}, opts)
@@ -255,8 +257,8 @@ class PathNLP:
         u_c = self.size.collocation_u()
         taper = np.minimum(1.0, np.minimum(u_c, self.size.spans - u_c))    # 0 at ends, 1 a span in
         m = reach_margin_mm + reach_buffer_mm * taper                        # (C,)
-        lo = (np.abs(r.l1 - r.l2)[None, :] + m[:, None]) ** 2                # (C, 3)
-        hi = np.maximum((r.l1 + r.l2)[None, :] - m[:, None], 0.0) ** 2
+        inner, outer = kin.reach_radii(r.l1[None, :], r.l2[None, :], m[:, None])   # (C, 3)
+        lo, hi = inner ** 2, np.maximum(outer, 0.0) ** 2
         t2 = type2_min + type2_buffer * taper
         lbg = [lo.ravel(), t2]
         ubg = [hi.ravel(), np.full(t2.shape, np.inf)]

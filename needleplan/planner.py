@@ -279,7 +279,16 @@ def pose_violations(robot: Robot, q: np.ndarray, what: str, mode: str | None) ->
                 i + 1, float(need + END_SLACK_MM - margins[i]), "mm"))
     if out or mode is None:
         return out
-    idx = float(kin.type2_index(robot, q, mode))
+    return mode_violations(robot, q, what, mode)
+
+
+def mode_violations(robot: Robot, q: np.ndarray, what: str, mode: str,
+                    type2_index: float | None = None) -> list[Violation]:
+    """The mode-dependent part of :func:`pose_violations`, for a pose that passed the rest:
+    the type-2 bound and the joint position limits. ``type2_index``: the pose's index in
+    ``mode`` when the caller has it already."""
+    out: list[Violation] = []
+    idx = float(kin.type2_index(robot, q, mode)) if type2_index is None else float(type2_index)
     tmin = robot.planning.type2_min
     if abs(idx) < tmin + END_SLACK_TYPE2:
         out.append(Violation(
@@ -431,15 +440,13 @@ class Planner:
         if common:
             return [], {m: common[0].message for m in MODES}
         idx = kin.type2_indices(self.robot, np.stack([start, goal]))          # (2, 8)
-        tmin = self.robot.planning.type2_min
         for k, mode in enumerate(MODES):
             i0, i1 = float(idx[0, k]), float(idx[1, k])
-            # the mode-dependent checks wherever they can refuse (pose_violations' threshold)
-            if min(abs(i0), abs(i1)) < tmin + END_SLACK_TYPE2 or self.robot.limits.has_position_limits:
-                v = [x for q, what in ends for x in pose_violations(self.robot, q, what, mode)]
-                if v:
-                    why[mode] = v[0].message
-                    continue
+            v = [x for (q, what), i in zip(ends, (i0, i1), strict=True)
+                 for x in mode_violations(self.robot, q, what, mode, i)]
+            if v:
+                why[mode] = v[0].message
+                continue
             if i0 * i1 < 0:
                 why[mode] = _opposite_sides_message(mode, i0, i1)
                 continue
@@ -588,9 +595,9 @@ class Planner:
                            f"{-side:.3f} mm")
                     raise MarginError(msg, (Violation("needle_tip", msg, None, -side, "mm"),))
         if mode is not None:
-            v = pose_violations(robot, s, "start", mode) + pose_violations(robot, g, "goal", mode)
             i0 = float(kin.type2_index(robot, s, mode))
             i1 = float(kin.type2_index(robot, g, mode))
+            v = mode_violations(robot, s, "start", mode, i0) + mode_violations(robot, g, "goal", mode, i1)
             if v or i0 * i1 < 0:
                 others, _ = self.feasible_modes(s, g)
                 hint = f" Working modes in which both ends are feasible: {', '.join(others)}." if others else \

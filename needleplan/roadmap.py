@@ -7,7 +7,8 @@ index keeps a sign with room to spare, then finds a shortest 6-connected cell pa
 the cells of start and goal by a vectorised breadth-first wavefront. The cell path, thinned
 to its corners, is the planner's initial guess; the NLP then smooths and certifies it.
 
-The grid of a (robot, mode, sign) is built once (about 0.1 s) and cached.
+The grid of a (robot, mode, sign) is built once (about 30 ms for the seed robot, 2-core
+benchmark machine) and cached.
 """
 
 from __future__ import annotations

@@ -55,8 +55,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "tip_x_mm, tip_y_mm, needle_deg, phase)")
     p.add_argument("--trajectory-json", metavar="FILE", help="write a JointTrajectory-like JSON (rad, s)")
     common.add_json_option(p)
-    p.add_argument("--plot-joints", metavar="FILE.png", help="joint angles and velocities over time")
-    p.add_argument("--plot-margins", metavar="FILE.png", help="reach margins, type-2 index and line error")
+    p.add_argument("--plot-joints", metavar="FILE.png", help="joint angles, velocities, accelerations and jerks over time")
+    p.add_argument("--plot-margins", metavar="FILE.png", help="reach margins, type-2 index and limit use over time")
     p.add_argument("--plot-path", metavar="FILE.png",
                    help="skin segment, keep-out circles, needle line, entry, target and the motion")
     p.set_defaults(run=run)

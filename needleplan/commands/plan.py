@@ -31,9 +31,6 @@ if TYPE_CHECKING:
     from needleplan.robot import Robot
     from needleplan.samples import Samples
 
-#: Largest accepted --rate, Hz.
-#: Sampling rate of the figures (smooth curves), Hz.
-PLOT_RATE_HZ = 500.0
 
 #: option -> (attribute, required extension)
 _OUTPUTS = (
@@ -147,7 +144,7 @@ def _figures(result: PlanResult, paths: dict[str, str]) -> dict[str, Any]:
     if "plot_path" in paths:
         figs["plot_path"] = tp.plot_path(result)
     if "plot_joints" in paths or "plot_margins" in paths:
-        smooth = result.sample_rate(PLOT_RATE_HZ)           # one sampling for both figures
+        smooth = result.sample_rate(tp.PLOT_RATE_HZ)        # one sampling for both figures
         if "plot_joints" in paths:
             figs["plot_joints"] = tp.plot_joints(smooth, result.robot, mode=result.mode)
         if "plot_margins" in paths:

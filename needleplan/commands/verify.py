@@ -20,7 +20,6 @@ from needleplan.commands.common import (
 )
 
 if TYPE_CHECKING:
-
     from needleplan.robot import Robot
     from needleplan.verification import VerificationReport
 

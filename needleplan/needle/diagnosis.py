@@ -38,8 +38,8 @@ def _leg_ranges(robot: Robot, line: InsertionLine, need_mm: float) -> list[tuple
         w = line.entry_mm + np.array([rx[i], ry[i]]) - robot.base_xy[i]     # P_i - B_i at depth 0
         dd = line.direction
         bq, cq = float(w @ dd), float(w @ w)                                 # |w + z d|^2 = z^2 + 2 b z + c
-        for kind, radius, outer in (("too far", robot.l1[i] + robot.l2[i] - need_mm, True),
-                                    ("too close", abs(robot.l1[i] - robot.l2[i]) + need_mm, False)):
+        inner_mm, outer_mm = kin.reach_radii(robot.l1[i], robot.l2[i], need_mm)
+        for kind, radius, outer in (("too far", outer_mm, True), ("too close", inner_mm, False)):
             disc = bq * bq - (cq - radius * radius)
             if outer:       # bad where |.| > radius: outside the roots
                 parts = [(z0, z1)] if disc <= 0 else [(z0, min(z1, -bq - math.sqrt(disc))),

@@ -106,7 +106,8 @@ def entry_objective(robot: Robot, target_mm: Any, entries_mm: Any, *,
     base = robot.base_xy
     dmin = segment_distance(base, p0, p1)                          # (K, 3)
     dmax = np.maximum(np.linalg.norm(p0 - base, axis=-1), np.linalg.norm(p1 - base, axis=-1))
-    reach = np.min(np.minimum(robot.l1 + robot.l2 - dmax, dmin - np.abs(robot.l1 - robot.l2)), axis=1)
+    reach = np.min(np.minimum(kin.reach_terms(dmax, robot.l1, robot.l2)[0],
+                              kin.reach_terms(dmin, robot.l1, robot.l2)[1]), axis=1)
     reach = reach - robot.planning.reach_margin_mm
     # type-2 index at depth samples, one IK for all modes
     z = np.linspace(0.0, 1.0, max(int(depth_samples), 2))
@@ -115,14 +116,10 @@ def entry_objective(robot: Robot, target_mm: Any, entries_mm: Any, *,
     type2 = np.full(e.shape[0], -np.inf)
     best = ["" for _ in range(e.shape[0])]
     if modes:
-        pp = kin.platform_points(robot, q)
-        tt = pp - base
-        th_p, th_m, *_ = kin.leg_ik(tt[..., 0], tt[..., 1], robot.l1, robot.l2)
+        indices = kin.type2_indices(robot, q, [m for m, _ in modes])          # (K, N, modes)
         rho = robot.platform_rho_mm
-        for mode, sign in modes:
-            sg = kin.parse_mode(mode)
-            th = np.where(sg > 0, th_p, th_m)
-            idx = kin.type2_index_from_points(robot, pp, kin.elbow_points(robot, th), q)
+        for j, (mode, sign) in enumerate(modes):
+            idx = indices[..., j]
             val = (sign * idx - robot.planning.type2_min) * rho
             val = np.where(np.isnan(val), np.inf, val)            # unreachable: the reach term says so
             worst = np.min(val, axis=1)

@@ -41,7 +41,7 @@ _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 
 
 # ---------------------------------------------------------------------------------------
-# Needle geometry (the one place of the tip and direction formulas)
+# Needle geometry (tip and direction over pose arrays; the point formula is kinematics.platform_point)
 # ---------------------------------------------------------------------------------------
 def tip_position(robot: Robot, poses: Any) -> np.ndarray:
     """Needle tip in the base frame, ``p + Rot(phi) tip_mm``.

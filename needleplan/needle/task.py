@@ -31,6 +31,7 @@ from ..planner import (
     PlanResult,
     check_path,
     get_planner,
+    mode_violations,
     normalise_ends,
     pose_violations,
 )
@@ -310,11 +311,12 @@ def _start_modes(robot: Robot, start: np.ndarray, mode: str | None) -> list[tupl
     out = []
     why = []
     for m in cands:
-        vm = pose_violations(robot, start, "start", m)
+        idx = float(kin.type2_index(robot, start, m))
+        vm = mode_violations(robot, start, "start", m, idx)
         if vm:
             why.append(vm[0])
             continue
-        out.append((m, float(np.sign(kin.type2_index(robot, start, m)))))
+        out.append((m, float(np.sign(idx))))
     if not out:
         if mode is not None:
             raise MarginError("; ".join(x.message for x in why), tuple(why))
@@ -430,30 +432,31 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
 
     # -- modes that serve every phase --------------------------------------------------
     ins_path = line.path()
-    why: dict[str, str] = {}
+    why: dict[str, Violation] = {}         # the first reason each mode does not serve
     line_ok: list[str] = []
     planner = get_planner(robot, options or PlanOptions())
     for m, sign in start_modes:
         v = pose_violations(robot, line.pre_pose, "pre-insertion pose", m) + \
             pose_violations(robot, line.final_pose, "final pose", m)
         if v:
-            why[m] = v[0].message
+            why[m] = v[0]
             continue
         i0 = float(kin.type2_index(robot, q0, m))
         i1 = float(kin.type2_index(robot, line.pre_pose, m))
         if i0 * i1 < 0:
-            why[m] = (f"start and pre-insertion pose are on opposite sides of a type-2 singularity in working mode "
-                      f"{m} (type-2 index {i0:+.4f} at the start, {i1:+.4f} at the pre-insertion pose)")
+            why[m] = Violation("type2_side", (
+                f"start and pre-insertion pose are on opposite sides of a type-2 singularity in working mode "
+                f"{m} (type-2 index {i0:+.4f} at the start, {i1:+.4f} at the pre-insertion pose)"))
             continue
         chk = check_path(robot, ins_path, m, sign)
         if not chk.ok:
-            why[m] = "insertion line: " + chk.violations[0].message
+            why[m] = Violation("mode", "insertion line: " + chk.violations[0].message)
             continue
         line_ok.append(m)
     if not line_ok:
         if mode is not None:
-            msg = why[mode]
-            if "opposite sides" in msg:
+            msg = why[mode].message
+            if why[mode].constraint == "type2_side":
                 others = [m for m, _ in _start_modes(robot, q0, None)
                           if kin.type2_index(robot, q0, m) * kin.type2_index(robot, line.pre_pose, m) > 0]
                 hint = f" Working modes without that crossing: {', '.join(others)}." if others else ""
@@ -461,8 +464,8 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
                                        (Violation("type2_side", msg),))
             raise MarginError(msg, (Violation("mode", msg),))
         raise NoFeasibleModeError("no working mode serves the approach and the insertion: "
-                                  + "; ".join(f"{m}: {r}" for m, r in why.items()),
-                                  tuple(Violation("mode", f"{m}: {r}") for m, r in why.items()))
+                                  + "; ".join(f"{m}: {r.message}" for m, r in why.items()),
+                                  tuple(Violation("mode", f"{m}: {r.message}") for m, r in why.items()))
 
     # -- the approach: best objective among the modes that work for every phase ----------
     # Keep the needle tip outside the skin on the way, when the start has it outside.

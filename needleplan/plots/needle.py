@@ -31,7 +31,8 @@ _PHASE_WIDTH = {"approach": 2.0, "insert": 5.0, "retract": 2.2}
 SKIN_COLOR = "#8c510a"
 KEEP_OUT_COLOR = "#d62728"
 START_COLOR, FINAL_COLOR = "tab:blue", "tab:purple"
-PLOT_RATE_HZ = 50.0
+PATH_RATE_HZ = 50.0     # sampling of the drawn platform-centre curves, Hz
+PROFILE_RATE_HZ = 200.0  # sampling of the joint and margin profiles over the task, Hz
 
 
 def _draw_scene(ax: Any, res: InsertionResult, s: Samples, *, robots: bool) -> list[Any]:
@@ -108,7 +109,7 @@ def _draw_scene(ax: Any, res: InsertionResult, s: Samples, *, robots: bool) -> l
 
 
 def plot_insertion_path(result: InsertionResult, ax: Any = None, *, backdrop: bool = True,
-                        grid: tuple[float, float, float] = (-180.0, 180.0, 2.0), rate_hz: float = PLOT_RATE_HZ,
+                        grid: tuple[float, float, float] = (-180.0, 180.0, 2.0), rate_hz: float = PATH_RATE_HZ,
                         title: str | None = None) -> Any:
     """The insertion over the workspace at the insertion's rotation.
 
@@ -199,7 +200,7 @@ def shade_phases(fig: Any, samples: Samples) -> None:
 
 
 def plot_insertion_joints(result: InsertionResult, samples: Samples | None = None, *, fig: Any = None,
-                          rate_hz: float = 200.0) -> Any:
+                          rate_hz: float = PROFILE_RATE_HZ) -> Any:
     """Joint angle, velocity, acceleration and jerk over the task, phases shaded
     (:func:`needleplan.plots.trajectory.plot_joints`)."""
     from .trajectory import plot_joints
@@ -208,7 +209,7 @@ def plot_insertion_joints(result: InsertionResult, samples: Samples | None = Non
 
 
 def plot_insertion_margins(result: InsertionResult, samples: Samples | None = None, *, fig: Any = None,
-                           rate_hz: float = 200.0) -> Any:
+                           rate_hz: float = PROFILE_RATE_HZ) -> Any:
     """Reach margins, |type-2 index| and limit use over the task, phases shaded
     (:func:`needleplan.plots.trajectory.plot_margins`)."""
     from .trajectory import plot_margins

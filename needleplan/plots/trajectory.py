@@ -92,15 +92,6 @@ def _limit_lines(ax: Any, values_deg: np.ndarray, *, symmetric: bool, label: str
             lab = "_" + lab.lstrip("_")
 
 
-def _title(fig: Any, what: str, mode: str | None, duration_s: float | None) -> None:
-    parts = [what]
-    if mode:
-        parts.append(f"mode {mode}")
-    if duration_s is not None:
-        parts.append(f"{duration_s:.3f} s")
-    fig.suptitle(", ".join(parts), fontsize=11)
-
-
 def _new_stack(fig: Any, n: int, height: float) -> tuple[Any, list[Any]]:
     """n stacked axes sharing the time axis, on ``fig`` (empty) or a new headless figure."""
     if fig is None:
@@ -119,10 +110,9 @@ def _finish_stack(fig: Any, axes: list[Any], t: np.ndarray, title: str | None, w
     """Time label and range on the bottom axes; ``title``, or "what, mode M, T s"."""
     axes[-1].set_xlabel("time (s)")
     axes[-1].set_xlim(float(t[0]), float(t[-1]))
-    if title is not None:
-        fig.suptitle(title, fontsize=11)
-    else:
-        _title(fig, what, mode, duration_s)
+    if title is None:
+        title = ", ".join([what] + ([f"mode {mode}"] if mode else []) + [f"{duration_s:.3f} s"])
+    fig.suptitle(title, fontsize=11)
     return fig
 
 
