@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from ruckig import InputParameter, Result, Ruckig
+from ruckig import Trajectory as RuckigTrajectory
 
 import needleplan as npl
 from needleplan import jerk_nlp, timing
@@ -21,7 +23,18 @@ SEED = Robot.default()
 CORNER = (Path(straight_control_points(np.array([-11.5, -7.4, -0.58]), np.array([-31.2, 28.9, -0.73]), 10)), "+--")
 
 
+def _ruckig_duration(distance: float, vmax: float, amax: float, jmax: float) -> float:
+    """Time-optimal rest-to-rest duration of one coordinate (ruckig itself, not the package)."""
+    inp = InputParameter(1)
+    inp.current_position, inp.target_position = [0.0], [distance]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [vmax], [amax], [jmax]
+    out = RuckigTrajectory(1)
+    assert Ruckig(1).calculate(inp, out) in (Result.Working, Result.Finished)
+    return float(out.duration)
+
+
 def _ruckig_law(distance: float, vmax: float, amax: float, jmax: float) -> timing.TimeLaw:
+    """The same motion as the package's constant-jerk law (a first law to start from)."""
     pieces, duration = timing._ruckig_section(0.0, distance, 0.0, 0.0, vmax, amax, jmax)
     p = np.array(pieces)
     t0 = np.concatenate([[0.0], np.cumsum(p[:, 0])[:-1]])
@@ -35,7 +48,7 @@ def test_nlp_meets_ruckig_s_optimum_on_one_straight_coordinate(distance: float, 
     # one coordinate equal to w itself (e1 = 1, e2 = e3 = 0): the NLP's problem is ruckig's
     # rest-to-rest problem; distances from jerk-limited to cruising
     vmax, amax, jmax = 1.0, 4.0, 40.0
-    optimum = _ruckig_law(distance, vmax, amax, jmax)
+    optimum = _ruckig_duration(distance, vmax, amax, jmax)
     pieces = timing.REFINE_PIECES
     # nodes and start as the library makes them: from a first law (here one with half the
     # limits), not from the answer
@@ -49,9 +62,13 @@ def test_nlp_meets_ruckig_s_optimum_on_one_straight_coordinate(distance: float, 
     # acceleration and jerk are exact at the nodes (linear and constant in a piece); the
     # speed may peak between two nodes, so the NLP may be a hair faster than ruckig; fixed
     # nodes cost a little where ruckig switches its jerk between them
-    assert 0.995 * optimum.duration_s <= float(np.sum(sol.dt_s)) <= (1 + excess) * optimum.duration_s
+    assert 0.995 * optimum <= float(np.sum(sol.dt_s)) <= (1 + excess) * optimum
     assert np.all(np.abs(sol.a) <= amax * (1 + 1e-6)) and np.all(np.abs(sol.jerk) <= jmax * (1 + 1e-6))
-    assert sol.v[0] == sol.v[-1] == sol.a[0] == sol.a[-1] == 0.0
+    # the pieces, integrated from rest one after another, arrive at the distance at rest
+    x = v = a = 0.0
+    for dt, j in zip(sol.dt_s, sol.jerk, strict=True):
+        x, v, a = x + dt * (v + dt * (a / 2 + dt * j / 6)), v + dt * (a + dt * j / 2), a + dt * j
+    assert x == pytest.approx(distance, rel=1e-8) and abs(v) < 1e-8 and abs(a) < 1e-7
 
 
 def test_nlp_refuses_node_data_of_the_wrong_size() -> None:
@@ -117,7 +134,9 @@ def test_plan_passes_the_option_on_and_verifies() -> None:
     start, goal = npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30)
     fast = npl.plan(SEED, start, goal, options=npl.PlanOptions(minimum_time=True))
     default = npl.plan(SEED, start, goal)
-    assert fast.verification.ok
+    # verified again independently, at a rate the planner did not use
+    again = npl.verify(SEED, fast.sample_rate(1500.0), mode=fast.mode, start=start, goal=goal)
+    assert again.ok, again
     assert fast.duration_s < 0.95 * default.duration_s
 
 
@@ -212,7 +231,9 @@ def test_insertion_with_the_minimum_time_law_verifies() -> None:
     options = npl.PlanOptions(minimum_time=True)
     r = npl.plan_insertion(SEED, (10.0, 40.0), entry=(0.0, 0.0), retract=True, options=options)
     default = npl.plan_insertion(SEED, (10.0, 40.0), entry=(0.0, 0.0), retract=True)
-    assert r.verification.ok
+    # verified again independently, at 1 kHz (the task's own check runs at 250 Hz)
+    again = npl.verify(SEED, r.sample_rate(1000.0), mode=r.mode)
+    assert again.ok, again
     assert r.duration_s <= default.duration_s
 
 

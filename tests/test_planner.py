@@ -135,7 +135,10 @@ def test_auto_mode_lists_only_modes_a_fixed_mode_plan_accepts() -> None:
     assert "+++" not in ok and "within 0.0001" in why["+++"]
     with pytest.raises(MarginError) as exc:
         plan(SEED, q, g, mode="+++")
-    assert "+++," not in str(exc.value).split("modes in which both ends are feasible:")[-1]
+    head, sep, listed = str(exc.value).partition("Working modes in which both ends are feasible: ")
+    assert sep, str(exc.value)                                   # the hint is there ...
+    assert "+++" not in {m.strip(" .") for m in listed.split(",")} and set(ok) == \
+        {m.strip(" .") for m in listed.split(",")}               # ... and lists what auto may choose
 
 
 def test_opposite_sides_of_a_singularity_are_refused_before_optimising() -> None:

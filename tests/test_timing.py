@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 from ruckig import InputParameter, Result, Ruckig
 from ruckig import Trajectory as RuckigTrajectory
@@ -114,8 +114,7 @@ def test_span_polynomials_equal_the_b_spline_basis(n_ctrl: int, deriv: int, seed
 
 @given(st.floats(0.0, 3.0), st.floats(0.0, 3.0), st.floats(0.1, 5.0), st.floats(0.5, 50.0))
 def test_reachable_speed_inverts_the_ramp_distance(v0: float, v1: float, amax: float, jmax: float) -> None:
-    if v1 <= v0 + 1e-6:
-        return
+    assume(v1 > v0 + 1e-6)
     length = timing._ramp_distance(v0, v1, amax, jmax)
     assert timing._reachable_speed(v0, length, 10.0, amax, jmax) == pytest.approx(v1, rel=1e-7, abs=1e-9)
     assert timing._reachable_speed(v0, 0.5 * length, 10.0, amax, jmax) < v1
