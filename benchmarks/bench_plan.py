@@ -46,23 +46,23 @@ def machine() -> str:
 
 
 def seed_move(robot: npl.Robot, repeats: int, options: npl.PlanOptions | None = None,
-              cold: bool = True) -> dict[str, float]:
-    """Seed move figures: the first plan() (``cold_plan_ms``; it builds the solvers when it
-    is the first in the process, which ``cold`` asserts), then ``repeats`` warm ones."""
+              cold: bool = True, mode: str | None = None) -> dict[str, float]:
+    """Seed move figures: the first plan() (``cold_plan_ms``, NaN unless ``cold``: the
+    caller says that this is the first plan() in the process, so that it builds the
+    solvers), then ``repeats`` warm ones; ``mode`` None is auto."""
     start, goal = npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30)
     t = time.perf_counter()
-    r = npl.plan(robot, start, goal, options=options)
+    r = npl.plan(robot, start, goal, mode, options=options)
     cold_ms = (time.perf_counter() - t) * 1e3 if cold else float("nan")
     whole, nlp_plan, nlp_solve, iters = [], [], [], []
     for _ in range(repeats):
         t = time.perf_counter()
-        r = npl.plan(robot, start, goal, options=options)
+        r = npl.plan(robot, start, goal, mode, options=options)
         whole.append((time.perf_counter() - t) * 1e3)
         nlp_plan.append(r.nlp_ms)
         solves = [a for a in r.attempts if a.iterations > 0]
         nlp_solve.extend(a.solve_ms for a in solves)
         iters.extend(a.iterations for a in solves)
-    chosen = [a.solve_ms for a in r.attempts if a.mode == r.mode and a.iterations > 0]
     return {
         "cold_plan_ms": cold_ms,
         "warm_plan_ms_median": statistics.median(whole),
@@ -70,7 +70,6 @@ def seed_move(robot: npl.Robot, repeats: int, options: npl.PlanOptions | None = 
         "warm_nlp_per_solve_ms_median": statistics.median(nlp_solve),
         "nlp_solves_per_plan": len(nlp_solve) / repeats,
         "nlp_iterations_median": statistics.median(iters),
-        "chosen_mode_solve_ms": chosen[-1] if chosen else float("nan"),
         "mode": r.mode, "duration_s": r.duration_s,
     }
 
@@ -133,11 +132,6 @@ def cli_runs(repeats: int = 5, env: dict[str, str] | None = None) -> dict[str, o
             "launcher_kib_max": max(r["launcher_kib"] for r in runs + bare),
             "bare_python_wall_s_median": statistics.median(r["wall_s"] for r in bare),
             "bare_python_maxrss_kib_max": max(r["maxrss_kib"] for r in bare)}
-
-
-def cli_wall(repeats: int = 5) -> float:
-    """Median wall time (s) of the CLI plan over ``repeats`` fresh processes."""
-    return float(cli_runs(repeats)["wall_s_median"])
 
 
 _FEASIBLE: dict[tuple[int, str, float], np.ndarray] = {}
@@ -264,8 +258,8 @@ def topp_samples(robot: npl.Robot, pairs: list[tuple[np.ndarray, np.ndarray, str
 
 def short_moves(robot: npl.Robot, count: int, seed: int = 11) -> list[npl.PlanResult]:
     """Plans (mode auto) of random short moves: a start anywhere in the workspace, the goal
-    10 or 40 mm (scale drawn) away in x and y at most, the orientation changed by at most
-    0.01 rad per mm of that scale; requests that are refused are skipped."""
+    offset by up to a scale (10 or 40 mm, drawn) in x and in y, the orientation changed by
+    up to 0.01 rad per mm of that scale; requests that are refused are skipped."""
     rng = np.random.default_rng(seed)
     out: list[npl.PlanResult] = []
     while len(out) < count:
@@ -337,7 +331,8 @@ def add_jerk_optimum(robot: npl.Robot, results: list[npl.PlanResult], refs: list
 
 
 def ratio_summary(refs: list[dict[str, float | None]], num: str, den: str) -> dict[str, float] | None:
-    """Median, max and count above 1.3 of refs[num] / refs[den] where both are known."""
+    """Of refs[num] / refs[den] where both are known: ``median``, ``p90``, ``max``, the count
+    ``over_1_3``, the number of ``paths`` measured and the number ``of`` refs given."""
     ratios = [float(x[num]) / float(x[den]) for x in refs if x[num] is not None and x[den] is not None]
     if not ratios:
         return None

@@ -13,10 +13,12 @@ time law loses:
 
 CasADi's Opti with IPOPT, started from each of the given time laws (the benchmark gives
 needleplan's law and, where that came from needleplan's own minimum-time NLP, also the
-sectioned ruckig law), the best kept. The limits are imposed at
-the piece boundaries only, so the estimate is at or below the true optimum (a ratio
-"ours / this" errs against us). Benchmark-only (about a second per path); needleplan never
-imports it.
+sectioned ruckig law), the best kept. It is an estimate, not a bound: the equal pieces
+restrict the motion (pushing it up), the limits imposed at the piece boundaries only relax
+it (pulling it down). ``python benchmarks/jerk_optimum.py`` measures the effect of the piece
+count on the benchmark's short moves: 60 pieces differ from 200 by -1.3 to +1.8 %, 120 from
+200 by under 0.5 %, and 60 and 200 pieces find the same number of moves over 1.3 times
+TOPP-RA. Benchmark-only (about 0.7 s per start at 60 pieces); needleplan never imports it.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ def jerk_limited_optimum(robot: Robot, path: Path, mode: str, *guesses: Trajecto
     """Estimated time-optimal duration (s) along ``path`` under the velocity, acceleration
     and jerk limits: the shortest found from each of ``guesses`` (timed trajectories on the
     same path). From each, tried with PIECES and then 1.5 times as many pieces; None when
-    IPOPT converges from none (60 pieces agree with 200 within 0.5 % on the paths tried)."""
+    IPOPT converges from none (see the module docstring for the pieces' effect)."""
     found = [d for g in guesses if (d := _from(robot, path, mode, g)) is not None]
     return min(found) if found else None
 
@@ -91,3 +93,25 @@ def _solve(robot: Robot, path: Path, mode: str, guess: Trajectory, pieces: int) 
         return float(opti.solve().value(total))
     except RuntimeError:
         return None
+
+
+def convergence(counts: tuple[int, ...] = (60, 120, 200), moves: int = 30) -> list[tuple[float | None, ...]]:
+    """The estimate at each piece count on the benchmark's short moves (bench_plan.short_moves),
+    each started from the plan's own law: per move, TOPP-RA's duration and the estimates (s)."""
+    from bench_plan import short_moves, topp_duration  # noqa: E402 - a sibling script module
+
+    import needleplan as npl
+
+    robot = npl.Robot.default()
+    return [(topp_duration(robot, r), *(_solve(robot, r.path, r.mode, r.trajectory, n) for n in counts))
+            for r in short_moves(robot, moves) if r.duration_s > 0]
+
+
+if __name__ == "__main__":
+    a = np.array([r for r in convergence() if all(x is not None for x in r)], dtype=float)
+    for k, n in enumerate((60, 120), start=1):
+        q = a[:, k] / a[:, 3]
+        print(f"{n} pieces / 200 pieces over {len(a)} short moves: {100 * (q.min() - 1):+.2f} % to "
+              f"{100 * (q.max() - 1):+.2f} %")
+    for k, n in ((1, 60), (3, 200)):
+        print(f"{n} pieces: {int(np.sum(a[:, k] > 1.3 * a[:, 0]))} of {len(a)} over 1.3 x TOPP-RA")

@@ -33,10 +33,12 @@ import argparse  # noqa: E402
 import datetime  # noqa: E402
 import importlib.metadata  # noqa: E402
 import json  # noqa: E402
+import math  # noqa: E402
 import platform  # noqa: E402
 import re  # noqa: E402
 import resource  # noqa: E402
 import shlex  # noqa: E402
+import statistics  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -227,18 +229,18 @@ def topp_rows(tr: dict[str, float] | None, n_plans: int) -> list[Row]:
 
 
 def reference_rows(short: dict[str, Any] | None, floor: dict[str, Any] | None, allowed: dict[str, Any] | None,
-                   jerk: dict[str, Any] | None) -> list[Row]:
+                   jerk: dict[str, Any] | None, span: str) -> list[Row]:
     """Short moves against TOPP-RA, with the jerk-limited optimum as the floor, and those
     whose floor is within the goal; all plans against the jerk-limited optimum."""
     if short is None or floor is None:
         rows = [Row(label, "not measured", "≤ 1.3", "toppra not installed: pip install -e '.[bench]'",
                     "not measured") for label in ROWS[10:12]]
     else:
-        rows = [Row(f"{ROWS[10]} (10-40 mm, mode auto; {short['paths']} of {short['of']} plans)",
+        rows = [Row(f"{ROWS[10]} ({span}, mode auto; {short['paths']} of {short['of']} plans)",
                     f"median {short['median']:.3f}, max {short['max']:.3f}; {short['over_1_3']} of "
                     f"{short['paths']} over 1.3", "≤ 1.3",
-                    f"the jerk-limited optimum on the same paths (no time law that keeps the jerk limits "
-                    f"does better): median {floor['median']:.3f}, max {floor['max']:.3f} × TOPP-RA; "
+                    f"the jerk-limited optimum on the same paths (estimated, benchmarks/jerk_optimum.py): "
+                    f"median {floor['median']:.3f}, max {floor['max']:.3f} × TOPP-RA; "
                     f"{floor['over_1_3']} of {floor['paths']} over 1.3", status(short["max"], 1.3))]
         if allowed is None:
             rows.append(Row(ROWS[11], "none", "≤ 1.3", "every short move's jerk-limited optimum is over 1.3",
@@ -255,8 +257,9 @@ def reference_rows(short: dict[str, Any] | None, floor: dict[str, Any] | None, a
     else:
         rows.append(Row(f"{ROWS[12]} (velocity, acceleration and jerk limits; all {jerk['paths']} plans above)",
                         f"median {jerk['median']:.3f}, p90 {jerk['p90']:.3f}, max {jerk['max']:.3f}", "none set",
-                        "direct collocation with IPOPT, constant-jerk pieces, limits at the piece boundaries "
-                        "(benchmarks/jerk_optimum.py): at or below the true optimum", "info"))
+                        "direct collocation with IPOPT over equal constant-jerk pieces, limits at the piece "
+                        "boundaries (benchmarks/jerk_optimum.py): an estimate, the pieces restricting the motion "
+                        "and the boundary-only limits relaxing it", "info"))
     return rows
 
 
@@ -362,7 +365,13 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
     robot = npl.Robot.default()
 
     def seed() -> list[Row]:
-        return seed_rows(figures.setdefault("seed_move", bench_plan.seed_move(robot, k["plan_repeats"])))
+        f = figures.setdefault("seed_move", bench_plan.seed_move(robot, k["plan_repeats"]))
+        fixed = figures["seed_move_fixed_mode"] = bench_plan.seed_move(robot, k["plan_repeats"], cold=False,
+                                                                       mode=f["mode"])
+        notes.append(f"Seed move in its mode {f['mode']} fixed (no auto choice): plan() warm median "
+                     f"{fixed['warm_plan_ms_median']:.1f} ms, NLP per plan {fixed['warm_nlp_per_plan_ms_median']:.1f} ms "
+                     f"(auto: {f['warm_plan_ms_median']:.1f} and {f['warm_nlp_per_plan_ms_median']:.1f} ms).")
+        return seed_rows(f)
 
     def cli() -> list[Row]:
         return cli_rows(figures.setdefault("cli", bench_plan.cli_runs(k["cli_repeats"], _CALLER_ENV)))
@@ -389,8 +398,12 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
         return topp_rows(tr, len(plans))
 
     def references() -> list[Row]:
-        short = bench_plan.duration_references(robot, bench_plan.short_moves(robot, k["short_moves"]))
+        short = bench_plan.duration_references(robot, short_plans())
         bench_plan.add_jerk_optimum(robot, plans, plan_refs)
+        longer = bench_plan.ratio_summary(plan_refs, "duration_s", "jerk_optimum_s")
+        if longer is not None:
+            notes.append(f"Duration / jerk-limited optimum on the {longer['paths']} longer plans (seed move and pairs, "
+                         f"timed by the sections by default): median {longer['median']:.3f}, max {longer['max']:.3f}.")
         every = plan_refs + short
         f = figures["references"] = {
             "short_vs_topp": bench_plan.ratio_summary(short, "duration_s", "topp_s"),
@@ -400,9 +413,33 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
         allowed = [x for x in short if x["topp_s"] is not None and x["jerk_optimum_s"] is not None
                    and float(x["jerk_optimum_s"]) <= 1.3 * float(x["topp_s"])]
         f["short_allowed"] = bench_plan.ratio_summary(allowed, "duration_s", "topp_s")
-        return reference_rows(f["short_vs_topp"], f["short_floor"], f["short_allowed"], f["all_vs_jerk_optimum"])
+        d = [math.hypot(r.goal.x_mm - r.start.x_mm, r.goal.y_mm - r.start.y_mm) for r in short_plans()]
+        span = f"x-y distance {min(d):.1f}-{max(d):.1f} mm, median {statistics.median(d):.1f}"
+        return reference_rows(f["short_vs_topp"], f["short_floor"], f["short_allowed"], f["all_vs_jerk_optimum"],
+                              span)
+
+    short_cache: list[Any] = []
+
+    def short_plans() -> list[Any]:
+        if not short_cache:
+            short_cache.extend(bench_plan.short_moves(robot, k["short_moves"]))
+        return short_cache
 
     def option() -> list[Row]:
+        # the default's cost on short moves: plan() with and without the minimum-time NLP
+        moves = [(r.start, r.goal) for r in short_plans()]
+        per: dict[str, list[float]] = {}
+        for name, opts in (("default", None), ("sections", npl.PlanOptions(minimum_time=False))):
+            for a, b in moves[:2]:
+                npl.plan(robot, a, b, options=opts)                      # warm
+            per[name] = []
+            for a, b in moves:
+                t0 = time.perf_counter()
+                npl.plan(robot, a, b, options=opts)
+                per[name].append((time.perf_counter() - t0) * 1e3)
+        notes.append(f"Short moves, plan() warm median over the {len(moves)}: {statistics.median(per['default']):.1f} ms "
+                     f"by default (minimum-time NLP), {statistics.median(per['sections']):.1f} ms with "
+                     "PlanOptions(minimum_time=False).")
         options = npl.PlanOptions(minimum_time=True)
         f = figures["minimum_time_option"] = {
             "seed_move": bench_plan.seed_move(robot, k["plan_repeats"], options, cold=False),
@@ -422,8 +459,9 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
     section("TOPP-RA ratio", ROWS[8:10], topp)
     section("minimum-time option", ROWS[13:14], option)
     section("insertion", ROWS[17:19], ins)
-    # last: its dozens of IPOPT problems built with Opti leave the process slower for
-    # plan() (measured: the option's seed move 51 ms after it, 34 ms before it)
+    # last, after every timing: in two full runs with it before them the option's seed move
+    # measured 40.5 and 51.4 ms, in three with it after them 34.4-37.3 ms (a 30-solve
+    # reproduction outside run_all showed no slowdown; the cause is not known)
     section("jerk-limited optimum", ROWS[10:13], references)
     rss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     figures["self_maxrss_kib"] = rss_kib
