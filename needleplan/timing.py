@@ -699,7 +699,7 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
         speed bound all along. Those are the moves the start and stop phases dominate,
         where the sectioned law is furthest from the jerk-limited optimum (up to 1.5x it
         in the benchmark); on the benchmark's 21 longer moves it is within 1.17x (median
-        1.04x), and the NLP with its checks (12 ms more on the seed move) would not fit
+        1.04x), and the NLP with its checks (about 10 ms more on the seed move) would not fit
         the seed move's 30 ms plan budget.
 
     Starts and ends at rest. Raises PlanningFailedError when the limits cannot be met.
