@@ -5,7 +5,7 @@ Run on one thread, e.g.::
     OMP_NUM_THREADS=1 python benchmarks/bench_ik.py --poses 1000000
 
 Measures ``kinematics.leg_ik`` on arrays of leg vectors and ``kinematics.ik`` on arrays of
-poses (3 leg solutions per pose), against a baseline in the same process: the seed's IK.m
+poses (3 leg solutions per pose), against a baseline in the same process: the coursework report's IK.m
 written one leg at a time with the ``math`` module. Goal: >= 5 million leg solutions/s.
 """
 
@@ -49,18 +49,18 @@ def seed_leg_ik(tx: float, ty: float, l1: float, l2: float) -> tuple[float, floa
 
 
 def measure(poses: int = 1_000_000, repeat: int = 7, baseline: int = 100_000) -> dict[str, float]:
-    """Time the seed baseline, ``leg_ik`` and ``ik``; return the figures (times in s, rates per s)."""
+    """Time the coursework report baseline, ``leg_ik`` and ``ik``; return the figures (times in s, rates per s)."""
     n = poses
     robot = Robot.default()
     rng = np.random.default_rng(0)
 
-    # Reachable leg vectors (d uniform in the annulus of the seed leg), as in real use.
+    # Reachable leg vectors (d uniform in the annulus of the coursework report leg), as in real use.
     l1, l2 = float(robot.l1[0]), float(robot.l2[0])
     l1a, l2a = np.asarray(l1), np.asarray(l2)        # 0-d arrays, as leg_ik types them
     d = rng.uniform(abs(l1 - l2) + 1.0, l1 + l2 - 1.0, n)
     a = rng.uniform(-math.pi, math.pi, n)
     tx, ty = d * np.cos(a), d * np.sin(a)
-    # Poses inside the workspace of the seed robot.
+    # Poses inside the workspace of the coursework robot.
     q = np.column_stack([rng.uniform(-60, 60, n), rng.uniform(-60, 60, n), rng.uniform(-0.5, 0.5, n)])
 
     nb = min(baseline, n)
@@ -90,7 +90,7 @@ def main() -> None:
     print(f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}")
     print(f"batch: {n} legs / {n} poses, best of {args.repeat}; max |leg_ik - seed| = {err:.1e} rad")
     print(f"{'method':<34} {'time_s':>9} {'leg_solutions_per_s':>20} {'vs_baseline':>12}")
-    print(f"{'baseline: seed IK.m, math, 1 leg':<34} {t_base:>9.4f} {base_rate:>20,.0f} {1.0:>11.1f}x")
+    print(f"{'baseline: the coursework report's IK.m, math, 1 leg':<34} {t_base:>9.4f} {base_rate:>20,.0f} {1.0:>11.1f}x")
     print(f"{'kinematics.leg_ik (1 leg, 2 br.)':<34} {t_leg:>9.4f} {leg_rate:>20,.0f} {leg_rate / base_rate:>11.1f}x")
     print(f"{'kinematics.ik (3 legs per pose)':<34} {t_ik:>9.4f} {ik_rate:>20,.0f} {ik_rate / base_rate:>11.1f}x")
     verdict = "meets" if min(leg_rate, ik_rate) >= GOAL_PER_S else "BELOW"

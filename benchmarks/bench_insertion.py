@@ -2,7 +2,7 @@
 
 Run:  python benchmarks/bench_insertion.py [--repeats 15]
 
-Cases (seed robot, start (0, 0, 0)):
+Cases (coursework robot, start (0, 0, 0)):
 
 * ``single``: target (10, 40) mm through entry (0, 0) mm, with retraction, auto mode;
 * ``single, mode +++``: the same in a fixed working mode (one approach solve set);

@@ -1,11 +1,11 @@
-"""Benchmark: the vectorised workspace against a faithful port of the seed's per-point loop.
+"""Benchmark: the vectorised workspace against a faithful port of the coursework report's per-point loop.
 
 Run (single process; numpy's element-wise kernels use one thread):
 
     python benchmarks/bench_workspace.py [--repeat 20] [--port-step 6] [--port-repeat 3]
 
-It times ``needleplan.workspace_analysis.orientation_workspace`` on the seed grid (x and y from -180
-to 180 mm in 1 mm steps, 361 x 361 cells) at the 37 orientations of the seed's figure 3.11
+It times ``needleplan.workspace_analysis.orientation_workspace`` on the coursework grid (x and y from -180
+to 180 mm in 1 mm steps, 361 x 361 cells) at the 37 orientations of the coursework report's figure 3.11
 (-90 to 90 deg in 5 deg steps), the same with a working mode (type-2 fields), and the
 seed's Matlab loop ported line by line to pure Python (its main program's workspace section
 and IK.m) on a coarser grid; the speed-up is the ratio of the times per (cell, orientation).
@@ -53,7 +53,7 @@ l2 = 130.0   # link 2 length (first joint to platform)
 solutions = [[0.0, 0.0], [0.0, 0.0]]
 
 
-def IK(target: list[float]) -> int:  # noqa: N802 - the seed's name
+def IK(target: list[float]) -> int:  # noqa: N802 - the coursework report's name
     """IK.m: 2R inverse kinematics of one leg; returns the success flag ``state``."""
     global solutions
     x = target[2] - target[0]          # set targets
@@ -78,7 +78,7 @@ def IK(target: list[float]) -> int:  # noqa: N802 - the seed's name
 
 def seed_workspace(grid_mm: range, z_deg: list[float], baseRadius: float = 290.0,  # noqa: N803
                    platformRadius: float = 130.0) -> tuple[list[float], list[float], list[int]]:  # noqa: N803
-    """The workspace section of the seed's main program: per point, count the rotations z
+    """The workspace section of the coursework report's main program: per point, count the rotations z
     with a valid IK on every leg; keep the point when the count is >= 1."""
     legX = [0.0] * 3  # noqa: N806
     legY = [0.0] * 3  # noqa: N806
@@ -131,7 +131,7 @@ def _time(fn, repeat: int) -> tuple[float, float, float]:  # type: ignore[no-unt
 
 def measure(repeat: int = 20, port_step: int = 6, port_repeat: int = 3,
             with_mode: bool = True) -> dict[str, object]:
-    """Time the vectorised seed-grid workspace (37 orientations) and the seed loop port.
+    """Time the vectorised seed-grid workspace (37 orientations) and the coursework report loop port.
 
     Returns times in s (``first_s``, ``best_s``, ``median_s``; ``port_best_s``), cell counts,
     the per-(cell, orientation) speed-ups and the cells where port and vectorised differ.
@@ -141,7 +141,7 @@ def measure(repeat: int = 20, port_step: int = 6, port_repeat: int = 3,
     nphi = len(z)
     out: dict[str, object] = {"orientations": nphi}
 
-    # vectorised, seed grid
+    # vectorised, coursework grid
     n = 361
     first, best, med = _time(lambda: orientation_workspace(robot), repeat)
     res = orientation_workspace(robot)
@@ -152,7 +152,7 @@ def measure(repeat: int = 20, port_step: int = 6, port_repeat: int = 3,
         _, best_m, med_m = _time(lambda: orientation_workspace(robot, mode="+++"), max(3, repeat // 4))
         out.update(mode_best_s=best_m, mode_median_s=med_m)
 
-    # the seed's loop, coarse grid
+    # the coursework report's loop, coarse grid
     h = port_step
     grid = range(-180, 181, h)
     m = len(grid)
@@ -166,7 +166,7 @@ def measure(repeat: int = 20, port_step: int = 6, port_repeat: int = 3,
     out.update(port_step_mm=h, port_grid=m, port_cells=pcells, port_runs=len(port_times),
                port_best_s=t_port, port_kept=len(X))
 
-    # same grid, vectorised: the seed's z is our -phi (its platform points turn clockwise)
+    # same grid, vectorised: the coursework report's z is our -phi (its platform points turn clockwise)
     mine = workspace(robot, np.radians([-v for v in z]), grid=(-180, 180, h))
     counts = mine.orientation_count
     ix = np.rint((np.array(X) + 180) / h).astype(int)
@@ -186,8 +186,8 @@ def measure(repeat: int = 20, port_step: int = 6, port_repeat: int = 3,
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeat", type=int, default=20, help="timed repeats of the vectorised run")
-    ap.add_argument("--port-step", type=int, default=6, help="grid step (mm) of the seed port")
-    ap.add_argument("--port-repeat", type=int, default=3, help="runs of the seed port (best kept)")
+    ap.add_argument("--port-step", type=int, default=6, help="grid step (mm) of the coursework report port")
+    ap.add_argument("--port-repeat", type=int, default=3, help="runs of the coursework report port (best kept)")
     args = ap.parse_args()
     print(f"machine: {cpu_model()}, {os.cpu_count()} CPUs; Python {platform.python_version()}, "
           f"numpy {np.__version__}; single process")
@@ -209,7 +209,7 @@ def main() -> None:
           f"per-cell orientation counts agree on {f['cells_agree']} of {f['port_cells_2d']} cells")
     for x, y, c_port, c_vec, edge in f["differs"]:
         print(f"    differs at ({x:g}, {y:g}) mm: port {c_port}, "
-              f"vectorised {c_vec}; smallest |margin| there {edge:.2g} mm (the seed's IK.m "
+              f"vectorised {c_vec}; smallest |margin| there {edge:.2g} mm (the coursework report's IK.m "
               "accepts d = |l1 - l2|, i.e. cosT2 = -1; CONVENTIONS' reach test is strict)")
     print(f"\nspeed-up per (cell, orientation), best vs best: {f['speedup_best']:,.0f}x "
           f"(vectorised median: {f['speedup_median']:,.0f}x)")

@@ -3,7 +3,7 @@
 Run:  python benchmarks/campaign.py [--n 10000] [--seed 0] [--workers 2] [--timeout-s 60]
                                     [--json out.json]
 
-Requests go round-robin over four geometries (the seed robot, long distal links, short
+Requests go round-robin over four geometries (the coursework robot, long distal links, short
 distal links, an irregular base and platform with per-leg lengths); about three in four are
 plan requests (random start and goal, mostly inside the workspace, some near its boundary or
 outside, orientations sometimes beyond +-180 deg, a random working mode or auto), the rest
@@ -52,10 +52,10 @@ from typing import Any
 import numpy as np
 
 from needleplan import kinematics as kin
+from needleplan import plan
 from needleplan.errors import InfeasibleError, VerificationError
 from needleplan.needle import plan_insertion
-from needleplan.planner import plan
-from needleplan.robot import Robot, seed_layout
+from needleplan.robot import Robot, coursework_layout
 from needleplan.verification import verify
 
 #: Tolerance of the tip on the insertion line and of the axis through the entry, mm.
@@ -73,8 +73,8 @@ def geometries() -> dict[str, Robot]:
     """The campaign's robots, by name (each has a workspace of 45,000 mm^2 or more at phi = 0)."""
     return {
         "seed": Robot.default(),
-        "long_distal": Robot(seed_layout(290.0), seed_layout(130.0), (170.0,) * 3, (160.0,) * 3),
-        "short_distal": Robot(seed_layout(290.0), seed_layout(130.0), (170.0,) * 3, (110.0,) * 3),
+        "long_distal": Robot(coursework_layout(290.0), coursework_layout(130.0), (170.0,) * 3, (160.0,) * 3),
+        "short_distal": Robot(coursework_layout(290.0), coursework_layout(130.0), (170.0,) * 3, (110.0,) * 3),
         "irregular": Robot(
             base_points_mm=((240.0, -160.0), (-265.0, -120.0), (20.0, 300.0)),
             platform_points_mm=((105.0, -70.0), (-120.0, -55.0), (10.0, 125.0)),
@@ -315,7 +315,7 @@ def run_request(req: dict[str, Any]) -> dict[str, Any]:
         if not msg:
             out.update(status="crash", reason=f"{type(exc).__name__} with an empty reason", request=req)
         else:
-            out.update(status="refused", reason=type(exc).__name__)
+            out.update(status="refused", reason=type(exc).__name__, error=msg[:400])
         return out
     except Exception as exc:  # noqa: BLE001 - a crash is an outcome to record
         out.update(time_s=time.perf_counter() - t0, status="crash", reason=f"{type(exc).__name__}: {exc}",
@@ -481,7 +481,8 @@ def summarise(results: list[dict[str, Any]]) -> dict[str, Any]:
     for k in ("plan", "insert"):
         out["kind"][k] = block([r for r in results if r["kind"] == k])
     out["problems"] = [r for r in results if r["status"] in ("failed", "crash", "timeout")]
-    out["results"] = [{k: r.get(k) for k in ("id", "geometry", "kind", "status", "reason", "time_s")}
+    out["results"] = [{k: r.get(k) for k in ("id", "geometry", "kind", "status", "reason", "time_s", "duration_s",
+                                             "mode", "error")}
                       for r in results]
     return out
 

@@ -28,7 +28,8 @@ import numpy as np
 
 from needleplan.path import Path
 from needleplan.robot import Robot
-from needleplan.timing import GRID_PER_SPAN, Trajectory, path_joint_derivatives
+from needleplan.timing import Trajectory, path_joint_derivatives
+from needleplan.timing.derivatives import GRID_PER_SPAN
 
 PIECES = 60
 
@@ -98,7 +99,7 @@ def _solve(robot: Robot, path: Path, mode: str, guess: Trajectory, pieces: int) 
 def convergence(counts: tuple[int, ...] = (60, 120, 200), moves: int = 30) -> list[tuple[float | None, ...]]:
     """The estimate at each piece count on the benchmark's short moves (bench_plan.short_moves),
     each started from the plan's own law: per move, TOPP-RA's duration and the estimates (s)."""
-    from bench_plan import short_moves, topp_duration  # noqa: E402 - a sibling script module
+    from moves import short_moves, topp_duration  # noqa: E402 - a sibling script module
 
     import needleplan as npl
 

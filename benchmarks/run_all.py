@@ -8,7 +8,7 @@ Run from the repository root::
 One process runs the in-process benchmarks one after another (IK, workspace, planner, insertion)
 with numpy's thread pools pinned to one thread (``OMP_NUM_THREADS=1``, ``OPENBLAS_NUM_THREADS=1``,
 ``MKL_NUM_THREADS=1``, unless already set); fresh subprocesses time the CLI and give its peak
-memory. Each ratio's baseline runs in the same run: the pure-Python seed IK, the port of the seed's
+memory. Each ratio's baseline runs in the same run: the pure-Python seed IK, the port of the coursework report's
 workspace loop, straight line + ruckig, the TOPP-RA optimum, a bare interpreter start. The
 Markdown table (what, figure, goal, baseline/ratio, status) is printed and written to ``--out``,
 under a header with the UTC date, the machine, the versions and this command. ``--readme`` (repeatable) also
@@ -61,8 +61,8 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ROWS = (
     "IK throughput, kinematics.ik",
     "IK throughput, kinematics.leg_ik",
-    "Workspace, seed grid, 37 orientations",
-    "Workspace, seed grid, 37 orientations, mode +++",
+    "Workspace, coursework grid, 37 orientations",
+    "Workspace, coursework grid, 37 orientations, mode +++",
     "Plan cold, seed move",
     "NLP per solve, seed move, warm median",
     "NLP per plan, seed move, warm median",
@@ -178,7 +178,7 @@ def ik_rows(f: dict[str, Any]) -> list[Row]:
     for label, key, detail in ((ROWS[0], "ik_per_s", "3 legs per pose"), (ROWS[1], "leg_ik_per_s", "1 leg, 2 branches")):
         out.append(Row(f"{label} ({detail}; {f['poses']:,} per batch, best of {f['repeat']})",
                        f"{f[key] / 1e6:.2f} M/s", goal,
-                       f"seed IK.m in pure Python: {base / 1e6:.2f} M/s; **{f[key] / base:.1f}×**",
+                       f"the coursework report's IK.m in pure Python: {base / 1e6:.2f} M/s; **{f[key] / base:.1f}×**",
                        status(f[key], bench_ik.GOAL_PER_S, at_least=True)))
     return out
 
@@ -352,14 +352,14 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
 
     def ik() -> list[Row]:
         f = figures["ik"] = bench_ik.measure(k["ik_poses"], k["ik_repeat"], k["ik_baseline"])
-        notes.append(f"IK: max |leg_ik - seed IK.m| = {f['max_err_rad']:.1e} rad on 1000 legs.")
+        notes.append(f"IK: max |leg_ik - the coursework report's IK.m| = {f['max_err_rad']:.1e} rad on 1000 legs.")
         return ik_rows(f)
 
     def ws() -> list[Row]:
         f = figures["workspace"] = bench_workspace.measure(k["ws_repeat"], k["ws_port_step"], k["ws_port_repeat"])
         notes.append(f"Workspace: on the port's {f['port_grid']}×{f['port_grid']} grid the per-cell orientation "
                      f"counts agree on {f['cells_agree']} of {f['port_cells_2d']} cells; the rest lie on "
-                     "d = |l1 - l2| (margin 0 mm), which the seed's IK.m accepts and the reach test rejects.")
+                     "d = |l1 - l2| (margin 0 mm), which the coursework report's IK.m accepts and the reach test rejects.")
         return workspace_rows(f)
 
     robot = npl.Robot.default()

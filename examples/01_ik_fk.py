@@ -1,4 +1,4 @@
-"""Example 1: inverse and forward kinematics of the seed robot.
+"""Example 1: inverse and forward kinematics of the coursework robot.
 
 Solves the IK of one pose (both solutions of every leg), picks a working mode, and runs the
 FK of its joint angles: the pose comes back among the assembly modes.

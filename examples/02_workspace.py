@@ -1,4 +1,4 @@
-"""02: the workspace of the seed robot, per orientation and in total, and where a working
+"""02: the workspace of the coursework robot, per orientation and in total, and where a working
 mode can move freely.
 
     python examples/02_workspace.py [OUTPUT_FOLDER]
@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 import needleplan as npl
-from needleplan.plots._mpl import save_figure
+from needleplan.plots import save_figure
 from needleplan.plots.workspace import (
     plot_orientation,
     plot_orientation_map,
@@ -32,19 +32,19 @@ from needleplan.workspace_analysis import orientation_workspace
 def main(out: Path) -> None:
     robot = npl.Robot.default()
 
-    # 1. One orientation on the seed's grid (-180..180 mm, 1 mm): the seed's figure 3.1.
+    # 1. One orientation on the coursework grid (-180..180 mm, 1 mm): the coursework report's figure 3.1.
     ws0 = npl.workspace(robot, phi_rad=0.0)
     print(f"phi = 0 deg: {ws0.area_mm2[0]:,.0f} mm^2 reachable "
           f"({np.count_nonzero(ws0.reachable[0])} cells of {ws0.step_mm:g} mm)")
     print(f"  largest reach margin {np.max(ws0.margin_mm):.1f} mm")
 
-    # 2. Two orientations overlaid: the seed's figure 3.2.
+    # 2. Two orientations overlaid: the coursework report's figure 3.2.
     ws = npl.workspace(robot, phi_rad=np.radians([0.0, 10.0]))
     for phi, area in zip(ws.phi_rad, ws.area_mm2, strict=True):
         print(f"phi = {math.degrees(phi):4.0f} deg: {area:,.0f} mm^2")
     print(f"union of both: {ws.total_area_mm2:,.0f} mm^2")
 
-    # 3. Total orientation workspace, -90..90 deg in 5 deg steps: the seed's figure 3.11.
+    # 3. Total orientation workspace, -90..90 deg in 5 deg steps: the coursework report's figure 3.11.
     tot = orientation_workspace(robot)
     print(f"total orientation workspace ({tot.phi_rad.size} orientations): "
           f"{tot.total_area_mm2:,.0f} mm^2")

@@ -1,8 +1,8 @@
-"""03: plan one move of the seed robot and write its joint trajectory.
+"""03: plan one move of the coursework robot and write its joint trajectory.
 
     python examples/03_single_move.py [OUTPUT_FOLDER]
 
-Plans the seed move from (0 mm, 0 mm, 0 deg) to (60 mm, 60 mm, 30 deg) in the best working
+Plans the reference move from (0 mm, 0 mm, 0 deg) to (60 mm, 60 mm, 30 deg) in the best working
 mode, prints what the planner guarantees (margins, limits, duration) and writes the
 trajectory sampled at 100 Hz as a CSV (mm, degrees, seconds) and as a JointTrajectory-like
 JSON (radians, seconds). OUTPUT_FOLDER defaults to $NEEDLEPLAN_OUT, else a new temporary

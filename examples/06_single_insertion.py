@@ -2,7 +2,7 @@
 
     python examples/06_single_insertion.py [OUTPUT_FOLDER]
 
-The needle of the seed robot sits at the platform centre and points along the platform's
+The needle of the coursework robot sits at the platform centre and points along the platform's
 y axis (the robot file's [needle] table). The target (a lesion) is at (10, 40) mm and the
 needle enters the skin at (0, 0) mm, so the platform turns to align the needle with the
 line, stops 10 mm before the entry (the pre-insertion pose), inserts at the needle's speed
@@ -58,7 +58,7 @@ def main(out: Path) -> None:
     csv_path, json_path, png_path = out / "insertion.csv", out / "insertion.json", out / "insertion.png"
     npl.write_csv(csv_path, samples)
     npl.write_trajectory_json(json_path, samples)
-    from needleplan.plots._mpl import save_figure
+    from needleplan.plots import save_figure
     from needleplan.plots.needle import plot_insertion_path
 
     save_figure(plot_insertion_path(result), str(png_path))

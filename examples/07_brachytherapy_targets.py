@@ -22,7 +22,7 @@ import tempfile
 from pathlib import Path
 
 import needleplan as npl
-from needleplan.plots._mpl import save_figure
+from needleplan.plots import save_figure
 from needleplan.plots.needle import plot_insertion_path
 
 #: Targets (x mm, y mm), the skin segment and the keep-out circle (x, y, radius mm).

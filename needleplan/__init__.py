@@ -6,38 +6,110 @@ Units everywhere in the library: millimetres and radians (seconds for time).
 >>> robot = npl.Robot.default()
 >>> sol = npl.ik(robot, npl.Pose.from_deg(60, 60, 30))
 
-Attributes are imported lazily so that ``needleplan --help`` starts instantly.
+Names are imported on first use, so that ``needleplan --help`` starts quickly; type checkers
+and IDEs read the same names from the ``TYPE_CHECKING`` block below.
 """
 
 from __future__ import annotations
 
 import importlib
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
 
-# public name -> module that defines it
+if TYPE_CHECKING:
+    from .errors import (
+        AssemblyError,
+        InfeasibleError,
+        InputError,
+        InsertionError,
+        MarginError,
+        NeedlePlanError,
+        NoFeasibleModeError,
+        PlanningFailedError,
+        RobotFileError,
+        SingularityError,
+        UnreachableError,
+        VerificationError,
+        Violation,
+    )
+    from .io import read_trajectory_csv, write_csv, write_trajectory_json
+    from .kinematics import (
+        MODES,
+        Assembly,
+        IKResult,
+        Pose,
+        PoseLike,
+        fk,
+        ik,
+        jacobians,
+        joint_angles,
+        reach_margins,
+        type2_index,
+        velocity_conditioning,
+    )
+    from .needle import EntryCandidate, EntryChoice, InsertionResult, KeepOut, plan_insertion
+    from .path import Path
+    from .planning import (
+        Attempt,
+        HalfPlaneGuard,
+        NLPSize,
+        PathCheck,
+        Planner,
+        PlanOptions,
+        PlanResult,
+        check_path,
+        plan,
+    )
+    from .robot import JointLimits, Needle, PlanningMargins, Robot
+    from .samples import Samples
+    from .timing import (
+        Candidate,
+        ExtraCoordinate,
+        Limits,
+        Reparam,
+        ReversedTrajectory,
+        TimeLaw,
+        Timing,
+        Trajectory,
+        time_parameterize,
+    )
+    from .verification import Tolerances, VerificationReport, verify
+    from .workspace_analysis import WorkspaceResult, orientation_workspace, workspace
+
+# public name -> module that defines it (the same names as the block above)
 _EXPORTS = {
-    "Robot": "robot", "JointLimits": "robot", "PlanningMargins": "robot", "Needle": "robot",
-    "Pose": "kinematics", "ik": "kinematics", "fk": "kinematics", "IKResult": "kinematics",
-    "Assembly": "kinematics", "MODES": "kinematics", "jacobians": "kinematics",
-    "type2_index": "kinematics", "reach_margins": "kinematics", "joint_angles": "kinematics",
-    "velocity_conditioning": "kinematics",
-    "workspace": "workspace_analysis", "WorkspaceResult": "workspace_analysis", "orientation_workspace": "workspace_analysis",
-    "plan": "planner", "Planner": "planner", "PlanResult": "planner", "PlanOptions": "planner",
-    "Trajectory": "timing",
-    "verify": "verification", "VerificationReport": "verification",
-    "plan_insertion": "needle", "InsertionResult": "needle",
-    "write_csv": "io", "write_trajectory_json": "io", "read_trajectory_csv": "io",
-    "NeedlePlanError": "errors", "InputError": "errors", "RobotFileError": "errors",
-    "InfeasibleError": "errors", "UnreachableError": "errors", "MarginError": "errors",
-    "SingularityError": "errors", "NoFeasibleModeError": "errors",
-    "PlanningFailedError": "errors", "VerificationError": "errors", "AssemblyError": "errors",
-    "InsertionError": "errors", "HalfPlane": "planner",
-    "Violation": "errors",
+    **dict.fromkeys(("AssemblyError", "InfeasibleError", "InputError", "InsertionError", "MarginError",
+                     "NeedlePlanError", "NoFeasibleModeError", "PlanningFailedError", "RobotFileError",
+                     "SingularityError", "UnreachableError", "VerificationError", "Violation"), "errors"),
+    **dict.fromkeys(("read_trajectory_csv", "write_csv", "write_trajectory_json"), "io"),
+    **dict.fromkeys(("MODES", "Assembly", "IKResult", "Pose", "PoseLike", "fk", "ik", "jacobians", "joint_angles",
+                     "reach_margins", "type2_index", "velocity_conditioning"), "kinematics"),
+    **dict.fromkeys(("EntryCandidate", "EntryChoice", "InsertionResult", "KeepOut", "plan_insertion"), "needle"),
+    "Path": "path",
+    **dict.fromkeys(("Attempt", "HalfPlaneGuard", "NLPSize", "PathCheck", "Planner", "PlanOptions", "PlanResult",
+                     "check_path", "plan"), "planning"),
+    **dict.fromkeys(("JointLimits", "Needle", "PlanningMargins", "Robot"), "robot"),
+    "Samples": "samples",
+    **dict.fromkeys(("Candidate", "ExtraCoordinate", "Limits", "Reparam", "ReversedTrajectory", "TimeLaw", "Timing",
+                     "Trajectory", "time_parameterize"), "timing"),
+    **dict.fromkeys(("Tolerances", "VerificationReport", "verify"), "verification"),
+    **dict.fromkeys(("WorkspaceResult", "orientation_workspace", "workspace"), "workspace_analysis"),
 }
 
-__all__ = sorted(_EXPORTS)
+__all__ = [
+    "Assembly", "AssemblyError", "Attempt", "Candidate", "EntryCandidate", "EntryChoice",
+    "ExtraCoordinate", "HalfPlaneGuard", "IKResult", "InfeasibleError", "InputError",
+    "InsertionError", "InsertionResult", "JointLimits", "KeepOut", "Limits", "MODES", "MarginError",
+    "NLPSize", "Needle", "NeedlePlanError", "NoFeasibleModeError", "Path", "PathCheck",
+    "PlanOptions", "PlanResult", "Planner", "PlanningFailedError", "PlanningMargins", "Pose",
+    "PoseLike", "Reparam", "ReversedTrajectory", "Robot", "RobotFileError", "Samples",
+    "SingularityError", "TimeLaw", "Timing", "Tolerances", "Trajectory", "UnreachableError",
+    "VerificationError", "VerificationReport", "Violation", "WorkspaceResult", "check_path", "fk",
+    "ik", "jacobians", "joint_angles", "orientation_workspace", "plan", "plan_insertion",
+    "reach_margins", "read_trajectory_csv", "time_parameterize", "type2_index",
+    "velocity_conditioning", "verify", "workspace", "write_csv", "write_trajectory_json",
+]
 
 
 def __getattr__(name: str) -> Any:

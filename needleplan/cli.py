@@ -1,6 +1,6 @@
 """Command-line front end: parse, call the library, print, map errors to exit codes.
 
-Exit codes (CONVENTIONS.md): 0 done; 2 malformed input (one line, no traceback); 3 a
+Exit codes (docs/conventions.md): 0 done; 2 malformed input (one line, no traceback); 3 a
 well-formed request with no answer. Each subcommand lives in ``needleplan/commands/`` and
 imports the numerical library only when it runs, so ``needleplan --help`` is instant.
 """

@@ -9,7 +9,7 @@ Why a B-spline: the curve and each of its derivatives is a fixed linear combinat
 control points, so the planner can put the constraints on curve points (collocation) with
 constant basis matrices, and the derivative's control points ``3 (Q[j+1] - Q[j]) / span``
 bound how fast the curve can move between collocation points (convex-hull property), which
-the dense check in :mod:`needleplan.planner` uses to cover every point between samples.
+the dense check in :mod:`needleplan.planning.path_check` uses to cover every point between samples.
 """
 
 from __future__ import annotations
@@ -146,16 +146,33 @@ def span_eval(coef: np.ndarray, u: np.ndarray, deriv: int = 0) -> np.ndarray:
     -------
     ndarray, shape (G, D)
     """
+    return span_eval_all(coef, u, deriv)[deriv]
+
+
+def span_eval_all(coef: np.ndarray, u: np.ndarray, order: int = DEGREE) -> list[np.ndarray]:
+    """The spline and its derivatives up to ``order`` at u, sharing one span lookup.
+
+    On a knot the span to its right is used (the right-sided third derivative; the first
+    two are continuous).
+
+    Returns
+    -------
+    list of ``order + 1`` arrays, shape (G, D): value, first derivative, ...
+    """
     spans = coef.shape[0]
     x = np.clip(np.asarray(u, dtype=float), 0.0, float(spans))
     k = np.minimum(x.astype(np.intp), spans - 1)
-    if deriv > DEGREE:
-        return np.zeros((x.size, coef.shape[2]))
     t = (x - k)[:, None]
     c = coef[k]                                                      # (G, 4, D)
-    out = c[:, DEGREE] * _FALLING[deriv, DEGREE]
-    for p in range(DEGREE - 1, deriv - 1, -1):                       # Horner in t
-        out = out * t + c[:, p] * _FALLING[deriv, p]
+    out = []
+    for d in range(order + 1):
+        if d > DEGREE:
+            out.append(np.zeros((x.size, coef.shape[2])))
+            continue
+        acc = c[:, DEGREE] * _FALLING[d, DEGREE]
+        for p in range(DEGREE - 1, d - 1, -1):                       # Horner in t
+            acc = acc * t + c[:, p] * _FALLING[d, p]
+        out.append(acc)
     return out
 
 
@@ -213,6 +230,11 @@ class Path:
     def evaluate(self, u: np.ndarray, deriv: int = 0) -> np.ndarray:
         """Pose (or its ``deriv``-th derivative in u) at parameters ``u``, shape (G, 3)."""
         return span_eval(self._coefficients, np.atleast_1d(u), deriv)
+
+    def evaluate_all(self, u: np.ndarray, order: int = DEGREE) -> list[np.ndarray]:
+        """Pose and its derivatives in u up to ``order`` at parameters ``u``, each (G, 3)
+        (one span lookup; right-sided third derivative on a knot)."""
+        return span_eval_all(self._coefficients, np.atleast_1d(u), order)
 
     def derivative_bounds(self, rho_mm: float) -> tuple[float, float]:
         """Upper bounds on |d(x, y)/du| (mm) and rho * |dphi/du| (mm) over the whole curve.

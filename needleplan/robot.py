@@ -2,7 +2,7 @@
 
 Everything here is validated on construction and frozen, so a :class:`Robot` can be shared
 between threads and used as a cache key. Lengths are millimetres, angles radians; the TOML
-robot file (see CONVENTIONS.md) uses millimetres and degrees with the unit in every key.
+robot file (see docs/conventions.md) uses millimetres and degrees with the unit in every key.
 """
 
 from __future__ import annotations
@@ -23,14 +23,14 @@ Point = tuple[float, float]
 Triple = tuple[float, float, float]
 
 #: Seed robot (coursework report, section 2.1).
-SEED_BASE_RADIUS_MM = 290.0
-SEED_PLATFORM_RADIUS_MM = 130.0
-SEED_PROXIMAL_MM = 170.0
-SEED_DISTAL_MM = 130.0
+COURSEWORK_BASE_RADIUS_MM = 290.0
+COURSEWORK_PLATFORM_RADIUS_MM = 130.0
+COURSEWORK_PROXIMAL_MM = 170.0
+COURSEWORK_DISTAL_MM = 130.0
 
 
-def seed_layout(radius_mm: float) -> tuple[Point, Point, Point]:
-    """Attachment points of the seed layout: ``radius * (sin(120 i deg), cos(120 i deg))``.
+def coursework_layout(radius_mm: float) -> tuple[Point, Point, Point]:
+    """Attachment points of the coursework layout: ``radius * (sin(120 i deg), cos(120 i deg))``.
 
     Parameters
     ----------
@@ -153,9 +153,9 @@ class PlanningMargins:
     Attributes
     ----------
     reach_margin_mm : float
-        Smallest allowed reach margin of every leg, mm (CONVENTIONS.md: 5).
+        Smallest allowed reach margin of every leg, mm (docs/conventions.md: 5).
     type2_min : float
-        Smallest allowed |type-2 index| (scale-free; CONVENTIONS.md: 0.2).
+        Smallest allowed |type-2 index| (scale-free; docs/conventions.md: 0.2).
     """
 
     reach_margin_mm: float = 5.0
@@ -267,17 +267,17 @@ class Robot:
     # -- constructors ---------------------------------------------------------------------
     @classmethod
     def default(cls) -> Robot:
-        """The seed robot: base radius 290 mm, platform radius 130 mm, l1 = 170, l2 = 130 mm."""
+        """The coursework robot: base radius 290 mm, platform radius 130 mm, l1 = 170, l2 = 130 mm."""
         return cls(
-            base_points_mm=seed_layout(SEED_BASE_RADIUS_MM),
-            platform_points_mm=seed_layout(SEED_PLATFORM_RADIUS_MM),
-            proximal_mm=(SEED_PROXIMAL_MM,) * 3,
-            distal_mm=(SEED_DISTAL_MM,) * 3,
+            base_points_mm=coursework_layout(COURSEWORK_BASE_RADIUS_MM),
+            platform_points_mm=coursework_layout(COURSEWORK_PLATFORM_RADIUS_MM),
+            proximal_mm=(COURSEWORK_PROXIMAL_MM,) * 3,
+            distal_mm=(COURSEWORK_DISTAL_MM,) * 3,
         )
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Robot:
-        """Read a robot file (CONVENTIONS.md, "Robot file").
+        """Read a robot file (docs/conventions.md, "Robot file").
 
         Raises
         ------
@@ -414,7 +414,7 @@ def _layout(g: Mapping[str, Any], which: str) -> tuple[Point, Point, Point]:
     if rkey in g and pkey in g:
         raise RobotFileError(f"geometry.{pkey}", f"give either {rkey} or {pkey}, not both")
     if rkey in g:
-        return seed_layout(_positive(f"geometry.{rkey}", g[rkey]))
+        return coursework_layout(_positive(f"geometry.{rkey}", g[rkey]))
     if pkey in g:
         return _points(f"geometry.{pkey}", g[pkey])
     raise RobotFileError(f"geometry.{rkey}", f"missing required key ({rkey} or {pkey})")

@@ -1,13 +1,13 @@
 """Workspace maps on a grid of platform positions, built on the shared kinematics formulas.
 
-The seed's method (coursework report, section 3): mark every grid cell (x, y) of the
+The coursework report's method (coursework report, section 3): mark every grid cell (x, y) of the
 platform centre CP where all three legs reach, at a fixed platform rotation phi. Here the
 test is vectorised over (phi, y, x) and gives more than yes/no:
 
 * the signed reach margin per cell (the smallest leg margin, mm; positive inside),
 * the area (cells times the cell area) per orientation and of the union of orientations,
 * the orientation map: per cell the largest reachable |phi| and the smallest and largest
-  reachable phi (the seed's figure 3.11; the reachable set between them can have gaps),
+  reachable phi (the coursework report's figure 3.11; the reachable set between them can have gaps),
 * for a working mode: the type-2 index per cell, the singularity-free region and, through
   the zero level of the index, the singularity loci.
 
@@ -15,7 +15,7 @@ Units: millimetres and radians. Arrays are indexed ``[phi, y, x]`` (image order:
 so ``margin_mm[k]`` can be handed to ``imshow(..., origin="lower")`` directly.
 
 >>> import needleplan as npl
->>> ws = npl.workspace(npl.Robot.default())           # phi = 0, seed grid -180..180 mm
+>>> ws = npl.workspace(npl.Robot.default())           # phi = 0, coursework grid -180..180 mm
 >>> round(float(ws.area_mm2[0]))
 64782
 """
@@ -40,10 +40,10 @@ from .kinematics import (
 )
 from .robot import Robot
 
-#: The seed's grid: -180 to 180 mm in 1 mm steps (361 x 361 cells).
+#: The coursework grid: -180 to 180 mm in 1 mm steps (361 x 361 cells).
 SEED_GRID_MM: tuple[float, float, float] = (-180.0, 180.0, 1.0)
 
-#: The seed's orientation sweep of figure 3.11: -90 to 90 deg in 5 deg steps (radians).
+#: The coursework report's orientation sweep of figure 3.11: -90 to 90 deg in 5 deg steps (radians).
 SEED_PHI_RANGE_RAD: tuple[float, float, float] = (-math.pi / 2, math.pi / 2, math.radians(5.0))
 
 #: Largest number of (phi, y, x) cells one call computes (about 160 MB per float field).
@@ -161,12 +161,12 @@ class WorkspaceResult:
         Smallest and largest reachable phi per cell, rad (NaN where none). The sampled
         orientations between them are all reachable only when ``orientation_count`` equals
         the number of samples in ``[phi_min_rad, phi_max_rad]``: near the workspace's concave
-        notches it does not (seed robot: CP = (0, 125) mm reaches 10..30 deg and -30..-10 deg
+        notches it does not (coursework robot: CP = (0, 125) mm reaches 10..30 deg and -30..-10 deg
         but not -5..5 deg).
     mode : str or None
         Working mode of the type-2 fields, e.g. ``"+++"``; None when not asked for.
     type2_index : ndarray, shape (nphi, ny, nx), or None
-        Scale-free type-2 index of ``mode`` (CONVENTIONS.md); NaN where unreachable. Its
+        Scale-free type-2 index of ``mode`` (docs/conventions.md); NaN where unreachable. Its
         zero level is the singularity locus.
     type2_min : float or None
         The robot's planning bound on |type-2 index| (``robot.planning.type2_min``).
@@ -307,7 +307,7 @@ def workspace(robot: Robot, phi_rad: float | Sequence[float] | np.ndarray = 0.0,
         Platform rotation(s), rad. Sorted and de-duplicated in the result.
     grid : (min_mm, max_mm, step_mm)
         Cell centres ``min_mm, min_mm + step_mm, ... <= max_mm`` along both x and y
-        (default: the seed's -180 to 180 mm in 1 mm steps).
+        (default: the coursework grid's -180 to 180 mm in 1 mm steps).
     mode : str, optional
         Working mode such as ``"+-+"``: also compute the type-2 index and the
         singularity-free region of that mode (about 6x the time of the reach test alone
@@ -385,7 +385,7 @@ def workspace(robot: Robot, phi_rad: float | Sequence[float] | np.ndarray = 0.0,
 def orientation_workspace(robot: Robot, phi_range_rad: Sequence[float] = SEED_PHI_RANGE_RAD,
                           grid: Sequence[float] = SEED_GRID_MM, mode: str | None = None,
                           type2_sign: int | None = None) -> WorkspaceResult:
-    """Total orientation workspace over a sweep of orientations (the seed's figure 3.11).
+    """Total orientation workspace over a sweep of orientations (the coursework report's figure 3.11).
 
     Parameters
     ----------

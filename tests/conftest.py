@@ -18,5 +18,5 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 @pytest.fixture(scope="session")
 def robot() -> Robot:
-    """The seed robot (CONVENTIONS.md): base 290 mm, platform 130 mm, l1 170 mm, l2 130 mm."""
+    """The coursework robot (docs/conventions.md): base 290 mm, platform 130 mm, l1 170 mm, l2 130 mm."""
     return Robot.default()

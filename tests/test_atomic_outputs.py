@@ -192,7 +192,7 @@ def test_figure_write_interrupted_midway(command: str, tmp_path: Path, capsys: p
                                          monkeypatch: pytest.MonkeyPatch) -> None:
     """The PNG writer dies after writing half of the temporary file: the old PNG is kept and
     the temporary file removed."""
-    import needleplan.plots._mpl as mpl
+    import needleplan.plots.figures as mpl
 
     ok, _, _, names = CASES[command]
     seen: list[int] = []
@@ -248,7 +248,7 @@ def test_output_that_is_a_folder_is_an_input_error(tmp_path: Path) -> None:
 
 def test_no_direct_writes_in_commands() -> None:
     """Audit: the commands and plot modules write files only through needleplan.io's atomic
-    helpers (no open(..., "w") on a final path, no savefig but plots/_mpl.py's to memory)."""
+    helpers (no open(..., "w") on a final path, no savefig but plots/figures.py's to memory)."""
     import re
 
     root = Path(npio.__file__).parent
@@ -256,6 +256,6 @@ def test_no_direct_writes_in_commands() -> None:
     offenders = []
     for p in sorted([*root.glob("commands/*.py"), *root.glob("plots/*.py"), root / "cli.py"]):
         for k, line in enumerate(p.read_text().splitlines(), 1):
-            if pattern.search(line) and not (p.name == "_mpl.py" and "savefig(buf" in line):
+            if pattern.search(line) and not (p.name == "figures.py" and "savefig(buf" in line):
                 offenders.append(f"{p.relative_to(root)}:{k}: {line.strip()}")
     assert offenders == []

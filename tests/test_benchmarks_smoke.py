@@ -17,8 +17,8 @@ REPO = pathlib.Path(__file__).resolve().parents[1]
 ROWS = (
     "IK throughput, kinematics.ik",
     "IK throughput, kinematics.leg_ik",
-    "Workspace, seed grid, 37 orientations",
-    "Workspace, seed grid, 37 orientations, mode +++",
+    "Workspace, coursework grid, 37 orientations",
+    "Workspace, coursework grid, 37 orientations, mode +++",
     "Plan cold, seed move",
     "NLP per solve, seed move, warm median",
     "NLP per plan, seed move, warm median",

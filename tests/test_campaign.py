@@ -36,7 +36,7 @@ def test_geometries_are_valid_and_have_a_workspace(campaign: ModuleType) -> None
     assert len(layouts) == len(robots)                          # all different
     for name, r in robots.items():
         w = workspace(r, 0.0, grid=(-200.0, 200.0, 2.0))
-        assert w.area_mm2[0] > 30_000.0, name                   # the seed robot has about 65,000 mm^2
+        assert w.area_mm2[0] > 30_000.0, name                   # the coursework robot has about 65,000 mm^2
 
 
 def test_requests_are_deterministic_and_mixed(campaign: ModuleType) -> None:
@@ -73,7 +73,7 @@ def test_reduced_campaign(campaign: ModuleType) -> None:
 def test_checks_catch_a_bad_trajectory(campaign: ModuleType) -> None:
     """The campaign's own check fails a trajectory that does not end at the requested goal
     (so a 0 in the failure count means something)."""
-    from needleplan.planner import plan
+    from needleplan import plan
 
     robot = campaign.robots()["seed"]
     req = {"kind": "plan", "start_deg": [0.0, 0.0, 0.0], "goal_deg": [20.0, 10.0, 5.0], "mode": "auto",
@@ -118,7 +118,7 @@ SHORT_PIECES = [
 ]
 
 
-# A move of the seed-1 campaign whose sectioned law reached 1440 deg/s^3 (limit 1200) for
+# A move of the coursework report-1 campaign whose sectioned law reached 1440 deg/s^3 (limit 1200) for
 # half a millisecond between a ruckig phase boundary and a knot of the path, both between
 # two 1 kHz samples; the verifier saw the mean jerk, 1220 deg/s^3. The check now also looks
 # at every piece's ends and middle and at both sides of every knot.

@@ -133,7 +133,7 @@ def test_ik_with_robot_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     code, out, _ = run(capsys, "ik", "0,0,0", "--robot", path, "--json")
     assert code == 0
     doc = json.loads(out)
-    d = 290 - 130                           # seed layout: P_i on the line CB -> B_i
+    d = 290 - 130                           # coursework layout: P_i on the line CB -> B_i
     assert doc["legs"][0]["margin_mm"] == pytest.approx(min(350 - d, d - 50))
 
 

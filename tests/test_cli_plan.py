@@ -18,7 +18,7 @@ import pytest
 from needleplan import kinematics as kin
 from needleplan.cli import main
 from needleplan.io import STANDARD_COLUMNS
-from needleplan.planner import pose_violations
+from needleplan.planning.diagnosis import mode_violations, pose_violations
 from needleplan.robot import Robot
 
 SEED = ["--from", "0,0,0", "--to", "60,60,30"]
@@ -269,7 +269,8 @@ def _other_side_goal(robot: Robot, mode: str, start: np.ndarray) -> np.ndarray:
         idx = kin.type2_index(robot, grid, mode)
     cand = grid[np.isfinite(idx) & (idx * s0 < 0) & (np.abs(idx) > 2 * robot.planning.type2_min)]
     for q in cand[np.argsort(np.linalg.norm(cand[:, :2], axis=1))]:
-        if not pose_violations(robot, q, "goal", mode):
+        if not pose_violations(robot, q, "goal") and \
+                not mode_violations(robot, q, "goal", mode, float(kin.type2_index(robot, q, mode))):
             return q
     raise AssertionError("no goal on the other side of a type-2 singularity found")
 

@@ -15,7 +15,7 @@ import pytest
 from needleplan.errors import InfeasibleError
 from needleplan.io import samples_to_csv_text
 from needleplan.needle import plan_insertion
-from needleplan.planner import plan
+from needleplan import plan
 from needleplan.robot import PlanningMargins, Robot
 
 RATE_HZ = 100.0

@@ -16,7 +16,7 @@ from needleplan.cli import main
 from needleplan.io import samples_to_csv_text
 from needleplan.kinematics import Pose
 from needleplan.needle import plan_insertion
-from needleplan.planner import plan
+from needleplan import plan
 from needleplan.robot import Robot
 
 RATE_HZ = 100.0
@@ -106,7 +106,7 @@ def test_cli_across_processes(tmp_path: Path, robot: Robot, capsys: pytest.Captu
 
 def test_library_in_a_fresh_process(robot: Robot) -> None:
     """The library in a fresh process (no NLP cached) gives the same text as this one."""
-    code = ("import sys; from needleplan.planner import plan; from needleplan.robot import Robot; "
+    code = ("import sys; from needleplan import plan; from needleplan.robot import Robot; "
             "from needleplan.kinematics import Pose; from needleplan.io import samples_to_csv_text; "
             "r = plan(Robot.default(), Pose.from_deg(-60, -20, 15), Pose.from_deg(70, -10, -25)); "
             "sys.stdout.write(samples_to_csv_text(r.sample_rate(100.0)))")

@@ -19,7 +19,7 @@ from needleplan.errors import (
     SingularityError,
 )
 from needleplan.kinematics import Pose
-from needleplan.planner import plan
+from needleplan import plan
 from needleplan.robot import Robot
 from needleplan.verification import verify
 

@@ -8,7 +8,7 @@ Two independent witnesses for completeness:
 * inverse kinematics round trips: the joints of a random reachable pose in a random working
   mode must give back that pose, in that mode, among the FK solutions.
 
-Robots: the seed robot, an irregular one (explicit base and platform points, per-leg
+Robots: the coursework robot, an irregular one (explicit base and platform points, per-leg
 lengths) and one with l1 < l2.
 """
 
@@ -46,7 +46,7 @@ ROBOTS = {
 
 
 # ---------------------------------------------------------------------------------------
-# Independent geometry (from CONVENTIONS.md only)
+# Independent geometry (from docs/conventions.md only)
 # ---------------------------------------------------------------------------------------
 def _elbows(robot: Robot, theta: np.ndarray) -> np.ndarray:
     """M_i = B_i + l1_i (cos theta_i, sin theta_i), shape (..., 3, 2)."""

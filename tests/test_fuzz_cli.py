@@ -4,7 +4,7 @@ Every subcommand (ik, fk, workspace, plan, insert, verify) gets hypothesis-gener
 command lines built from a valid one by applying one or more defects, each malformed on its
 own (junk in a number, NaN, inf, empty fields, huge values, wrong counts, unknown flags,
 missing required arguments, bad modes, bad rates, bad or unwritable file paths). Robot files
-are generated from the seed robot's tables with defects (unknown keys, wrong types, NaN,
+are generated from the coursework robot's tables with defects (unknown keys, wrong types, NaN,
 negative lengths, wrong shapes, missing tables, broken TOML, non-UTF-8 bytes). Each case must
 exit 2, print exactly one line on stderr and nothing on stdout, never a traceback, and write
 no file. Mixed cases (random but well-formed numbers) may be answered (0) or refused (3),
@@ -269,7 +269,7 @@ class CsvText(str):
 def good_csv() -> str:
     """A valid trajectory CSV (the verify command's valid base)."""
     from needleplan.io import samples_to_csv_text
-    from needleplan.planner import plan
+    from needleplan import plan
 
     r = plan(Robot.default(), (0.0, 0.0, 0.0), (20.0, 10.0, 0.1))
     return CsvText(samples_to_csv_text(r.sample_rate(50.0)))

@@ -1,7 +1,7 @@
 """Inverse kinematics, reach margins, Jacobians and the type-2 index.
 
-Reference values: the seed's section 2.3 (60 numbers) and its type-2 index figures in
-CONVENTIONS.md; properties checked against independent computations written here.
+Reference values: the coursework report's section 2.3 (60 numbers) and its type-2 index figures in
+docs/conventions.md; properties checked against independent computations written here.
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ def test_type2_index_reference(robot: Robot, pose: tuple[int, int, int], want: f
 
 
 # ---------------------------------------------------------------------------------------
-# Independent computations (written from CONVENTIONS.md, not from kinematics.py)
+# Independent computations (written from docs/conventions.md, not from kinematics.py)
 # ---------------------------------------------------------------------------------------
 def _platform_points(robot: Robot, q: np.ndarray) -> np.ndarray:
     """P_i = p + Rot(phi) b_i for one pose, (3, 2)."""

@@ -21,8 +21,9 @@ from needleplan.errors import (
     UnreachableError,
 )
 from needleplan.io import read_trajectory_csv, write_csv
-from needleplan.needle import InsertionError
-from needleplan.planner import check_path
+from needleplan import InsertionError
+from needleplan.needle.geometry import LINE_TOLERANCE_MM
+from needleplan import check_path
 from needleplan.robot import Needle, Robot
 from needleplan.verification import verify
 
@@ -116,7 +117,7 @@ def test_single_insertion_verified_and_phased(robot: Robot, single: needle.Inser
     assert np.all(np.diff(s.t_s) > 0)
     rep = verify(robot, s, mode=r.mode, start=r.start, goal=r.pre_pose)
     assert rep.ok, rep.reasons
-    assert r.max_line_error_mm <= needle.LINE_TOLERANCE_MM and r.max_axis_error_mm <= needle.LINE_TOLERANCE_MM
+    assert r.max_line_error_mm <= LINE_TOLERANCE_MM and r.max_axis_error_mm <= LINE_TOLERANCE_MM
     assert 0 < r.max_tip_speed_mm_s <= robot.needle.insertion_speed_mm_s
 
 
@@ -365,11 +366,11 @@ def test_approach_keeps_the_tip_outside_the_skin_when_it_starts_outside(robot: R
     res = needle.plan_insertion(robot, TARGET, entry=ENTRY, start=(-5.0, -20.0, 0.0))
     assert res.approach_tip_guarded and res.start_tip_side_mm > 0
     poses = res.approach.sample_rate(1000.0).poses
-    side = res.skin.side_mm(robot, poses)
+    side = res.skin.side_mm(poses)
     assert np.min(side) >= -0.01 - 1e-9          # never more than the certifiable slack beyond
     # and every point of the approach path, not only the samples
     u = np.linspace(0.0, res.approach.path.spans, 50001)
-    assert np.min(res.skin.side_mm(robot, res.approach.path.evaluate(u))) >= -0.01 - 1e-9
+    assert np.min(res.skin.side_mm(res.approach.path.evaluate(u))) >= -0.01 - 1e-9
 
 
 def test_a_start_beyond_the_skin_is_reported_unguarded(robot: Robot) -> None:

@@ -21,9 +21,9 @@ from needleplan.errors import (
     SingularityError,
     UnreachableError,
 )
-from needleplan.nlp import get_nlp
+from needleplan.planning.path_nlp import get_nlp
 from needleplan.path import straight_control_points
-from needleplan.planner import Planner, PlanOptions, check_path, get_planner, plan
+from needleplan.planning import Planner, PlanOptions, check_path, get_planner, plan
 from needleplan.robot import JointLimits, Robot
 from needleplan.verification import verify
 
@@ -91,7 +91,7 @@ def test_check_path_catches_a_path_that_dips() -> None:
     # a straight line from (0,0,0) to a pose across the reach boundary region: construct a
     # path through an unreachable pose and check it is refused with the leg named
     q = straight_control_points(np.array([0.0, 0.0, 0.0]), np.array([150.0, 0.0, 0.0]), 12)
-    chk = check_path(SEED, npl.planner.Path(q), "+++", 1.0)
+    chk = check_path(SEED, npl.Path(q), "+++", 1.0)
     assert not chk.ok
     assert any(v.constraint == "reach_margin" for v in chk.violations)
 
@@ -131,8 +131,9 @@ def test_auto_mode_lists_only_modes_a_fixed_mode_plan_accepts() -> None:
     q, g = np.array([-112.334, 10.0, 0.0]), np.zeros(3)
     tmin = SEED.planning.type2_min
     assert tmin < kin.type2_index(SEED, q, "+++") < tmin + 1e-4
-    ok, why = get_planner(SEED).feasible_modes(q, g)
-    assert "+++" not in ok and "within 0.0001" in why["+++"]
+    diag = get_planner(SEED).diagnose(q, g)
+    ok = diag.modes
+    assert "+++" not in ok and "within 0.0001" in diag.why["+++"][0].message
     with pytest.raises(MarginError) as exc:
         plan(SEED, q, g, mode="+++")
     head, sep, listed = str(exc.value).partition("Working modes in which both ends are feasible: ")
@@ -265,20 +266,20 @@ def test_options_are_part_of_the_cache_key() -> None:
 
 
 def test_tip_half_plane_refuses_ends_beyond_it() -> None:
-    hp = npl.planner.HalfPlane((0.0, 1.0), 0.0)
+    hp = npl.HalfPlaneGuard((0.0, 1.0), 0.0)
     with pytest.raises(MarginError) as e:
-        plan(SEED, (-60.0, -2.0, 0.0), (60.0, 2.0, 0.0), tip_half_plane=hp)
-    assert e.value.violations[0].constraint == "needle_tip"
+        plan(SEED, (-60.0, -2.0, 0.0), (60.0, 2.0, 0.0), guard=hp)
+    assert e.value.violations[0].constraint == "guard"
     assert e.value.violations[0].amount == pytest.approx(2.0)
 
 
 def test_tip_half_plane_is_kept_and_checked() -> None:
-    hp = npl.planner.HalfPlane((0.0, 1.0), 0.0)
-    r = plan(SEED, (-60.0, 2.0, 0.0), (60.0, 2.0, 0.3), tip_half_plane=hp)
+    hp = npl.HalfPlaneGuard((0.0, 1.0), 0.0)
+    r = plan(SEED, (-60.0, 2.0, 0.0), (60.0, 2.0, 0.3), guard=hp)
     u = np.linspace(0.0, r.path.spans, 20001)
-    assert np.min(hp.side_mm(SEED, r.path.evaluate(u))) >= 0.0
+    assert np.min(hp.side_mm(r.path.evaluate(u))) >= 0.0
     # a path that dips below the line between its ends is caught by the dense check
     q = straight_control_points(np.array([-60.0, 5.0, 0.0]), np.array([60.0, 5.0, 0.0]), 12)
     q[5:7, 1] = -20.0
-    chk = check_path(SEED, npl.planner.Path(q), "+++", 1.0, tip_half_plane=hp)
-    assert any(v.constraint == "needle_tip" for v in chk.violations)
+    chk = check_path(SEED, npl.Path(q), "+++", 1.0, guard=hp)
+    assert any(v.constraint == "guard" for v in chk.violations)

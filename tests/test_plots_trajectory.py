@@ -14,7 +14,7 @@ matplotlib.use("Agg")
 
 from needleplan import kinematics as kin  # noqa: E402
 from needleplan.errors import InputError  # noqa: E402
-from needleplan.planner import PlanResult, plan  # noqa: E402
+from needleplan import PlanResult, plan  # noqa: E402
 from needleplan.plots.trajectory import plot_joints, plot_margins, plot_path  # noqa: E402
 from needleplan.robot import JointLimits, Robot  # noqa: E402
 from needleplan.samples import Samples  # noqa: E402
@@ -57,7 +57,7 @@ def test_plot_joints_axes_lines_and_limits(result: PlanResult) -> None:
         assert ax.get_ylabel().endswith(unit)
         assert [ln.get_label() for ln in lines(ax, "joint")] == ["joint 1", "joint 2", "joint 3"]
     assert axes[-1].get_xlabel() == "time (s)"
-    assert dashed_levels(axes[0]) == []                      # the seed robot has no position limits
+    assert dashed_levels(axes[0]) == []                      # the coursework robot has no position limits
     assert dashed_levels(axes[1]) == pytest.approx([-30, 30])
     assert dashed_levels(axes[2]) == pytest.approx([-120, 120])
     assert dashed_levels(axes[3]) == pytest.approx([-1200, 1200])

@@ -1,4 +1,4 @@
-"""Robot model: the seed robot, robot files (TOML) and their validation."""
+"""Robot model: the coursework robot, robot files (TOML) and their validation."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from needleplan.errors import InputError, RobotFileError
-from needleplan.robot import JointLimits, Robot, seed_layout
+from needleplan.robot import JointLimits, Robot, coursework_layout
 
 GOOD = """
 [geometry]
@@ -63,7 +63,7 @@ def test_radius_form_equals_default(tmp_path: Path, robot: Robot) -> None:
 
 
 def test_points_form_equals_default(tmp_path: Path, robot: Robot) -> None:
-    text = POINTS.format(base=_toml_points(seed_layout(290.0)), platform=_toml_points(seed_layout(130.0)))
+    text = POINTS.format(base=_toml_points(coursework_layout(290.0)), platform=_toml_points(coursework_layout(130.0)))
     assert Robot.from_toml(_write(tmp_path, text)) == robot
 
 

@@ -1,153 +1,82 @@
-"""The time law (needleplan.timing): its building blocks against independent computations,
-and the timed trajectory against the joint limits and against physical bounds on its duration."""
+"""Timing a path (npl.time_parameterize): the limits hold, the duration lies between
+physical bounds and near the optimum, raising a limit never slows a move, a path is never
+refused for timing, and every generator's outcome is reported."""
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import threading
+
 import numpy as np
 import pytest
-from hypothesis import assume, given
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from ruckig import InputParameter, Result, Ruckig
 from ruckig import Trajectory as RuckigTrajectory
 
 import needleplan as npl
 from needleplan import kinematics as kin
-from needleplan import timing
-from needleplan.path import (
-    Path,
-    basis_matrix,
-    polyline_control_points,
-    span_coefficients,
-    span_eval,
-    straight_control_points,
-)
-from needleplan.robot import Robot
+from needleplan.path import Path, polyline_control_points, straight_control_points
+from needleplan.timing import Generator, NoProposal, jerk_nlp, phase_plane
+from needleplan.timing.derivatives import TimingProblem, path_joint_derivatives
 
-SEED = Robot.default()
+SEED = npl.Robot.default()
 
 
 def _paths() -> dict[str, tuple[Path, str]]:
-    seed = npl.plan(SEED, npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30))
+    seed = npl.plan(SEED, npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30), mode="+++")
     short = Path(straight_control_points(np.array([-45.0, 23.0, -0.63]), np.array([-49.4, 16.7, -0.68]), 10))
     bend = Path(polyline_control_points(np.array([[-40.0, -20.0, 0.1], [10.0, -40.0, 0.3], [40.0, 20.0, -0.2]]), 10))
-    # 41 mm whose joint motion bends: the sectioned law is furthest from the optimum here
     corner = Path(straight_control_points(np.array([-11.5, -7.4, -0.58]), np.array([-31.2, 28.9, -0.73]), 10))
     return {"seed move": (seed.path, seed.mode), "short straight move": (short, "+++"), "bent path": (bend, "+++"),
             "short move with bending joints": (corner, "+--")}
 
 
 PATHS = _paths()
-#: The two time laws: rescaled ruckig sections, and the minimum-time NLP started from them.
-LAWS = {"sectioned": False, "minimum-time": True}
 
 
-@pytest.fixture(scope="module", params=[(p, law) for p in sorted(PATHS) for law in LAWS])
-def timed(request: pytest.FixtureRequest) -> tuple[str, Path, str, timing.Trajectory, npl.Samples]:
-    name, law = request.param
-    path, mode = PATHS[name]
-    traj, smp = timing.timed_samples(SEED, path, mode, minimum_time=LAWS[law])
-    return f"{name}, {law}", path, mode, traj, smp
+def with_limits(robot: npl.Robot, velocity: float = 1.0, acceleration: float = 1.0, jerk: float = 1.0,
+                per_joint: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> npl.Robot:
+    """The robot with its limits scaled (per joint when ``per_joint`` gives three factor rows)."""
+    lim = robot.limits
+    f = per_joint or (np.full(3, velocity), np.full(3, acceleration), np.full(3, jerk))
+    scaled = [tuple(float(x * k) for x, k in zip(base, fac, strict=True)) for base, fac in
+              zip((lim.max_velocity_rad_s, lim.max_acceleration_rad_s2, lim.max_jerk_rad_s3), f, strict=True)]
+    return dataclasses.replace(robot, limits=dataclasses.replace(lim, max_velocity_rad_s=scaled[0],
+                                                                 max_acceleration_rad_s2=scaled[1],
+                                                                 max_jerk_rad_s3=scaled[2]))
 
 
-# ---------------------------------------------------------------------------------------
-# Building blocks
-# ---------------------------------------------------------------------------------------
-def test_chain3_matches_finite_differences_of_a_composition() -> None:
-    t = np.linspace(0.1, 1.0, 7)
-    s = lambda t: t ** 2 + 0.3 * t ** 3                       # noqa: E731
-    f = lambda s: np.sin(s) + s ** 3                           # noqa: E731
-    s1, s2, s3 = 2 * t + 0.9 * t ** 2, 2 + 1.8 * t, np.full_like(t, 1.8)
-    x = s(t)
-    d1, d2, d3 = np.cos(x) + 3 * x ** 2, -np.sin(x) + 6 * x, -np.cos(x) + 6
-    first, second, third = timing.chain3(d1, d2, d3, s1, s2, s3)
-    h = 1e-3
-    g = lambda k: f(s(t + k * h))                              # noqa: E731
-    np.testing.assert_allclose(first, (g(1) - g(-1)) / (2 * h), rtol=1e-5)
-    np.testing.assert_allclose(second, (g(1) - 2 * g(0) + g(-1)) / h ** 2, rtol=1e-5)
-    np.testing.assert_allclose(third, (g(2) - 2 * g(1) + 2 * g(-1) - g(-2)) / (2 * h ** 3), rtol=1e-4)
-
-
-def test_joint_derivatives_along_the_path_match_differences_of_the_ik() -> None:
-    path, mode = PATHS["bent path"]
-    u = np.linspace(0.2, path.spans - 0.2, 9)
-    theta, d1, d2, d3 = timing.path_joint_derivatives(SEED, path, u, mode)
-    h = 1e-3
-    th = {k: np.unwrap(kin.joint_angles(SEED, path.evaluate(u + k * h), mode), axis=0) for k in (-2, -1, 0, 1, 2)}
-    np.testing.assert_allclose(theta, kin.joint_angles(SEED, path.evaluate(u), mode), atol=1e-12)
-    np.testing.assert_allclose(d1, (th[1] - th[-1]) / (2 * h), rtol=1e-5, atol=1e-9)
-    np.testing.assert_allclose(d2, (th[1] - 2 * th[0] + th[-1]) / h ** 2, rtol=1e-4, atol=1e-7)
-    # away from the knots (where the third derivative of the cubic jumps)
-    away = np.abs(u - np.round(u)) > 3 * h
-    fd3 = (th[2] - 2 * th[1] + 2 * th[-1] - th[-2]) / (2 * h ** 3)
-    np.testing.assert_allclose(d3[away], fd3[away], rtol=1e-3, atol=1e-5)
-
-
-def _sequential_passes(u: np.ndarray, cap: np.ndarray, acc: np.ndarray) -> np.ndarray:
-    v2 = cap ** 2
-    for k in range(1, u.size):
-        v2[k] = min(v2[k], v2[k - 1] + 2.0 * acc[k - 1] * (u[k] - u[k - 1]))
-    for k in range(u.size - 2, -1, -1):
-        v2[k] = min(v2[k], v2[k + 1] + 2.0 * acc[k] * (u[k + 1] - u[k]))
-    return np.sqrt(v2)
-
-
-@given(st.integers(2, 300), st.integers(0, 2 ** 31 - 1))
-def test_acceleration_feasible_speeds_equal_the_sequential_passes(n: int, seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    u = np.sort(rng.uniform(0.0, 7.0, n))
-    cap, acc = rng.uniform(0.05, 5.0, n), rng.uniform(0.01, 3.0, n)
-    v = timing.acceleration_feasible(u, cap.copy(), acc)
-    np.testing.assert_allclose(v, _sequential_passes(u, cap.copy(), acc), rtol=1e-12, atol=1e-12)
-    assert np.all(v <= cap * (1 + 1e-12))
-    # speed changes respect the acceleration: |d(v**2)/du| <= 2 a on every step
-    assert np.all(np.abs(np.diff(v ** 2)) <= 2.0 * acc[:-1] * np.diff(u) * (1 + 1e-9) + 1e-12)
-
-
-@given(st.integers(4, 14), st.integers(0, 3), st.integers(0, 2 ** 31 - 1))
-def test_span_polynomials_equal_the_b_spline_basis(n_ctrl: int, deriv: int, seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    ctrl = rng.normal(size=(n_ctrl, 3))
-    u = np.concatenate([[0.0, n_ctrl - 3.0], rng.uniform(0.0, n_ctrl - 3.0, 50)])
-    np.testing.assert_allclose(span_eval(span_coefficients(ctrl), u, deriv), basis_matrix(n_ctrl, u, deriv) @ ctrl,
-                               rtol=1e-10, atol=1e-10)
-
-
-@given(st.floats(0.0, 3.0), st.floats(0.0, 3.0), st.floats(0.1, 5.0), st.floats(0.5, 50.0))
-def test_reachable_speed_inverts_the_ramp_distance(v0: float, v1: float, amax: float, jmax: float) -> None:
-    assume(v1 > v0 + 1e-6)
-    length = timing._ramp_distance(v0, v1, amax, jmax)
-    assert timing._reachable_speed(v0, length, 10.0, amax, jmax) == pytest.approx(v1, rel=1e-7, abs=1e-9)
-    assert timing._reachable_speed(v0, 0.5 * length, 10.0, amax, jmax) < v1
-
-
-# ---------------------------------------------------------------------------------------
-# The timed trajectory
-# ---------------------------------------------------------------------------------------
-def test_timed_trajectory_follows_the_path_within_the_limits(timed) -> None:
-    name, path, mode, traj, smp = timed
-    lim = SEED.limits
-    # the limits, with the chain rule the time law uses ...
-    assert np.all(np.abs(smp.dtheta_rad_s) <= np.array(lim.max_velocity_rad_s) * (1 + 1e-9)), name
-    assert np.all(np.abs(smp.ddtheta_rad_s2) <= np.array(lim.max_acceleration_rad_s2) * (1 + 1e-9)), name
-    assert np.all(np.abs(smp.jerk_rad_s3) <= np.array(lim.max_jerk_rad_s3) * (1 + 1e-9)), name
-    # ... and independently: differences of the IK of the sampled poses at 1 kHz
-    th = np.unwrap(kin.joint_angles(SEED, smp.poses, mode), axis=0)
-    dt = np.diff(smp.t_s)
-    vel = np.diff(th, axis=0) / dt[:, None]
-    acc = np.diff(vel, axis=0) / dt[1:, None]
-    assert np.all(np.abs(vel) <= np.array(lim.max_velocity_rad_s) * 1.001), name
-    assert np.all(np.abs(acc) <= np.array(lim.max_acceleration_rad_s2) * 1.01), name
-    # on the path, in order, from rest to rest
-    u = traj.parameter(smp.t_s)[0]
+def assert_within_limits(robot: npl.Robot, path: Path, mode: str, timing: npl.Timing) -> None:
+    """The limits hold at the certified samples, and by the independent verifier at a rate
+    the certify step did not use; the motion follows the path from rest to rest."""
+    lim = robot.limits
+    smp = timing.samples
+    for rate, limit in ((smp.dtheta_rad_s, lim.max_velocity_rad_s), (smp.ddtheta_rad_s2, lim.max_acceleration_rad_s2),
+                        (smp.jerk_rad_s3, lim.max_jerk_rad_s3)):
+        assert rate is not None and np.all(np.abs(rate) <= np.array(limit) * (1 + 1e-9))
+    again = timing.trajectory.sample_rate(1733.0)
+    report = npl.verify(robot, again, mode=mode, start=path.start, goal=path.goal)
+    assert report.ok, report.reasons
+    u = timing.trajectory.parameter(smp.t_s)[0]
     assert np.all(np.diff(u) >= -1e-12) and u[0] == 0.0 and u[-1] == path.spans
     np.testing.assert_allclose(smp.poses, path.evaluate(u), atol=1e-12)
-    for d in (smp.dtheta_rad_s, smp.ddtheta_rad_s2):
-        assert np.max(np.abs(d[[0, -1]])) < 1e-9
 
 
-def _one_joint_time(travel_rad: np.ndarray) -> float:
-    """Time-optimal rest-to-rest motion of each joint on its own (ruckig, 3 DOF, no path)."""
-    lim = SEED.limits
+@pytest.mark.parametrize("name", sorted(PATHS))
+@pytest.mark.parametrize("minimum_time", [False, True])
+def test_timed_path_keeps_every_limit(name: str, minimum_time: bool) -> None:
+    path, mode = PATHS[name]
+    assert_within_limits(SEED, path, mode, npl.time_parameterize(SEED, path, mode, minimum_time=minimum_time))
+
+
+# ---------------------------------------------------------------------------------------
+# Bounds and optimality
+# ---------------------------------------------------------------------------------------
+def _joints_alone_s(robot: npl.Robot, travel_rad: np.ndarray) -> float:
+    """Time-optimal rest-to-rest motion of every joint on its own (ruckig, no path)."""
+    lim = robot.limits
     inp = InputParameter(3)
     inp.current_position, inp.target_position = [0.0] * 3, [float(x) for x in travel_rad]
     inp.max_velocity = list(lim.max_velocity_rad_s)
@@ -155,17 +84,17 @@ def _one_joint_time(travel_rad: np.ndarray) -> float:
     inp.max_jerk = list(lim.max_jerk_rad_s3)
     out = RuckigTrajectory(3)
     assert Ruckig(3).calculate(inp, out) in (Result.Working, Result.Finished)
-    return out.duration
+    return float(out.duration)
 
 
-def _velocity_acceleration_optimum(path: Path, mode: str, samples: int = 4001) -> float:
-    """Time-optimal duration along the path under the velocity and acceleration limits
-    alone: the phase-plane forward and backward passes on x = u_dot**2 (a numerical TOPP,
-    written here independently of the package, joint derivatives by differences of the IK)."""
-    lim = SEED.limits
+def velocity_acceleration_optimum(robot: npl.Robot, path: Path, mode: str, samples: int = 2001) -> float:
+    """Time-optimal duration along the path under the velocity and acceleration limits alone:
+    forward and backward passes on x = u_dot**2 at every grid point, written here apart from
+    the package (joint derivatives by differences of the IK)."""
+    lim = robot.limits
     vel, accl = np.array(lim.max_velocity_rad_s), np.array(lim.max_acceleration_rad_s2)
     u = np.linspace(0.0, path.spans, samples)
-    th = np.unwrap(kin.joint_angles(SEED, path.evaluate(u), mode), axis=0)
+    th = np.unwrap(kin.joint_angles(robot, path.evaluate(u), mode), axis=0)
     d1 = np.gradient(th, u, axis=0)
     d2 = np.gradient(d1, u, axis=0)
     du = u[1] - u[0]
@@ -199,52 +128,220 @@ def _velocity_acceleration_optimum(path: Path, mode: str, samples: int = 4001) -
     return float(np.sum(2.0 * du / np.maximum(v[1:] + v[:-1], 1e-12)))
 
 
-def test_duration_lies_between_physical_bounds(timed) -> None:
-    name, path, mode, traj, smp = timed
-    travel = smp.theta_rad[-1] - smp.theta_rad[0]
-    # no motion along the path can beat each joint moving alone, nor the velocity limits
-    # integrated along the path
-    assert traj.duration_s >= _one_joint_time(travel) * (1 - 1e-6), name
+@pytest.mark.parametrize("name", sorted(PATHS))
+def test_duration_lies_between_physical_bounds(name: str) -> None:
+    path, mode = PATHS[name]
+    timing = npl.time_parameterize(SEED, path, mode)
+    smp = timing.samples
+    # no motion along the path beats each joint moving alone, nor the velocity limits
+    # integrated along the path, nor the velocity-and-acceleration optimum
+    assert timing.duration_s >= _joints_alone_s(SEED, smp.theta_rad[-1] - smp.theta_rad[0]) * (1 - 1e-6)
     u = np.linspace(0.0, path.spans, 2001)
-    _, d1, _, _ = timing.path_joint_derivatives(SEED, path, u, mode)
+    _, d1, _, _ = path_joint_derivatives(SEED, path, u, mode)
     crawl = np.max(np.abs(d1) / np.array(SEED.limits.max_velocity_rad_s), axis=1)
-    assert traj.duration_s >= float(np.sum(0.5 * (crawl[1:] + crawl[:-1]) * np.diff(u))) * (1 - 1e-3), name
+    assert timing.duration_s >= float(np.sum(0.5 * (crawl[1:] + crawl[:-1]) * np.diff(u))) * (1 - 1e-3)
 
 
-def test_seed_move_duration_is_within_the_goal_of_the_velocity_acceleration_optimum() -> None:
-    # issue 4, item 6: at most 1.3 times the optimum under the velocity and acceleration
-    # limits alone (benchmarks/ compares with TOPP-RA on many more paths)
+@pytest.mark.parametrize("name", ["seed move", "bent path"])
+def test_a_generous_jerk_limit_approaches_the_velocity_acceleration_optimum(name: str) -> None:
+    # with the jerk limit at 100 times the default, the jerk-limited optimum is within a few
+    # percent of the velocity-and-acceleration optimum: the law must be within 5 % of it
+    path, mode = PATHS[name]
+    robot = with_limits(SEED, jerk=100.0)
+    optimum = velocity_acceleration_optimum(robot, path, mode)
+    duration = npl.time_parameterize(robot, path, mode).duration_s
+    assert optimum * (1 - 2e-3) <= duration <= 1.05 * optimum, (duration, optimum)
+
+
+def test_seed_move_is_within_the_goal_of_the_optimum_at_the_default_limits() -> None:
     path, mode = PATHS["seed move"]
-    traj = timing.time_parameterize(SEED, path, mode)
-    optimum = _velocity_acceleration_optimum(path, mode)
-    assert optimum <= traj.duration_s
-    assert traj.duration_s / optimum <= 1.3
+    optimum = velocity_acceleration_optimum(SEED, path, mode)
+    assert npl.time_parameterize(SEED, path, mode).duration_s <= 1.2 * optimum
 
 
-def test_rescaling_never_lengthens_the_law(monkeypatch: pytest.MonkeyPatch) -> None:
-    durations = {}
-    for rounds in (0, timing.GROW_ROUNDS):
-        monkeypatch.setattr(timing, "GROW_ROUNDS", rounds)
-        durations[rounds] = {k: timing.time_parameterize(SEED, p, m, minimum_time=False).duration_s
-                             for k, (p, m) in PATHS.items()}
-    for k in PATHS:
-        assert durations[timing.GROW_ROUNDS][k] <= durations[0][k] * (1 + 1e-9), k
-    # and it gains where the worst-case section bounds are loose: on long moves, whose
-    # bounds assume the cruise speed through every bend (the short straight move's
-    # one-joint-like profile is close to its bounds already)
-    for k in ("seed move", "bent path"):
-        assert durations[timing.GROW_ROUNDS][k] < 0.95 * durations[0][k], durations
+# ---------------------------------------------------------------------------------------
+# Raising a limit never makes a move slower
+# ---------------------------------------------------------------------------------------
+def _random_path(rng: np.random.Generator) -> tuple[Path, str]:
+    """A short or long straight or bent path inside the coursework robot's +++ workspace."""
+    while True:
+        a = rng.uniform([-60.0, -60.0, -0.4], [60.0, 60.0, 0.4])
+        b = a + rng.uniform(-1, 1, 3) * rng.choice([8.0, 30.0, 80.0]) * np.array([1.0, 1.0, 0.01])
+        mid = (a + b) / 2 + rng.normal(0, 5, 3) * np.array([1.0, 1.0, 0.01])
+        path = Path(polyline_control_points(np.stack([a, mid, b]), 10))
+        q = path.evaluate(np.linspace(0.0, path.spans, 200))
+        idx = kin.type2_index(SEED, q, "+++")
+        if np.min(kin.reach_margins(SEED, q)) > 6.0 and np.all(idx > 0.3):
+            return path, "+++"
 
 
-def test_usage_estimate_agrees_with_the_exact_check(timed) -> None:
-    name, path, mode, traj, smp = timed
-    g = timing.GRID_PER_SPAN * path.spans
-    u = np.linspace(0.0, path.spans, g + 1)
-    _, d1, d2, d3 = timing.path_joint_derivatives(SEED, path, u, mode)
-    w = traj.reparam.w(u)
-    _, uw, uww, uwww = traj.reparam.invert(w)
-    grid = timing._Grid(w, *timing.chain3(d1, d2, d3, uw, uww, uwww))
-    bound = timing.Limits.of_joints(SEED).stacked()
-    _, r_v, r_aj = timing._grid_ratio(traj.law, grid, bound, rate_hz=1000.0)
-    exact = timing._limit_ratios(traj, smp, (), bound)
-    assert max(r_v.max(), r_aj.max()) == pytest.approx(exact.max(), abs=0.03), name
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2 ** 31 - 1), which=st.sampled_from(["velocity", "acceleration", "jerk"]),
+       joint=st.sampled_from([0, 1, 2, None]), factor=st.floats(1.05, 20.0))
+def test_raising_a_limit_never_slows_a_move_by_more_than_1_percent(seed: int, which: str, joint: int | None,
+                                                                    factor: float) -> None:
+    rng = np.random.default_rng(seed)
+    path, mode = _random_path(rng)
+    base = with_limits(SEED, per_joint=tuple(rng.uniform(0.5, 2.0, (3, 3))))    # type: ignore[arg-type]
+    rows = {"velocity": 0, "acceleration": 1, "jerk": 2}
+    fac = np.ones((3, 3))
+    fac[rows[which], :] = factor if joint is None else 1.0
+    if joint is not None:
+        fac[rows[which], joint] = factor
+    raised = with_limits(base, per_joint=(fac[0], fac[1], fac[2]))
+    before = npl.time_parameterize(base, path, mode).duration_s
+    after = npl.time_parameterize(raised, path, mode).duration_s
+    assert after <= 1.01 * before, (which, joint, factor, before, after)
+
+
+# ---------------------------------------------------------------------------------------
+# Never refused for timing
+# ---------------------------------------------------------------------------------------
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2 ** 31 - 1))
+def test_a_short_straight_move_with_per_joint_limits_is_always_timed(seed: int) -> None:
+    # per-joint limits of very different sizes on a short straight move (the time law used
+    # to give up after its rounds of scaling sections)
+    rng = np.random.default_rng(seed)
+    robot = with_limits(SEED, per_joint=tuple(10 ** rng.uniform(-1.0, 1.0, (3, 3))))    # type: ignore[arg-type]
+    a = rng.uniform([-50.0, -50.0, -0.3], [50.0, 50.0, 0.3])
+    d = rng.normal(size=2)
+    b = a + np.append(d / np.linalg.norm(d) * rng.uniform(2.0, 20.0), rng.uniform(-0.05, 0.05))
+    path = Path(straight_control_points(a, b, 10))
+    assert npl.check_path(robot, path, "+++", 1.0).ok
+    timing = npl.time_parameterize(robot, path, "+++")
+    assert_within_limits(robot, path, "+++", timing)
+
+
+class _Refuses(Generator):
+    name = "refuses"
+
+    def propose(self, problem: TimingProblem, incumbent: object) -> npl.timing.Proposal:  # type: ignore[override]
+        raise NoProposal("refuses: on purpose")
+
+
+def test_when_no_generator_proposes_the_single_section_does() -> None:
+    path, mode = PATHS["bent path"]
+    timing = npl.time_parameterize(SEED, path, mode, generators=[_Refuses()], minimum_time=False)
+    assert timing.generator == "single section"
+    assert [c.status for c in timing.candidates] == ["no proposal", "certified"]
+    assert "on purpose" in timing.candidates[0].reason
+    assert_within_limits(SEED, path, mode, timing)
+
+
+def test_a_failed_minimum_time_nlp_leaves_the_fastest_base_law(monkeypatch: pytest.MonkeyPatch) -> None:
+    path, mode = PATHS["short move with bending joints"]
+    base = npl.time_parameterize(SEED, path, mode, minimum_time=False)
+
+    def fail(*args: object) -> jerk_nlp.MotionAtNodes:
+        raise jerk_nlp.MinimumTimeFailed("IPOPT did not converge")
+
+    monkeypatch.setattr(jerk_nlp.MinimumTimeNLP, "solve", fail)
+    timing = npl.time_parameterize(SEED, path, mode, minimum_time=True)
+    assert timing.duration_s == base.duration_s
+    assert timing.candidates[-1].status == "no proposal" and "IPOPT" in timing.candidates[-1].reason
+
+
+@pytest.mark.parametrize("name", ["one span", "doubled end points", "a micrometre", "17 spans"])
+def test_unusual_paths_are_timed_within_the_limits(name: str) -> None:
+    a, b = np.array([-11.5, -7.4, -0.58]), np.array([-31.2, 28.9, -0.73])
+    doubled = straight_control_points(a, b, 10)
+    path = {"one span": Path(straight_control_points(a, b, 4)),
+            "doubled end points": Path(np.vstack([doubled[:1], doubled, doubled[-1:]])),   # zero speed at the ends
+            "a micrometre": Path(straight_control_points(a, a + np.array([1e-3, 1e-3, 0.0]), 10)),
+            "17 spans": Path(straight_control_points(a, b, 20))}[name]
+    for minimum_time in (False, True):
+        assert_within_limits(SEED, path, "+--", npl.time_parameterize(SEED, path, "+--", minimum_time=minimum_time))
+
+
+# ---------------------------------------------------------------------------------------
+# Generators, reports, extras, threads
+# ---------------------------------------------------------------------------------------
+def test_the_fastest_certified_law_wins_and_every_candidate_is_reported() -> None:
+    for name, (path, mode) in PATHS.items():
+        timing = npl.time_parameterize(SEED, path, mode, minimum_time=True)
+        certified = [c for c in timing.candidates if c.status == "certified"]
+        assert certified, name
+        best = min(certified, key=lambda c: c.certified_s)
+        assert timing.generator == best.generator and timing.duration_s == best.certified_s, name
+        # a proposal left uncertified was estimated no faster than the winner
+        for c in timing.candidates:
+            if c.status == "proposed":
+                assert c.estimated_s >= 0.99 * timing.duration_s, (name, c)
+        assert [c.generator for c in timing.candidates][:2] == ["phase plane", "ruckig sections"]
+
+
+def test_the_minimum_time_nlp_gains_on_a_short_move_and_runs_there_by_default() -> None:
+    path, mode = PATHS["short move with bending joints"]
+    base = npl.time_parameterize(SEED, path, mode, minimum_time=False)
+    default = npl.time_parameterize(SEED, path, mode)
+    assert default.generator == "minimum-time NLP" and default.duration_s < 0.95 * base.duration_s
+    long_path, long_mode = PATHS["seed move"]
+    assert "minimum-time NLP" not in [c.generator for c in npl.time_parameterize(SEED, long_path, long_mode).candidates]
+
+
+def test_an_extra_coordinate_keeps_its_own_limits() -> None:
+    # the platform's x as a fourth coordinate with a tight speed limit (as the needle tip's)
+    path, mode = PATHS["short move with bending joints"]
+    x_limits = (20.0, 200.0, 2000.0)
+    extra = npl.ExtraCoordinate("x", lambda u: tuple(path.evaluate(u, d)[:, 0] for d in (1, 2, 3)),
+                                npl.Limits(*(np.array([x]) for x in x_limits)))
+    for minimum_time in (False, True):
+        timing = npl.time_parameterize(SEED, path, mode, extra=[extra], minimum_time=minimum_time)
+        t = np.linspace(0.0, timing.duration_s, 4001)
+        u, ud, udd, uddd = timing.trajectory.parameter(t)
+        x1, x2, x3 = (path.evaluate(u, d)[:, 0] for d in (1, 2, 3))
+        rates = (x1 * ud, x2 * ud ** 2 + x1 * udd, x3 * ud ** 3 + 3 * x2 * ud * udd + x1 * uddd)
+        for rate, limit in zip(rates, x_limits, strict=True):
+            assert np.max(np.abs(rate)) <= limit * (1 + 1e-6)
+        assert timing.duration_s > npl.time_parameterize(SEED, path, mode, minimum_time=minimum_time).duration_s
+
+
+def test_speed_scaling_of_all_three_limits_runs_the_same_motion_slower() -> None:
+    # velocity, acceleration and jerk limits scaled by s, s**2, s**3: exactly 1/s times the
+    # duration of the phase-plane law (its every step is homogeneous in time)
+    path, mode = PATHS["bent path"]
+    s = 0.5
+    problem = TimingProblem.create(SEED, path, mode)
+    fast = phase_plane.PhasePlane().propose(problem, None).law.duration_s
+    slow_robot = with_limits(SEED, s, s ** 2, s ** 3)
+    slow = phase_plane.PhasePlane().propose(TimingProblem.create(slow_robot, path, mode), None).law.duration_s
+    assert slow == pytest.approx(fast / s, rel=1e-6)
+
+
+def test_concurrent_timings_agree() -> None:
+    path, mode = PATHS["short move with bending joints"]
+    expected = npl.time_parameterize(SEED, path, mode, minimum_time=True).duration_s
+    out: list[float] = []
+    errors: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            for _ in range(3):
+                out.append(npl.time_parameterize(SEED, path, mode, minimum_time=True).duration_s)
+        except BaseException as e:   # reported below
+            errors.append(e)
+
+    threads = [threading.Thread(target=run) for _ in range(4)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert not errors
+    assert out == [expected] * 12
+
+
+def test_plan_and_insertion_pass_the_minimum_time_option_on() -> None:
+    start, goal = npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30)
+    fast = npl.plan(SEED, start, goal, options=npl.PlanOptions(minimum_time=True))
+    default = npl.plan(SEED, start, goal)
+    again = npl.verify(SEED, fast.sample_rate(1500.0), mode=fast.mode, start=start, goal=goal)
+    assert again.ok, again.reasons
+    assert fast.duration_s <= default.duration_s
+    assert "minimum-time NLP" in [c.generator for c in fast.timing]
+    ins = npl.plan_insertion(SEED, (10.0, 40.0), entry=(0.0, 0.0), retract=True,
+                             options=npl.PlanOptions(minimum_time=True))
+    assert npl.verify(SEED, ins.sample_rate(1000.0), mode=ins.mode).ok
+    with pytest.raises(npl.InputError, match="minimum_time"):
+        npl.PlanOptions(minimum_time="no")  # type: ignore[arg-type]
+    assert math.isfinite(fast.duration_s)

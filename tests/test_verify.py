@@ -3,7 +3,7 @@
 The reference trajectory is built here, independently of the planner: a septic time law
 (zero velocity, acceleration and jerk at both ends) along a straight line in pose space,
 joint angles from the numpy IK, joint derivatives by central differences of the IK with a
-fine step. It is slow enough to stay well inside the seed robot's limits.
+fine step. It is slow enough to stay well inside the coursework robot's limits.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """Workspace maps (needleplan.workspace) and their figures (needleplan.plots.workspace).
 
 Reference values come from independent computations: kinematics.ik on the flattened grid,
-a per-point loop in the seed's style, kinematics.type2_index at sampled cells, and the
-symmetries of the seed robot (mirror in x with phi -> -phi; 3-fold rotation).
+a per-point loop in the coursework report's style, kinematics.type2_index at sampled cells, and the
+symmetries of the coursework robot (mirror in x with phi -> -phi; 3-fold rotation).
 """
 
 from __future__ import annotations
@@ -86,7 +86,7 @@ def _seed_ik_state(tx: float, ty: float, l1: float, l2: float) -> int:
 
 
 def test_mask_matches_seed_style_loop_on_coarse_grid() -> None:
-    """The seed rotates its platform points by angle = 120 i + z (clockwise in z): its z is
+    """The coursework report rotates its platform points by angle = 120 i + z (clockwise in z): its z is
     our -phi. On a 10 mm grid no cell lies on a boundary, so the masks agree exactly."""
     z_deg = 10.0
     res = workspace(SEED, math.radians(-z_deg), grid=(-180, 180, 10))
@@ -117,7 +117,7 @@ def test_area_shrinks_away_from_phi0_and_union_is_larger() -> None:
 
 
 # ---------------------------------------------------------------------------------------
-# symmetries of the seed robot
+# symmetries of the coursework robot
 # ---------------------------------------------------------------------------------------
 def test_mirror_symmetry_area_phi_equals_area_minus_phi() -> None:
     """Mirroring x -> -x swaps legs 1 and 2 and maps (x, y, phi) to (-x, y, -phi)."""
@@ -397,7 +397,7 @@ def test_plot_orientation_with_mode_shows_free_region_and_loci(sweep: WorkspaceR
 
 
 def test_backdrop_on_given_axes_keeps_title_and_stays_below(sweep: WorkspaceResult) -> None:
-    from needleplan.plots._mpl import new_axes
+    from needleplan.plots.figures import new_axes
 
     fig0, ax = new_axes()
     ax.set_title("path")
@@ -454,7 +454,7 @@ def test_orientation_map_has_colour_bar(sweep: WorkspaceResult) -> None:
 def test_figures_render_to_png(tmp_path: object, sweep: WorkspaceResult) -> None:
     from pathlib import Path
 
-    from needleplan.plots._mpl import save_figure
+    from needleplan.plots.figures import save_figure
 
     out = Path(str(tmp_path)) / "map.png"
     save_figure(pw.plot_orientation_map(sweep), str(out))

@@ -72,7 +72,7 @@ def pose_arg(text: str, what: str = "pose X,Y,PHI (mm, mm, deg)") -> Any:
 
 
 def add_robot_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--robot", metavar="FILE", help="robot file (TOML); default: the seed robot")
+    p.add_argument("--robot", metavar="FILE", help="robot file (TOML); default: the coursework robot")
 
 
 def add_json_option(p: argparse.ArgumentParser) -> None:

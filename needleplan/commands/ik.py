@@ -1,6 +1,6 @@
 """`needleplan ik X,Y,PHI`: both inverse-kinematics solutions of every leg (mm, degrees).
 
-The table follows the seed (section 2.3): per leg, solution 1 (branch '+', psi > 0) and
+The table follows the coursework report (section 2.3): per leg, solution 1 (branch '+', psi > 0) and
 solution 2 (branch '-'), theta and psi in degrees, plus the leg's reach margin in mm.
 An unreachable pose exits with code 3 and says which leg, too far or too close, by how
 many mm; under ``--json`` the JSON is still printed on stdout.
@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
 
     bad = unreachable_legs(robot, pose)
     if not bad and plot_path is not None:
-        from needleplan.plots._mpl import save_figure
+        from needleplan.plots.figures import save_figure
         from needleplan.plots.robot import draw_robot
 
         save_figure(draw_robot(robot, pose), plot_path)

@@ -217,7 +217,7 @@ def _write_outputs(res: Any, samples: Any, out: dict[str, str | None]) -> None:
     """Render every figure to PNG bytes first, then write the files (each atomically), so
     a failure while drawing leaves every output untouched."""
     from needleplan.io import write_csv, write_trajectory_json
-    from needleplan.plots._mpl import png_bytes, write_png
+    from needleplan.plots.figures import png_bytes, write_png
 
     figures: list[tuple[Any, str]] = []
     if any(out[k] is not None for k in ("plot_joints", "plot_margins", "plot_path")):

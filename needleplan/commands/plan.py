@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 from needleplan.commands import common
 
 if TYPE_CHECKING:
-    from needleplan.planner import PlanResult
+    from needleplan.planning import PlanResult
     from needleplan.robot import Robot
     from needleplan.samples import Samples
 
@@ -102,7 +102,7 @@ def output_paths(args: argparse.Namespace) -> dict[str, str]:
 
 def run(args: argparse.Namespace) -> int:
     from needleplan.errors import InfeasibleError
-    from needleplan.planner import plan
+    from needleplan.planning import plan
 
     start = common.pose_arg(args.start, "--from X,Y,PHI (mm, mm, deg)")
     goal = common.pose_arg(args.goal, "--to X,Y,PHI (mm, mm, deg)")
@@ -156,7 +156,7 @@ def _write(paths: dict[str, str], samples: Samples, figures: dict[str, Any]) -> 
     """Render the figures to PNG bytes, then write every file (each atomically): a failure
     while drawing leaves every output untouched."""
     from needleplan.io import write_csv, write_trajectory_json
-    from needleplan.plots._mpl import png_bytes, write_png
+    from needleplan.plots.figures import png_bytes, write_png
 
     pngs = {attr: png_bytes(fig) for attr, fig in figures.items()}
     if "out" in paths:

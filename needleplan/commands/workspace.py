@@ -23,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "workspace",
         help="reachable area on a grid, per orientation and in total (mm, deg)",
         description="Constant-orientation and total orientation workspace of the robot on a "
-                    "square grid of platform positions (the seed's method, vectorised).",
+                    "square grid of platform positions (the coursework report's method, vectorised).",
     )
     p.add_argument("--phi", metavar="DEG", action="extend", nargs="+", default=[],
                    help="platform rotation(s), deg; repeatable, or several values or 'A,B,C' "
@@ -31,7 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--range", metavar="FROM:TO:STEP", dest="phi_range",
                    help="orientation sweep in deg, both ends included, e.g. -90:90:5")
     p.add_argument("--grid", metavar="MIN:MAX:STEP", default="-180:180:1",
-                   help="grid of x and y, mm (default -180:180:1, the seed's)")
+                   help="grid of x and y, mm (default -180:180:1, the coursework grid)")
     p.add_argument("--mode", metavar="MODE",
                    help="working mode such as '+-+': also the singularity-free area per orientation")
     add_robot_option(p)
@@ -100,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _plot(res: Any, path: str, several_phi: bool) -> None:
-    from needleplan.plots._mpl import save_figure
+    from needleplan.plots.figures import save_figure
     from needleplan.plots.workspace import plot_orientation, plot_orientation_map, plot_orientations
 
     if res.phi_rad.size == 1:

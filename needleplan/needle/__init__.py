@@ -15,11 +15,11 @@ With ``d = (T - E) / |T - E|`` the platform rotation is ``phi = atan2(d) - axis_
 task has up to three phases, each from rest to rest:
 
 ``approach``
-    a planned motion (:func:`needleplan.planner.plan`) from the start pose to the
+    a planned motion (:func:`needleplan.planning.plan`) from the start pose to the
     pre-insertion pose, with everything a plan guarantees;
 ``insert``
     the platform translates at fixed rotation so the tip moves along the line to T (a
-    straight path, checked at every point by :func:`needleplan.planner.check_path`),
+    straight path, checked at every point by :func:`needleplan.planning.check_path`),
     timed under the joint limits and the needle's own tip speed, acceleration and jerk
     limits (``robot.needle.insertion_*``);
 ``retract`` (on request)
@@ -39,17 +39,8 @@ Units: millimetres and radians in the library; the CLI speaks degrees.
 
 from __future__ import annotations
 
-from ..errors import InsertionError
 from .entry import EntryCandidate, EntryChoice, EntryScores, choose_entry, entry_objective
 from .geometry import (
-    DEFAULT_CLEARANCE_MM,
-    DEFAULT_STANDOFF_MM,
-    DEPTH_SAMPLES,
-    HOME_POSE,
-    LINE_TOLERANCE_MM,
-    MIN_DEPTH_MM,
-    PHASES,
-    SCAN_POINTS,
     InsertionLine,
     KeepOut,
     insertion_line,
@@ -59,6 +50,8 @@ from .geometry import (
     skin_half_plane,
     tip_position,
 )
-from .task import InsertionResult, ReversedTrajectory, concatenate_phases, plan_insertion
+from .task import InsertionResult, concatenate_phases, plan_insertion
 
-__all__ = ['DEFAULT_CLEARANCE_MM', 'DEFAULT_STANDOFF_MM', 'DEPTH_SAMPLES', 'EntryCandidate', 'EntryChoice', 'EntryScores', 'HOME_POSE', 'InsertionError', 'InsertionLine', 'InsertionResult', 'KeepOut', 'LINE_TOLERANCE_MM', 'MIN_DEPTH_MM', 'PHASES', 'ReversedTrajectory', 'SCAN_POINTS', 'choose_entry', 'concatenate_phases', 'entry_objective', 'insertion_line', 'line_errors', 'needle_direction', 'plan_insertion', 'pose_for_tip', 'skin_half_plane', 'tip_position']
+__all__ = ["EntryCandidate", "EntryChoice", "EntryScores", "InsertionLine", "InsertionResult", "KeepOut",
+           "choose_entry", "concatenate_phases", "entry_objective", "insertion_line", "line_errors",
+           "needle_direction", "plan_insertion", "pose_for_tip", "skin_half_plane", "tip_position"]

@@ -72,8 +72,11 @@ def _depth_txt(z: float) -> str:
     return f"{z:.1f} mm" if z >= -1e-9 else f"{z:.1f} mm (before the skin)"
 
 
-def _line_refusal(robot: Robot, line: InsertionLine, modes: Sequence[tuple[str, float]], prefix: str) -> InfeasibleError | None:
-    """The refusal for a line that breaks a reach or type-2 margin, or None when it keeps them."""
+def line_refusal(robot: Robot, line: InsertionLine, modes: Sequence[tuple[str, float]], prefix: str) -> InfeasibleError | None:
+    """The refusal for a line that breaks a reach or type-2 margin, or None when it keeps them.
+
+    ``modes``: the candidate (mode, type-2 sign at the start) pairs.
+    """
     where = (f"the insertion line from entry ({line.entry_mm[0]:.2f}, {line.entry_mm[1]:.2f}) to target "
              f"({line.target_mm[0]:g}, {line.target_mm[1]:g}) mm (depth {line.depth_mm:.2f} mm, needle at "
              f"{math.degrees(line.direction_rad):.1f} deg)")
@@ -116,7 +119,9 @@ def _line_refusal(robot: Robot, line: InsertionLine, modes: Sequence[tuple[str, 
     return None
 
 
-def _blocked_refusal(line: InsertionLine, circles: Sequence[KeepOut], clearance_mm: float, prefix: str) -> InsertionError | None:
+def blocked_refusal(line: InsertionLine, circles: Sequence[KeepOut], clearance_mm: float, prefix: str) -> InsertionError | None:
+    """The refusal for a shaft that misses a keep-out circle by less than ``clearance_mm``,
+    or None."""
     bad = []
     for i, c in enumerate(circles):
         gap = float(c.gap_mm(line.entry_mm, line.target_mm))

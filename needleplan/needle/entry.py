@@ -10,24 +10,22 @@ from typing import Any
 import numpy as np
 
 from .. import kinematics as kin
-from ..errors import (
-    InputError,
-    InsertionError,
-)
+from ..errors import InputError, InsertionError
 from ..robot import Robot
 from .geometry import (
-    _GOLDEN,
     DEFAULT_CLEARANCE_MM,
     DEFAULT_STANDOFF_MM,
     DEPTH_SAMPLES,
     MIN_DEPTH_MM,
     SCAN_POINTS,
-    _keep_outs,
-    _point,
-    _standoff,
+    as_keep_outs,
+    as_point,
+    as_standoff,
     pose_for_tip,
     segment_distance,
 )
+
+_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 
 
 # ---------------------------------------------------------------------------------------
@@ -85,10 +83,10 @@ def entry_objective(robot: Robot, target_mm: Any, entries_mm: Any, *,
     -------
     EntryScores
     """
-    t = _point(target_mm, "target")
+    t = as_point(target_mm, "target")
     e = np.asarray(entries_mm, dtype=float).reshape(-1, 2)
-    s = _standoff(standoff_mm)
-    circles = _keep_outs(avoid)
+    s = as_standoff(standoff_mm)
+    circles = as_keep_outs(avoid)
     v = t - e
     depth = np.hypot(v[:, 0], v[:, 1])
     ok = depth >= MIN_DEPTH_MM
@@ -254,8 +252,8 @@ def choose_entry(robot: Robot, target_mm: Any, segment_mm: Any, *, standoff_mm: 
         raise InsertionError(
             f"the entry segment from ({seg[0, 0]:g}, {seg[0, 1]:g}) to ({seg[1, 0]:g}, {seg[1, 1]:g}) mm has zero "
             f"length ({length:.3g} mm): give two distinct end points, or a single --entry point")
-    target = _point(target_mm, "target")
-    kw: dict[str, Any] = dict(standoff_mm=standoff_mm, avoid=_keep_outs(avoid), clearance_mm=clearance_mm,
+    target = as_point(target_mm, "target")
+    kw: dict[str, Any] = dict(standoff_mm=standoff_mm, avoid=as_keep_outs(avoid), clearance_mm=clearance_mm,
                               modes=tuple(modes))
 
     def f(lam: np.ndarray) -> np.ndarray:

@@ -10,14 +10,9 @@ from typing import Any
 import numpy as np
 
 from .. import kinematics as kin
-from ..errors import (
-    InputError,
-    InsertionError,
-)
+from ..errors import InputError, InsertionError
 from ..path import Path, straight_control_points
-from ..planner import (
-    HalfPlane,
-)
+from ..planning import HalfPlaneGuard
 from ..robot import Robot
 
 #: Distance of the pre-insertion tip before the entry point, mm.
@@ -36,8 +31,6 @@ DEPTH_SAMPLES = 41
 SCAN_POINTS = 64
 #: Shortest insertion accepted, mm.
 MIN_DEPTH_MM = 1e-3
-
-_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 
 
 # ---------------------------------------------------------------------------------------
@@ -117,7 +110,8 @@ def line_errors(robot: Robot, poses: Any, entry_mm: Any, direction: Any) -> tupl
 # ---------------------------------------------------------------------------------------
 # Inputs: points, keep-out circles, the insertion line
 # ---------------------------------------------------------------------------------------
-def _point(value: Any, what: str) -> np.ndarray:
+def as_point(value: Any, what: str) -> np.ndarray:
+    """A point (x_mm, y_mm) as a float array, shape (2,) (InputError naming ``what``)."""
     try:
         a = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -149,7 +143,7 @@ class KeepOut:
     radius_mm: float
 
     def __post_init__(self) -> None:
-        c = _point(self.centre_mm, "keep-out centre")
+        c = as_point(self.centre_mm, "keep-out centre")
         r = self.radius_mm
         if isinstance(r, bool) or not isinstance(r, int | float | np.integer | np.floating) or \
                 not math.isfinite(float(r)) or float(r) <= 0.0:
@@ -167,7 +161,8 @@ class KeepOut:
                 f"radius {self.radius_mm:g} mm)")
 
 
-def _keep_outs(avoid: Any) -> tuple[KeepOut, ...]:
+def as_keep_outs(avoid: Any) -> tuple[KeepOut, ...]:
+    """Keep-out circles from KeepOut or (x_mm, y_mm, radius_mm) items (InputError otherwise)."""
     out = []
     for i, a in enumerate(avoid):
         if isinstance(a, KeepOut):
@@ -222,8 +217,9 @@ class InsertionLine:
         return Path(straight_control_points(a, b, 4))
 
 
-def skin_half_plane(line: InsertionLine, segment_mm: np.ndarray | None) -> HalfPlane:
-    """The outside of the skin, where the needle tip stays during the approach.
+def skin_half_plane(robot: Robot, line: InsertionLine, segment_mm: np.ndarray | None) -> HalfPlaneGuard:
+    """The outside of the skin, where the needle tip stays during the approach: a guard
+    on the robot's needle tip.
 
     With an entry segment, the skin is the segment's line; with a single entry point it is
     taken as the line through E perpendicular to the needle. The allowed side is the one
@@ -239,7 +235,7 @@ def skin_half_plane(line: InsertionLine, segment_mm: np.ndarray | None) -> HalfP
     else:
         n = -d
         name = "the skin line (through the entry, across the needle)"
-    return HalfPlane((float(n[0]), float(n[1])), float(n @ line.entry_mm), name)
+    return HalfPlaneGuard((float(n[0]), float(n[1])), float(n @ line.entry_mm), robot.needle.tip_mm, name)
 
 
 def insertion_line(robot: Robot, entry_mm: Any, target_mm: Any,
@@ -253,9 +249,9 @@ def insertion_line(robot: Robot, entry_mm: Any, target_mm: Any,
     InsertionError
         The target is at the entry (no line).
     """
-    e = _point(entry_mm, "entry")
-    t = _point(target_mm, "target")
-    s = _standoff(standoff_mm)
+    e = as_point(entry_mm, "entry")
+    t = as_point(target_mm, "target")
+    s = as_standoff(standoff_mm)
     v = t - e
     depth = float(np.hypot(v[0], v[1]))
     if depth < MIN_DEPTH_MM:
@@ -268,7 +264,8 @@ def insertion_line(robot: Robot, entry_mm: Any, target_mm: Any,
     return InsertionLine(e, t, d, depth, s, pre, fin)
 
 
-def _standoff(value: Any) -> float:
+def as_standoff(value: Any) -> float:
+    """A standoff: a finite number >= 0, mm (InputError otherwise)."""
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating) or \
             not math.isfinite(float(value)) or float(value) < 0.0:
         raise InputError(f"standoff must be a finite number >= 0 mm, got {value!r}")

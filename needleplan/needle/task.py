@@ -18,28 +18,31 @@ from ..errors import (
     NoFeasibleModeError,
     PlanningFailedError,
     SingularityError,
-    UnreachableError,
     VerificationError,
     Violation,
 )
 from ..kinematics import MODES, Pose
-from ..path import Path
-from ..planner import (
-    END_SLACK_MM,
-    HalfPlane,
+from ..planning import (
+    HalfPlaneGuard,
+    ModeSide,
     PlanOptions,
     PlanResult,
     check_path,
     get_planner,
-    mode_violations,
     normalise_ends,
+)
+from ..planning.diagnosis import (
+    END_SLACK_MM,
+    mode_violations,
+    opposite_sides_message,
+    pose_refusal,
     pose_violations,
 )
 from ..robot import Robot
-from ..samples import Samples, sample_times
-from ..timing import ExtraCoordinate, Limits, Trajectory, time_parameterize
+from ..samples import Samples
+from ..timing import ExtraCoordinate, Limits, ReversedTrajectory, Trajectory, time_parameterize
 from ..verification import VerificationReport, check_samples
-from .diagnosis import _blocked_refusal, _line_refusal
+from .diagnosis import blocked_refusal, line_refusal
 from .entry import EntryCandidate, EntryChoice, choose_entry, entry_objective
 from .geometry import (
     DEFAULT_CLEARANCE_MM,
@@ -48,59 +51,15 @@ from .geometry import (
     LINE_TOLERANCE_MM,
     InsertionLine,
     KeepOut,
-    _keep_outs,
-    _point,
-    _standoff,
+    as_keep_outs,
+    as_point,
+    as_standoff,
     insertion_line,
     line_errors,
     needle_direction,
     skin_half_plane,
     tip_position,
 )
-
-
-# ---------------------------------------------------------------------------------------
-# Retraction: the time reverse of the insertion
-# ---------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class ReversedTrajectory:
-    """The time reverse of a rest-to-rest trajectory (the limits are symmetric, so it
-    meets them too): pose at t is the forward pose at ``T - t``; velocities and jerks change
-    sign, accelerations do not.
-
-    Attributes
-    ----------
-    forward : Trajectory
-    """
-
-    forward: Trajectory
-
-    @property
-    def duration_s(self) -> float:
-        return self.forward.duration_s
-
-    @property
-    def mode(self) -> str:
-        return self.forward.mode
-
-    @property
-    def path(self) -> Path:
-        """The forward path reversed (same curve, parameter ``spans - u``)."""
-        return Path(self.forward.path.control_points[::-1])
-
-    def sample(self, t_s: np.ndarray) -> Samples:
-        t = np.atleast_1d(np.asarray(t_s, dtype=float))
-        f = self.forward.sample(self.duration_s - t)
-        assert f.dtheta_rad_s is not None and f.ddtheta_rad_s2 is not None and f.jerk_rad_s3 is not None
-        return Samples(t, f.poses, f.theta_rad, -f.dtheta_rad_s, f.ddtheta_rad_s2, -f.jerk_rad_s3)
-
-    def sample_rate(self, rate_hz: float) -> Samples:
-        return self.sample(sample_times(self.duration_s, rate_hz))
-
-    def parameter(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """u = spans - u_f(T - t) and its time derivatives."""
-        u, ud, udd, uddd = self.forward.parameter(self.duration_s - np.asarray(t_s, dtype=float))
-        return self.forward.path.spans - u, ud, -udd, uddd
 
 
 # ---------------------------------------------------------------------------------------
@@ -148,7 +107,7 @@ class InsertionResult:
         Wall time of :func:`plan_insertion`, ms.
     avoid : tuple of KeepOut
     clearance_mm : float
-    skin : HalfPlane
+    skin : HalfPlaneGuard
         The outside of the skin (:func:`skin_half_plane`).
     approach_tip_guarded : bool
         True when the approach kept the needle tip outside the skin at every point; False
@@ -183,7 +142,7 @@ class InsertionResult:
     plan_ms: float
     avoid: tuple[KeepOut, ...] = ()
     clearance_mm: float = DEFAULT_CLEARANCE_MM
-    skin: HalfPlane | None = None
+    skin: HalfPlaneGuard | None = None
     approach_tip_guarded: bool = False
     start_tip_side_mm: float = math.nan
     _cache: dict[float, Samples] = field(default_factory=dict, repr=False)
@@ -301,28 +260,56 @@ def _tip_motion(traj: Any, travel: float, rate_hz: float) -> tuple[float, float,
             float(np.max(np.abs(uddd))) * travel)
 
 
-def _start_modes(robot: Robot, start: np.ndarray, mode: str | None) -> list[tuple[str, float]]:
-    """Candidate (mode, type-2 sign at the start) pairs; raises when the start is bad."""
-    v = pose_violations(robot, start, "start", None)
+def start_modes(robot: Robot, start: np.ndarray, mode: str | None) -> list[ModeSide]:
+    """The working modes (``mode``, or every mode) feasible at the start, with the start's
+    type-2 side in each; raises when the start is bad."""
+    v = pose_violations(robot, start, "start")
     if v:
-        cls = UnreachableError if v[0].constraint == "reach" else MarginError
-        raise cls("; ".join(x.message for x in v), tuple(v))
+        raise pose_refusal(v)
     cands = [mode] if mode is not None else list(MODES)
-    out = []
-    why = []
-    for m in cands:
-        idx = float(kin.type2_index(robot, start, m))
-        vm = mode_violations(robot, start, "start", m, idx)
+    idx = kin.type2_indices(robot, start, cands)
+    out: list[ModeSide] = []
+    why: list[Violation] = []
+    for k, m in enumerate(cands):
+        vm = mode_violations(robot, start, "start", m, float(idx[k]))
         if vm:
             why.append(vm[0])
             continue
-        out.append((m, float(np.sign(idx))))
+        out.append(ModeSide(m, float(np.sign(idx[k])), float(idx[k])))
     if not out:
         if mode is not None:
             raise MarginError("; ".join(x.message for x in why), tuple(why))
         raise NoFeasibleModeError("no working mode is feasible at the start: " + "; ".join(x.message for x in why),
                                   tuple(why))
     return out
+
+
+def _line_modes(robot: Robot, line: InsertionLine, ins_path: Any,
+                sides: list[ModeSide]) -> tuple[list[str], dict[str, Violation]]:
+    """The start's modes that also serve the insertion line (both its ends feasible, the
+    pre-insertion pose on the start's type-2 side, the whole line checked densely), and
+    the first reason for each that does not."""
+    ends = ((line.pre_pose, "pre-insertion pose"), (line.final_pose, "final pose"))
+    common = [v for q, what in ends for v in pose_violations(robot, q, what)]
+    idx = kin.type2_indices(robot, np.stack([line.pre_pose, line.final_pose]), [c.mode for c in sides])
+    ok: list[str] = []
+    why: dict[str, Violation] = {}
+    for k, side in enumerate(sides):
+        i_pre, i_fin = float(idx[0, k]), float(idx[1, k])
+        v = common or (mode_violations(robot, line.pre_pose, ends[0][1], side.mode, i_pre)
+                       + mode_violations(robot, line.final_pose, ends[1][1], side.mode, i_fin))
+        if v:
+            why[side.mode] = v[0]
+        elif side.index * i_pre < 0:
+            why[side.mode] = Violation("type2_side", opposite_sides_message(
+                side.mode, side.index, i_pre, "the start", "the pre-insertion pose"))
+        else:
+            chk = check_path(robot, ins_path, side.mode, side.sign)
+            if chk.ok:
+                ok.append(side.mode)
+            else:
+                why[side.mode] = Violation("mode", "insertion line: " + chk.violations[0].message)
+    return ok, why
 
 
 def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: Any = None,
@@ -389,9 +376,9 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
         raise InputError(f"robot must be a needleplan.Robot, got {type(robot).__name__}")
     if (entry is None) == (entry_segment is None):
         raise InputError("give exactly one of entry (a point) and entry_segment (two points)")
-    tgt = _point(target, "target")
-    circles = _keep_outs(avoid)
-    s_mm = _standoff(standoff_mm)
+    tgt = as_point(target, "target")
+    circles = as_keep_outs(avoid)
+    s_mm = as_standoff(standoff_mm)
     if isinstance(clearance_mm, bool) or not isinstance(clearance_mm, int | float) or \
             not math.isfinite(clearance_mm) or clearance_mm < 0:
         raise InputError(f"clearance_mm must be a finite number >= 0, got {clearance_mm!r}")
@@ -402,12 +389,13 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
     if not (isinstance(verify_rate_hz, int | float) and math.isfinite(verify_rate_hz) and verify_rate_hz > 0):
         raise InputError(f"verify_rate_hz must be a finite number > 0, got {verify_rate_hz!r}")
     q0 = np.array(HOME_POSE) if start is None else normalise_ends(start, start)[0]
-    start_modes = _start_modes(robot, q0, mode)
-    kw: dict[str, Any] = dict(standoff_mm=s_mm, avoid=circles, clearance_mm=clearance_mm, modes=start_modes)
+    sides = start_modes(robot, q0, mode)
+    pairs = [(c.mode, c.sign) for c in sides]
+    kw: dict[str, Any] = dict(standoff_mm=s_mm, avoid=circles, clearance_mm=clearance_mm, modes=pairs)
 
     # -- the entry ---------------------------------------------------------------------
     if entry is not None:
-        e = _point(entry, "entry")
+        e = as_point(entry, "entry")
         seg = None
         line = insertion_line(robot, e, tgt, s_mm)
         sc = entry_objective(robot, tgt, e[None], **kw)
@@ -423,70 +411,49 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
         prefix = "every entry on the segment is refused; the best one: "
         if choice.chosen.margin_mm < 0:
             _segment_refusal(robot, tgt, seg, kw, choice, circles, clearance_mm)
-    blocked = _blocked_refusal(line, circles, clearance_mm, prefix)
+    blocked = blocked_refusal(line, circles, clearance_mm, prefix)
     if blocked is not None:
         raise blocked
-    refusal = _line_refusal(robot, line, start_modes, prefix)
+    refusal = line_refusal(robot, line, pairs, prefix)
     if refusal is not None:
         raise refusal
 
     # -- modes that serve every phase --------------------------------------------------
     ins_path = line.path()
-    why: dict[str, Violation] = {}         # the first reason each mode does not serve
-    line_ok: list[str] = []
-    planner = get_planner(robot, options or PlanOptions())
-    for m, sign in start_modes:
-        v = pose_violations(robot, line.pre_pose, "pre-insertion pose", m) + \
-            pose_violations(robot, line.final_pose, "final pose", m)
-        if v:
-            why[m] = v[0]
-            continue
-        i0 = float(kin.type2_index(robot, q0, m))
-        i1 = float(kin.type2_index(robot, line.pre_pose, m))
-        if i0 * i1 < 0:
-            why[m] = Violation("type2_side", (
-                f"start and pre-insertion pose are on opposite sides of a type-2 singularity in working mode "
-                f"{m} (type-2 index {i0:+.4f} at the start, {i1:+.4f} at the pre-insertion pose)"))
-            continue
-        chk = check_path(robot, ins_path, m, sign)
-        if not chk.ok:
-            why[m] = Violation("mode", "insertion line: " + chk.violations[0].message)
-            continue
-        line_ok.append(m)
+    planner = get_planner(robot, options)
+    line_ok, why = _line_modes(robot, line, ins_path, sides)
     if not line_ok:
         if mode is not None:
-            msg = why[mode].message
-            if why[mode].constraint == "type2_side":
-                others = [m for m, _ in _start_modes(robot, q0, None)
-                          if kin.type2_index(robot, q0, m) * kin.type2_index(robot, line.pre_pose, m) > 0]
+            v = why[mode]
+            if v.constraint == "type2_side":
+                others = [c.mode for c in start_modes(robot, q0, None)
+                          if c.index * float(kin.type2_index(robot, line.pre_pose, c.mode)) > 0]
                 hint = f" Working modes without that crossing: {', '.join(others)}." if others else ""
-                raise SingularityError(msg + ": no continuous approach exists in this mode." + hint,
-                                       (Violation("type2_side", msg),))
-            raise MarginError(msg, (Violation("mode", msg),))
+                raise SingularityError(v.message + hint, (v,))
+            raise MarginError(v.message, (v,))
         raise NoFeasibleModeError("no working mode serves the approach and the insertion: "
                                   + "; ".join(f"{m}: {r.message}" for m, r in why.items()),
                                   tuple(Violation("mode", f"{m}: {r.message}") for m, r in why.items()))
 
     # -- the approach: best objective among the modes that work for every phase ----------
     # Keep the needle tip outside the skin on the way, when the start has it outside.
-    skin = skin_half_plane(line, seg)
-    start_side = float(skin.side_mm(robot, q0))
+    skin = skin_half_plane(robot, line, seg)
+    start_side = float(skin.side_mm(q0))
     guard = None
     if start_side >= 0.0:
         # A tip exactly on the line (the default home with an entry at the origin, or no
         # standoff) cannot be certified to stay off it; allow it END_SLACK_MM beyond.
-        ends = min(start_side, float(skin.side_mm(robot, line.pre_pose)))
-        allowance = max(0.0, END_SLACK_MM - ends)
-        guard = HalfPlane(skin.normal, skin.offset_mm - allowance, skin.name)
-    approach_modes, _ = planner.feasible_modes(q0, line.pre_pose)
+        ends = min(start_side, float(skin.side_mm(line.pre_pose)))
+        guard = skin.relaxed(max(0.0, END_SLACK_MM - ends))
+    approach_modes = planner.diagnose(q0, line.pre_pose).modes
     approach: PlanResult | None = None
     failures: list[str] = []
     if mode is None and set(approach_modes) <= set(line_ok):
-        approach = planner.plan(q0, line.pre_pose, None, tip_half_plane=guard)
+        approach = planner.plan(q0, line.pre_pose, None, guard=guard)
     else:
         for m in line_ok:
             try:
-                r = planner.plan(q0, line.pre_pose, m, tip_half_plane=guard)
+                r = planner.plan(q0, line.pre_pose, m, guard=guard)
             except PlanningFailedError as exc:
                 failures.append(f"{m}: {exc}")
                 continue
@@ -499,17 +466,13 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
     # -- insertion (and retraction) -----------------------------------------------------
     extra = [_tip_extra(robot, line)]
     travel = line.depth_mm + line.standoff_mm
-    # The line is timed with its limits checked at 250 Hz (a straight line at a bounded
-    # tip speed), at the default rate when that fails or the tip check below disagrees.
-    try:
-        ins = time_parameterize(robot, ins_path, m, extra=extra, check_rate_hz=250.0,
-                                minimum_time=planner.options.minimum_time)
-        peak = _tip_motion(ins, travel, verify_rate_hz)
-        coarse_ok = not _tip_over(peak, robot)
-    except PlanningFailedError:
-        coarse_ok = False
-    if not coarse_ok:
-        ins = time_parameterize(robot, ins_path, m, extra=extra, minimum_time=planner.options.minimum_time)
+    # The line is timed with its limits certified at 250 Hz (a straight line at a bounded
+    # tip speed), at the default rate when the tip check below disagrees.
+    ins = time_parameterize(robot, ins_path, m, extra=extra, check_rate_hz=250.0,
+                            minimum_time=planner.options.minimum_time).trajectory
+    peak = _tip_motion(ins, travel, verify_rate_hz)
+    if _tip_over(peak, robot):
+        ins = time_parameterize(robot, ins_path, m, extra=extra, minimum_time=planner.options.minimum_time).trajectory
         peak = _tip_motion(ins, travel, verify_rate_hz)
     ret = ReversedTrajectory(ins) if retract else None
 
@@ -575,13 +538,13 @@ def _segment_refusal(robot: Robot, target: np.ndarray, seg: np.ndarray, kw: dict
     if np.max(sc.reach_mm + robot.planning.reach_margin_mm) < 0:
         kr = int(np.argmax(sc.reach_mm))
         best = insertion_line(robot, e[kr], target, kw["standoff_mm"])
-        ref = _line_refusal(robot, best, kw["modes"], f"{what}: the target is unreachable along every insertion line; "
+        ref = line_refusal(robot, best, kw["modes"], f"{what}: the target is unreachable along every insertion line; "
                             "the best one: ")
     else:
-        blocked = _blocked_refusal(best, circles, clearance_mm, f"{what}; the best entry: ")
+        blocked = blocked_refusal(best, circles, clearance_mm, f"{what}; the best entry: ")
         if blocked is not None:
             raise blocked
-        ref = _line_refusal(robot, best, kw["modes"], f"{what}; the best entry: ")
+        ref = line_refusal(robot, best, kw["modes"], f"{what}; the best entry: ")
     if ref is None:     # pragma: no cover - the objective is negative, so some margin is broken
         ref = MarginError(f"{what}: the best smallest margin is {choice.chosen.margin_mm:.2f} mm")
     raise ref

@@ -1,3 +1,12 @@
-"""matplotlib figures. Every function takes ``ax=None``, returns the figure and never calls
-show(); matplotlib is imported inside the functions (lazily), with the Agg backend when no
-figure is given so that the library works headless."""
+"""matplotlib figures: robots, workspaces, planned motions and insertions.
+
+Every plot function draws on a given ``ax``/``fig`` or on a new headless figure, returns the
+figure and never calls ``show()``; matplotlib is imported inside the functions (lazily).
+:func:`save_figure` writes a figure as PNG atomically.
+"""
+
+from __future__ import annotations
+
+from .figures import save_figure
+
+__all__ = ["save_figure"]

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ._mpl import new_axes
+from .figures import new_axes
 
 if TYPE_CHECKING:
     from ..needle import InsertionResult

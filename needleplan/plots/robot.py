@@ -1,11 +1,11 @@
 """Drawing of the robot at one pose: base, platform and the legs of chosen branches.
 
-The seed's figure 2.4: the base triangle, the platform triangle, both inverse-kinematics
+The coursework report's figure 2.4: the base triangle, the platform triangle, both inverse-kinematics
 solutions of every leg (solution 1, branch '+', red; solution 2, branch '-', magenta) with
 the joints drawn as circles. Also draws one working mode only (e.g. ``"+-+"``) in a chosen
 colour and transparency, as the planner's path figure does at the start and the goal.
 
-matplotlib is imported lazily (through :mod:`needleplan.plots._mpl`); nothing here calls
+matplotlib is imported lazily (through :mod:`needleplan.plots.figures`); nothing here calls
 ``show()``.
 """
 
@@ -15,13 +15,13 @@ import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
-from ._mpl import new_axes
+from .figures import new_axes
 
 if TYPE_CHECKING:
     from needleplan.kinematics import Pose
     from needleplan.robot import Robot
 
-#: Colours of the branches, as in the seed ("Solution 1 (red)", "Solution 2 (pink)").
+#: Colours of the branches, as in the coursework report ("Solution 1 (red)", "Solution 2 (pink)").
 BRANCH_COLORS = {"+": "red", "-": "magenta"}
 BRANCH_LABELS = {"+": "solution 1 (+)", "-": "solution 2 (-)"}
 

@@ -7,10 +7,10 @@
 * :func:`plot_path`: the platform-centre path over the workspace of the plan's working
   mode, the robot drawn at the start and at the goal.
 
-The first two take a :class:`~needleplan.planner.PlanResult` (sampled at ``rate_hz``) or
+The first two take a :class:`~needleplan.planning.PlanResult` (sampled at ``rate_hz``) or
 :class:`~needleplan.samples.Samples` with the robot. Every function draws on a given
 figure or axes or on a new headless one, returns the figure and never calls ``show()``;
-matplotlib is imported lazily through :mod:`needleplan.plots._mpl`.
+matplotlib is imported lazily through :mod:`needleplan.plots.figures`.
 """
 
 from __future__ import annotations
@@ -21,10 +21,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import InputError
-from ._mpl import new_axes
+from .figures import new_axes
 
 if TYPE_CHECKING:
-    from ..planner import PlanResult
+    from ..planning import PlanResult
     from ..robot import Robot
     from ..samples import Samples
 

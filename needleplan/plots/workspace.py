@@ -1,4 +1,4 @@
-"""Workspace figures: one orientation, several overlaid (seed figure 3.2), the orientation
+"""Workspace figures: one orientation, several overlaid (the coursework report's figure 3.2), the orientation
 map (figure 3.11), and the reach-margin and type-2 heat maps with the singularity loci.
 
 Every function takes ``ax=None`` (a new headless figure) or an existing axes to draw on,
@@ -25,7 +25,7 @@ from ..workspace_analysis import (
     orientation_workspace,
     workspace,
 )
-from ._mpl import new_axes
+from .figures import new_axes
 
 #: Fields :func:`plot_orientation` can draw.
 FIELDS = ("reachable", "margin", "type2")
@@ -297,7 +297,7 @@ def plot_type2(source: WorkspaceResult | Robot, phi_rad: float = 0.0, *, ax: Any
 def plot_orientations(source: WorkspaceResult | Robot, phi_rad: Sequence[float] | None = None, *,
                       ax: Any = None, grid: Sequence[float] = SEED_GRID_MM,
                       show_base: bool = True) -> Any:
-    """Several constant-orientation workspaces overlaid (the seed's figure 3.2).
+    """Several constant-orientation workspaces overlaid (the coursework report's figure 3.2).
 
     Up to 10 orientations are filled translucently in distinct colours with a legend
     (orientation and area); more are drawn as boundaries coloured by phi with a colour bar.
@@ -365,7 +365,7 @@ def plot_orientation_map(source: WorkspaceResult | Robot, *, ax: Any = None,
                          grid: Sequence[float] = SEED_GRID_MM,
                          phi_range_rad: Sequence[float] = SEED_PHI_RANGE_RAD,
                          show_base: bool = True, colorbar: bool = True) -> Any:
-    """Total orientation workspace: per cell the largest reachable |phi| (the seed's
+    """Total orientation workspace: per cell the largest reachable |phi| (the coursework report's
     figure 3.11), with a colour bar in degrees and the phi = 0 boundary for reference.
 
     Parameters

@@ -7,7 +7,7 @@ index keeps a sign with room to spare, then finds a shortest 6-connected cell pa
 the cells of start and goal by a vectorised breadth-first wavefront. The cell path, thinned
 to its corners, is the planner's initial guess; the NLP then smooths and certifies it.
 
-The grid of a (robot, mode, sign) is built once (about 30 ms for the seed robot, 2-core
+The grid of a (robot, mode, sign) is built once (about 30 ms for the coursework robot, 2-core
 benchmark machine) and cached.
 """
 
@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kinematics as kin
-from .cache import BuildOnce
-from .robot import Robot
+from .. import kinematics as kin
+from ..cache import BuildOnce
+from ..robot import Robot
 
 _NEIGHBOURS = ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1))
 

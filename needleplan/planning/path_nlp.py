@@ -14,12 +14,13 @@ knot span (the end points excluded: they are checked before any optimisation):
 * type-2: ``s * index >= type2_min + buffer`` with s the start's sign (a parameter);
 * joint position limits (only when the robot has them): the angle from the middle of each
   range, ``atan2(c x u, c . u)``, lies within the half range (continuous inside the range);
-* needle tip (optional, e.g. outside the skin during an approach): ``n . tip >= c`` with
-  (n, c) parameters, switched off by an infinite bound;
+* a guard (optional, :mod:`~needleplan.planning.guards`, e.g. the needle tip outside the
+  skin during an approach): ``n . P >= c`` for a platform point P, with the point (platform
+  frame), n and c parameters, switched off by an infinite bound;
 * step: each derivative control point ``3 (Q[j+1] - Q[j])`` has |d(x, y)| <= h_xy and
   rho |d phi| <= h_rot (numbers at solve time). This bounds how far the platform points
   travel between collocation points, so the margins between them follow from the
-  margins at them (see :func:`needleplan.planner.check_path`).
+  margins at them (see :mod:`needleplan.planning.path_check`).
 
 No NaN can reach the solver: square roots are of ``max(., eps)`` or of sums of squares
 plus eps, and no division is by a quantity that can vanish.
@@ -45,10 +46,11 @@ from typing import Any
 
 import numpy as np
 
-from . import kinematics as kin
-from .cache import BuildOnce
-from .path import DEGREE, basis_matrix, clamped_knots
-from .robot import Robot
+from .. import kinematics as kin
+from ..cache import BuildOnce
+from ..path import DEGREE, basis_matrix, clamped_knots
+from ..robot import Robot
+from .guards import HalfPlaneGuard
 
 W_LENGTH = 1.0
 W_SMOOTH = 2.0
@@ -59,7 +61,7 @@ W_TYPE2 = 2000.0
 TYPE2_SOFT = 0.3
 
 EPS_SQRT = 1e-9
-N_PARAMS = 13
+N_PARAMS = 15
 
 
 @dataclass(frozen=True)
@@ -91,7 +93,7 @@ class NLPSolution:
     success : bool
         The last iterate is finite and no constraint is violated by more than 1e-6 times
         the largest finite bound: the squared outer reach radius less the margin (about
-        8.7e4 mm² for the seed robot), or the step bound of a long move when that is larger,
+        8.7e4 mm² for the coursework robot), or the step bound of a long move when that is larger,
         so about 0.1 or more in rows of other units such as the type-2 index; the dense path
         check, not this flag, decides whether a path is used.
     status : str
@@ -148,10 +150,10 @@ class PathNLP:
         self._rho = rho
 
         z = ca.SX.sym("z", (n - 2) * 3)
-        # start(3), goal(3), sigma(3), type-2 sign(1), tip half-plane normal(2) and offset(1)
+        # start(3), goal(3), sigma(3), type-2 sign(1), guard normal(2), offset(1), point(2)
         par = ca.SX.sym("p", N_PARAMS)
         start, goal, sigma, t2sign = par[0:3], par[3:6], par[6:9], par[9]
-        plane_n, plane_c = par[10:12], par[12]
+        plane_n, plane_c, guard_pt = par[10:12], par[12], par[13:15]
         rows = [start.T] + [z[3 * j: 3 * j + 3].T for j in range(n - 2)] + [goal.T]
         q = ca.vertcat(*rows)             # (n, 3)
 
@@ -161,7 +163,7 @@ class PathNLP:
         ncol = u_c.size
 
         g_reach: list[Any] = []
-        g_tip: list[Any] = []
+        g_guard: list[Any] = []
         g_t2: list[Any] = []
         g_joint: list[Any] = []
         cost_joint: Any = 0
@@ -203,8 +205,8 @@ class PathNLP:
                     cm, sm = float(np.cos(joint_mid[i])), float(np.sin(joint_mid[i]))
                     g_joint.append(ops.atan2(cm * uy - sm * ux, cm * ux + sm * uy))
             if constrained:
-                tip_x, tip_y = kin.platform_point(x, y, cphi, sphi, robot.needle.tip_mm[0], robot.needle.tip_mm[1])
-                g_tip.append(plane_n[0] * tip_x + plane_n[1] * tip_y - plane_c)
+                gx, gy = kin.platform_point(x, y, cphi, sphi, guard_pt[0], guard_pt[1])
+                g_guard.append(plane_n[0] * gx + plane_n[1] * gy - plane_c)
                 idx = kin.type2_determinant(u_dist, e_vec, rho)
                 g_t2.append(t2sign * idx)
                 cost_clear += (W_TYPE2 / W_REACH) * _soft_hinge_sq(t_soft - t2sign * idx, 0.02, ops)
@@ -228,9 +230,9 @@ class PathNLP:
             + W_JOINT * cost_joint + W_REACH * cost_clear
         g_step_xy = dq[:, 0] ** 2 + dq[:, 1] ** 2
         g_step_rot = dq[:, 2] ** 2
-        g = ca.vertcat(*g_reach, *g_t2, *g_joint, g_step_xy, g_step_rot, *g_tip)
+        g = ca.vertcat(*g_reach, *g_t2, *g_joint, g_step_xy, g_step_rot, *g_guard)
         self._n_joint = len(g_joint)
-        self._n_tip = len(g_tip)
+        self._n_guard = len(g_guard)
         self._n_step = n - 1
         opts: dict[str, Any] = {
             "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
@@ -239,9 +241,8 @@ class PathNLP:
             "ipopt.max_iter": 250, "ipopt.tol": 1e-4, "ipopt.constr_viol_tol": 1e-7,
             "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
             # monotone barrier from a small mu: the initial guesses are good (often feasible),
-            # so there is little to gain from starting far inside. Measured against IPOPT's
-            # adaptive default (plan(), NLP per plan, medians): seed move 9.5 against 10.4 ms,
-            # 20 connected-but-not-straight pairs 11.5 against 14.1 ms, 21 of 21 planned either way
+            # so there is little to gain from starting far inside (fewer iterations than
+            # IPOPT's adaptive default on the benchmark's moves, as many planned)
             "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-2,
         }
         self._solver = ca.nlpsol("path_nlp", "ipopt", {"x": z, "p": par, "f": cost, "g": g}, opts)
@@ -250,7 +251,7 @@ class PathNLP:
     # -----------------------------------------------------------------------------------
     def bounds(self, reach_margin_mm: float, reach_buffer_mm: float, type2_min: float,
                type2_buffer: float, joint_buffer_rad: float, step_xy_mm: float,
-               step_rot_mm: float, tip_half_plane: bool = False) -> tuple[np.ndarray, np.ndarray]:
+               step_rot_mm: float, guard: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Constraint bounds (lbg, ubg) for given margins; buffers taper to 0 at the ends
         (the end points themselves are fixed and checked separately)."""
         r = self.robot
@@ -270,20 +271,19 @@ class PathNLP:
             ubg.append(hw.ravel())
         lbg += [np.full(self._n_step, -np.inf), np.full(self._n_step, -np.inf)]   # one-sided: 0 is degenerate
         ubg += [np.full(self._n_step, step_xy_mm ** 2), np.full(self._n_step, step_rot_mm ** 2)]
-        # needle tip half-plane n . tip >= c: off (-inf) unless a plane is given
-        lbg.append(reach_buffer_mm * taper if tip_half_plane else np.full(self._n_tip, -np.inf))
-        ubg.append(np.full(self._n_tip, np.inf))
+        # guard n . P >= c: off (-inf) unless a guard is given
+        lbg.append(reach_buffer_mm * taper if guard else np.full(self._n_guard, -np.inf))
+        ubg.append(np.full(self._n_guard, np.inf))
         return np.concatenate(lbg), np.concatenate(ubg)
 
     def solve(self, start: np.ndarray, goal: np.ndarray, sigma: np.ndarray, type2_sign: float,
               initial_control_points: np.ndarray, bounds: tuple[np.ndarray, np.ndarray],
-              half_plane: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> NLPSolution:
+              guard: HalfPlaneGuard | None = None) -> NLPSolution:
         """Solve from an initial guess (shape (n_ctrl, 3); its end rows are ignored).
 
-        ``half_plane`` = (nx, ny, c): the needle tip keeps ``n . tip >= c`` when the bounds
-        were made with ``tip_half_plane=True`` (ignored otherwise).
+        ``guard`` is kept when the bounds were made with ``guard=True`` (ignored otherwise).
         """
-        par = np.concatenate([start, goal, sigma, [type2_sign], half_plane])
+        par = self._parameters(start, goal, sigma, type2_sign, guard)
         x0 = np.asarray(initial_control_points, dtype=float)[1:-1].ravel()
         lbg, ubg = bounds
         t0 = time.perf_counter()
@@ -320,11 +320,17 @@ class PathNLP:
         joint = W_JOINT * float(np.sum(self.robot.l1 ** 2 * chord_sq)) / (self.size.collocation_u().size + 1)
         return length + joint
 
+    @staticmethod
+    def _parameters(start: np.ndarray, goal: np.ndarray, sigma: np.ndarray, type2_sign: float,
+                    guard: HalfPlaneGuard | None) -> np.ndarray:
+        g = (0.0, 0.0, 0.0, 0.0, 0.0) if guard is None else (*guard.normal, guard.offset_mm, *guard.point_mm)
+        return np.concatenate([start, goal, sigma, [type2_sign], g])
+
     def evaluate(self, control_points: np.ndarray, start: np.ndarray, goal: np.ndarray,
                  sigma: np.ndarray, type2_sign: float,
-                 half_plane: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> tuple[np.ndarray, float]:
+                 guard: HalfPlaneGuard | None = None) -> tuple[np.ndarray, float]:
         """Constraint values and cost at given control points (for tests and diagnosis)."""
-        par = np.concatenate([start, goal, sigma, [type2_sign], half_plane])
+        par = self._parameters(start, goal, sigma, type2_sign, guard)
         g, f = self._g_fun(np.asarray(control_points, dtype=float)[1:-1].ravel(), par)
         return np.asarray(g).ravel(), float(f)
 

@@ -1,6 +1,6 @@
 """Minimum-time jerk-limited motion along a path: a fixed-size NLP (CasADi, IPOPT).
 
-The timing parameter w runs from 0 to W along the path (see :mod:`needleplan.timing`).
+The timing parameter w runs from 0 to W along the path (see :mod:`needleplan.timing.reparam`).
 K + 1 nodes ``0 = w_0 < ... < w_K = W`` are fixed; between two nodes the motion has a
 constant jerk ``j_k`` for a time ``dt_k``. The variables are the piece durations dt (K,),
 the speed v and acceleration a at every node (K + 1,) and the jerks j (K,)::
@@ -11,21 +11,23 @@ the speed v and acceleration a at every node (K + 1,) and the jerks j (K,)::
                a_{k+1} = a_k + j_k dt_k
                v_0 = a_0 = v_K = a_K = 0,  v_k >= 0,  dt_k >= DT_MIN T0
                and at every node, for every coordinate i with derivatives e1, e2, e3 in w
-               there (the chain rule, jerk_pieces.chain_rule3):
+               there (the chain rule, :func:`~needleplan.timing.pieces.chain_rule3`):
                |e1 v|                      <= V_i     (a bound on v_k)
                |e2 v**2 + e1 a|            <= A_i
                |e3 v**3 + 3 e2 v a + e1 j| <= J_i     (the jerk of the piece before and after)
+               and the same three in the middle (in time) of every piece, with e1, e2, e3
+               interpolated linearly in w between the piece's nodes
 
 Where the path's third derivative jumps (at its knots, where the caller puts nodes), the
-jerk row of each side uses that side's e3. The limits hold at the nodes only; the caller
-checks the timed motion densely and tightens nodes or slows time where needed.
+jerk row of each side uses that side's e3. The limits hold at the nodes and (up to the
+interpolation) the pieces' middles; the certify step checks the timed motion densely and
+slows it where needed.
 
 The problem is solved in units that make it O(1) whatever the move's size: w over its end
 W and time over the guess's duration T0 (so a move of a micrometre converges as one of a
-decimetre). The solver for a (K, m) is built once (~0.1 s for K = 30, m = 3) and shared
-between threads, one solve at a time. From a first law that meets the limits, IPOPT takes
-7-18 iterations, median 14 (about 8 ms for K = 30, m = 3 on the 2-core benchmark machine,
-measured on the benchmark's 30 short moves); it is stopped after MAX_ITER.
+decimetre). The solver for a (K, m) is built once and shared between threads, one solve at
+a time; IPOPT is stopped after MAX_ITER iterations (benchmarks/RESULTS.md gives the
+iteration counts and times measured).
 
 Units: seconds and units of w; limits in units of the coordinates per s, s**2, s**3.
 """
@@ -37,15 +39,15 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .cache import BuildOnce
-from .errors import PlanningFailedError
-from .jerk_pieces import chain_rule3, piece_state
+from ..cache import BuildOnce
+from .generator import NoProposal
+from .pieces import chain_rule3, piece_state
 
 DT_MIN = 1e-5          # shortest piece, as a share of the guess's duration: no piece collapses
-MAX_ITER = 50          # IPOPT iterations (see the module docstring for a normal solve)
+MAX_ITER = 50          # IPOPT iterations
 
 
-class MinimumTimeFailed(PlanningFailedError):
+class MinimumTimeFailed(NoProposal):
     """The minimum-time NLP has no answer: IPOPT did not converge, or the data are not finite."""
 
 
@@ -99,8 +101,8 @@ class MinimumTimeNLP:
         self.pieces, self.coordinates = k_n, m
         dt, v, a, j = (ca.SX.sym(n, s) for n, s in (("dt", k_n), ("v", k_n + 1), ("a", k_n + 1), ("j", k_n)))
         w = ca.SX.sym("w", k_n + 1)
-        e1, e2, e3b, e3a, acc, jerk = (ca.SX.sym(n, k_n + 1, m)
-                                       for n in ("e1", "e2", "e3b", "e3a", "A", "J"))
+        e1, e2, e3b, e3a, vel, acc, jerk = (ca.SX.sym(n, k_n + 1, m)
+                                            for n in ("e1", "e2", "e3b", "e3a", "V", "A", "J"))
         rows: list[Any] = []
         for k in range(k_n):
             end = piece_state(w[k], v[k], a[k], j[k], dt[k])
@@ -114,11 +116,21 @@ class MinimumTimeNLP:
                     if n == 0:
                         rows.append(joint_acc / acc[k, i])
                     rows.append(joint_jerk / jerk[k, i])
+        # the middle of every piece, its coordinate derivatives interpolated between the nodes
+        for k in range(k_n):
+            w_m, v_m, a_m = piece_state(w[k], v[k], a[k], j[k], dt[k] / 2.0)
+            lam = (w_m - w[k]) / (w[k + 1] - w[k])
+            for i in range(m):
+                d1 = (1 - lam) * e1[k, i] + lam * e1[k + 1, i]
+                d2 = (1 - lam) * e2[k, i] + lam * e2[k + 1, i]
+                d3 = (1 - lam) * e3a[k, i] + lam * e3b[k + 1, i]
+                joint_vel, joint_acc, joint_jerk = chain_rule3(d1, d2, d3, v_m, a_m, j[k])
+                rows += [joint_vel / vel[k, i], joint_acc / acc[k, i], joint_jerk / jerk[k, i]]
         g = ca.vertcat(*rows)
         self._lbg = np.concatenate([np.zeros(n_eq), -np.ones(g.numel() - n_eq)])
         self._ubg = np.concatenate([np.zeros(n_eq), np.ones(g.numel() - n_eq)])
         x = ca.vertcat(dt, v, a, j)
-        p = ca.vertcat(w, *(ca.vec(s) for s in (e1, e2, e3b, e3a, acc, jerk)))
+        p = ca.vertcat(w, *(ca.vec(s) for s in (e1, e2, e3b, e3a, vel, acc, jerk)))
         opts: dict[str, Any] = {
             "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": MAX_ITER,
             "show_eval_warnings": False, "calc_lam_p": False,
@@ -166,7 +178,8 @@ class MinimumTimeNLP:
         ubx = np.concatenate([inf, v_cap, [0.0], inf[1:], [0.0], inf])
         x0 = np.concatenate([np.maximum(guess.dt_s / t_end, DT_MIN), np.minimum(guess.v / v_scale, v_cap),
                              guess.a / a_scale, guess.jerk / j_scale])
-        p = np.concatenate([nodes.w / w_end] + [np.ravel(s, order="F") for s in (e1, e2, e3b, e3a, lim[1], lim[2])])
+        p = np.concatenate([nodes.w / w_end] + [np.ravel(s, order="F") for s in (e1, e2, e3b, e3a, lim[0], lim[1],
+                                                                                   lim[2])])
         with self._lock:
             sol = self._solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg)
             stats = self._solver.stats()

@@ -1,0 +1,79 @@
+"""Initial guesses of the path NLP, in the order they are tried (made only when needed).
+
+A given previous solution comes first. The straight line comes next when it is nearly
+feasible; when it crosses a type-2 singularity or leaves the reach by more than a few mm, a
+shortest path over the feasibility grid (:mod:`~needleplan.planning.roadmap`) goes first
+instead. Detours via well-conditioned hub poses (:func:`hubs`) come last.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+
+import numpy as np
+
+from .. import kinematics as kin
+from ..path import Path, polyline_control_points, straight_control_points
+from ..robot import Robot
+from . import roadmap
+from .path_check import check_path
+
+#: A straight line whose only violations are reach margins short by less than this (mm) is
+#: tried first.
+NEARLY_FEASIBLE_MM = 5.0
+
+
+def hubs(robot: Robot, mode: str, sign: float) -> np.ndarray:
+    """Up to 8 spread-out poses with the best clearance in ``mode`` on ``sign``'s side,
+    shape (H, 3) (mm, mm, rad)."""
+    b = robot.base_xy
+    span = float(np.max(np.linalg.norm(b - b.mean(axis=0), axis=1)))
+    c = b.mean(axis=0)
+    xs = np.linspace(-0.6 * span, 0.6 * span, 25) + c[0]
+    ys = np.linspace(-0.6 * span, 0.6 * span, 25) + c[1]
+    ph = np.radians(np.arange(-60.0, 61.0, 10.0))
+    grid = np.stack(np.meshgrid(xs, ys, ph, indexing="ij"), axis=-1).reshape(-1, 3)
+    m = np.min(kin.reach_margins(robot, grid), axis=1) - robot.planning.reach_margin_mm
+    with np.errstate(invalid="ignore"):
+        t2 = sign * kin.type2_index(robot, grid, mode) - robot.planning.type2_min
+    score = np.minimum(m, 50.0 * t2)
+    ok = np.isfinite(score) & (score > 0)
+    cand, sc = grid[ok], score[ok]
+    order = np.argsort(-sc)
+    chosen: list[np.ndarray] = []
+    for k in order:
+        p = cand[k]
+        if all(np.hypot(*(p[:2] - o[:2])) > 0.25 * span for o in chosen):
+            chosen.append(p)
+        if len(chosen) >= 8:
+            break
+    return np.array(chosen).reshape(-1, 3)
+
+
+def initial_guesses(robot: Robot, start: np.ndarray, goal: np.ndarray, mode: str, sign: float, n_ctrl: int,
+                    hub_poses: np.ndarray, max_hubs: int,
+                    previous: Path | None = None) -> Iterator[tuple[str, np.ndarray]]:
+    """(name, control points (n_ctrl, 3)) of each initial guess, in order (see the module
+    docstring); ``hub_poses`` from :func:`hubs`."""
+    if previous is not None and previous.control_points.shape[0] == n_ctrl:
+        q = previous.control_points.copy()
+        g = np.linspace(0.0, 1.0, n_ctrl)[:, None]
+        yield "previous solution", q + (1 - g) * (start - q[0]) + g * (goal - q[-1])
+    straight = straight_control_points(start, goal, n_ctrl)
+    line = check_path(robot, Path(straight), mode, sign, travel_per_sample_mm=1.0)
+    nearly = all(v.constraint == "reach_margin" and v.amount < NEARLY_FEASIBLE_MM for v in line.violations)
+    if nearly:
+        yield "straight line", straight
+    grid = roadmap.grid_path(roadmap.cached_grid(robot, mode, sign), start, goal)
+    if grid is not None:
+        yield "grid search", polyline_control_points(grid, n_ctrl)
+    if not nearly:
+        yield "straight line", straight
+    if hub_poses.size:
+        w = np.array([1.0, 1.0, robot.platform_rho_mm])
+        detour = np.linalg.norm((hub_poses - start) * w, axis=1) + np.linalg.norm((goal - hub_poses) * w, axis=1)
+        for k in np.argsort(detour)[:max_hubs]:
+            h = hub_poses[k]
+            yield (f"detour via ({h[0]:.0f}, {h[1]:.0f}, {math.degrees(h[2]):.0f} deg)",
+                   polyline_control_points(np.stack([start, h, goal]), n_ctrl))

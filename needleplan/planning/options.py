@@ -1,0 +1,62 @@
+"""Options of the planner (the defaults are what the benchmarks measure)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..errors import InputError
+from .path_nlp import NLPSize
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """Tuning of the planner.
+
+    Attributes
+    ----------
+    size : NLPSize
+        Control points and collocation density of the path NLP.
+    reach_buffer_mm, type2_buffer, joint_buffer_deg : float
+        Extra margin the NLP keeps at its collocation points, tapering to zero at the ends,
+        so that the dense check between them usually passes first time.
+    max_hubs : int
+        Detour initial guesses tried after the straight line fails.
+    verify_rate_hz : float
+        Sampling rate of the time law's certification and of the final independent
+        verification (>= 1000).
+    step_factor : float
+        Each knot span may move at most this many times the straight line's span.
+    minimum_time : bool or None
+        Refine the time law by the minimum-time NLP on every move (True), never (False),
+        or on short moves only (None; see :func:`needleplan.timing.time_parameterize`).
+
+    Raises
+    ------
+    InputError
+        A value of the wrong type or out of range.
+    """
+
+    size: NLPSize = NLPSize()
+    reach_buffer_mm: float = 1.0
+    type2_buffer: float = 0.03
+    joint_buffer_deg: float = 0.5
+    max_hubs: int = 4
+    verify_rate_hz: float = 1000.0
+    step_factor: float = 3.0
+    minimum_time: bool | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.size, NLPSize):
+            raise InputError(f"size must be an NLPSize, got {self.size!r}")
+        for name in ("reach_buffer_mm", "type2_buffer", "joint_buffer_deg", "step_factor"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+                raise InputError(f"{name} must be a finite number >= 0, got {v!r}")
+        if isinstance(self.max_hubs, bool) or not isinstance(self.max_hubs, int) or self.max_hubs < 0:
+            raise InputError(f"max_hubs must be an int >= 0, got {self.max_hubs!r}")
+        r = self.verify_rate_hz
+        if isinstance(r, bool) or not isinstance(r, int | float) or not (1000.0 <= r <= 100_000.0):
+            raise InputError(f"verify_rate_hz must be a number in [1000, 100000] Hz, got {r!r}")
+        if not (self.minimum_time is None or isinstance(self.minimum_time, bool)):
+            raise InputError(f"minimum_time must be True, False or None, got {self.minimum_time!r}")

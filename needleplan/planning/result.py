@@ -1,0 +1,109 @@
+"""What a plan returns: the verified motion, its margins, and how it was found."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..kinematics import Pose
+from ..path import Path
+from ..robot import Robot
+from ..samples import Samples
+from ..timing import Candidate, Trajectory
+from ..verification import VerificationReport
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One path NLP solve (or dense check): which mode, which initial guess, how it went.
+
+    Attributes
+    ----------
+    mode, guess : str
+    success : bool
+    status : str
+        IPOPT's return status, ``"rejected"`` (dense check) or ``"skipped"`` (lower bound).
+    cost : float
+        Objective (mm**2), or the lower bound for a skipped mode.
+    iterations : int
+    solve_ms : float
+    note : str
+    """
+
+    mode: str
+    guess: str
+    success: bool
+    status: str
+    cost: float
+    iterations: int
+    solve_ms: float
+    note: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """A verified plan (millimetres, radians, seconds).
+
+    Attributes
+    ----------
+    robot : Robot
+    start, goal : Pose
+        As planned (the goal's rotation is the equivalent nearest the start's).
+    mode : str
+        Working mode kept throughout, e.g. ``"+-+"``.
+    path : Path
+        The platform path (B-spline control points, shape (n, 3)).
+    trajectory : Trajectory
+        Timed motion; ``trajectory.sample(t)`` gives poses and joint states.
+    cost : float
+        Path NLP objective of the chosen path (mm**2, see :mod:`needleplan.planning.path_nlp`).
+    mode_costs : dict of str to float
+        Objective per working mode that was solved (modes skipped by the lower bound and
+        failed modes are absent; see ``attempts``).
+    min_reach_margin_mm : ndarray, shape (3,)
+        Smallest reach margin of each leg over the path, mm.
+    min_type2_index : float
+        Smallest |type-2 index| over the path.
+    path_length_mm : float
+        Length travelled by the platform centre, mm.
+    plan_ms, nlp_ms : float
+        Wall time of the whole plan and of the NLP solves in it, ms.
+    attempts : tuple of Attempt
+        Every path NLP solve, in order.
+    timing : tuple of Candidate
+        Every time-law generator's outcome (:func:`needleplan.timing.time_parameterize`).
+    verification : VerificationReport
+        The independent check of the trajectory sampled at the verification rate.
+    """
+
+    robot: Robot
+    start: Pose
+    goal: Pose
+    mode: str
+    path: Path
+    trajectory: Trajectory
+    cost: float
+    mode_costs: dict[str, float]
+    min_reach_margin_mm: np.ndarray
+    min_type2_index: float
+    path_length_mm: float
+    plan_ms: float
+    nlp_ms: float
+    attempts: tuple[Attempt, ...]
+    timing: tuple[Candidate, ...]
+    verification: VerificationReport
+
+    @property
+    def duration_s(self) -> float:
+        """Duration of the motion, s."""
+        return self.trajectory.duration_s
+
+    def sample(self, t_s: Any) -> Samples:
+        """Trajectory samples at times ``t_s`` (s); see :meth:`Trajectory.sample`."""
+        return self.trajectory.sample(np.asarray(t_s, dtype=float))
+
+    def sample_rate(self, rate_hz: float) -> Samples:
+        """Samples at ``rate_hz`` from 0 to the end time (last sample exactly at the end)."""
+        return self.trajectory.sample_rate(rate_hz)

@@ -1,0 +1,143 @@
+"""Generator: the minimum-time jerk-limited law through nodes on the path, refined from the
+fastest certified law so far (:mod:`needleplan.timing.jerk_nlp`).
+
+The nodes are fixed in the incumbent's timing parameter w: every interior knot of the path
+(where the path's third derivative, so the joints' jerk, jumps; each side gets its own
+third derivative) when there are at most ``PIECES // 2`` of them, the others evenly spaced
+in the incumbent's time, which puts them close together where the motion is slow or
+changes fast. The NLP keeps the limits at its nodes only (at ``NODE_SHARE`` of them); the
+generator tightens nodes where its estimate finds an excess between them, and the certify
+step checks the result exactly.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .certification import estimated_ratios, slowdown_factor
+from .derivatives import KNOT_OFFSET
+from .generator import Generator, NoProposal, Proposal
+from .jerk_nlp import DT_MIN, MotionAtNodes, NodeDerivatives, minimum_time_nlp
+from .law import TimeLaw
+from .pieces import chain3
+from .reparam import Reparam
+
+if TYPE_CHECKING:
+    from .certification import Certified
+    from .derivatives import TimingProblem
+
+#: Pieces of the NLP (the path's knots among its nodes).
+PIECES = 30
+#: Share of each limit the NLP plans for at its nodes.
+NODE_SHARE = 0.995
+#: Largest number of solves, and the estimated excess above which nodes are tightened.
+SOLVES = 3
+TIGHTEN_ABOVE = 1.01
+#: Points per piece of the excess estimate.
+POINTS_PER_PIECE = 9
+
+
+def refine_nodes(problem: TimingProblem, reparam: Reparam, law: TimeLaw) -> NodeDerivatives:
+    """Nodes in w with every coordinate's derivatives in w there (see the module docstring)."""
+    spans = problem.path.spans
+    knots_u = np.arange(1.0, float(spans))
+    if knots_u.size > PIECES // 2:
+        knots_u = knots_u[:0]
+    w_knots = reparam.w(knots_u)
+    w_time = law.evaluate(np.linspace(0.0, law.duration_s, PIECES - knots_u.size + 1))[0]
+    w_time[0], w_time[-1] = 0.0, law.w_end
+    # a time node next to a knot would leave a piece of no length: move it halfway to the
+    # next node on its other side
+    for wk in w_knots:
+        k = int(np.argmin(np.abs(w_time - wk)))
+        if 0 < k < w_time.size - 1 and abs(w_time[k] - wk) < 1e-3 * (w_time[k + 1] - w_time[k - 1]):
+            w_time[k] = 0.5 * (w_time[k + 1] + wk) if w_time[k] >= wk else 0.5 * (w_time[k - 1] + wk)
+    order = np.argsort(np.concatenate([w_time, w_knots]), kind="stable")
+    w = np.concatenate([w_time, w_knots])[order]
+    at_knot = np.concatenate([np.zeros(w_time.size, bool), np.ones(knots_u.size, bool)])[order]
+    u = reparam.invert(w)[0]
+    u[at_knot] = knots_u            # in order: the knots are increasing, and so is w
+    n, k = u.size, knots_u.size
+    # one pass: the nodes, then each knot's two sides
+    uu = np.concatenate([u, knots_u - KNOT_OFFSET, knots_u + KNOT_OFFSET])
+    e1, e2, e3 = chain3(*problem.derivatives(uu), *reparam.inverse_derivatives(uu))
+    e3_before, e3_after = e3[:n].copy(), e3[:n].copy()
+    e3_before[at_knot], e3_after[at_knot] = e3[n:n + k], e3[n + k:]
+    return NodeDerivatives(w, e1[:n], e2[:n], e3_before, e3_after)
+
+
+def motion_at(law: TimeLaw, w_nodes: np.ndarray) -> MotionAtNodes:
+    """The motion of ``law`` through the nodes: times by interpolation of w(t) (increasing)."""
+    t_dense = np.linspace(0.0, law.duration_s, 2049)
+    t = np.interp(w_nodes, law.evaluate(t_dense)[0], t_dense)
+    t[0], t[-1] = 0.0, law.duration_s
+    _, v, a, _ = law.evaluate(t)
+    dt = np.maximum(np.diff(t), DT_MIN * law.duration_s)
+    return MotionAtNodes(dt, v, a, np.diff(a) / dt)
+
+
+class MinimumTime(Generator):
+    """The minimum-time NLP through nodes fixed in the incumbent's timing parameter.
+
+    The NLP keeps the limits at its nodes; between them a piece may exceed them. Each
+    solve's excess per piece is estimated (:func:`~.certification.estimated_ratios`); where
+    a piece exceeds a limit by more than ``TIGHTEN_ABOVE``, its nodes' share of that limit
+    is lowered by the excess and the NLP solved again (at most ``SOLVES`` times). The
+    solve whose law is estimated fastest once slowed to the limits is proposed.
+    """
+
+    name = "minimum-time NLP"
+
+    def propose(self, problem: TimingProblem, incumbent: Certified | None) -> Proposal:
+        if incumbent is None:
+            raise NoProposal("minimum-time NLP: no law to start from")
+        traj = incumbent.trajectory
+        reparam, start = traj.reparam, traj.law
+        nodes = refine_nodes(problem, reparam, start)
+        bound = problem.bound
+        m = bound.shape[1]
+        nlp = minimum_time_nlp(PIECES, m)
+        share = np.full((3, PIECES + 1), NODE_SHARE)
+        guess = motion_at(start, nodes.w)
+        best: tuple[float, TimeLaw] | None = None
+        reason = ""
+        for _ in range(SOLVES):
+            limits = share[:, :, None] * bound[:, None, :]
+            try:
+                sol = nlp.solve(nodes, np.ascontiguousarray(limits), guess)
+            except NoProposal as exc:
+                reason = str(exc)
+                break
+            law = TimeLaw.from_pieces(sol.dt_s, nodes.w[:-1], sol.v[:-1], sol.a[:-1], sol.jerk, nodes.w[-1])
+            if not law.joins_up():
+                reason = "minimum-time NLP: the pieces do not join up"
+                break
+            if law.min_speed() < -1e-9 * float(np.max(sol.v)):
+                reason = "minimum-time NLP: the motion would move backwards"
+                break
+            per_piece = _piece_ratios(problem, reparam, law)                 # (3, K)
+            slowed = law.duration_s * slowdown_factor(np.max(per_piece, axis=1))
+            if best is None or slowed < best[0]:
+                best = (slowed, law)
+            if np.max(per_piece) <= TIGHTEN_ABOVE:
+                break
+            # a node takes the tighter of its two pieces' factors
+            factor = 1.0 / np.maximum(per_piece, 1.0)
+            share *= np.minimum(np.append(factor, np.ones((3, 1)), axis=1), np.insert(factor, 0, 1.0, axis=1))
+            guess = sol
+        if best is None:
+            raise NoProposal(reason or "minimum-time NLP: no solve")
+        if best[0] >= start.duration_s:
+            raise NoProposal("minimum-time NLP: not faster than the law it started from")
+        return Proposal(self.name, reparam, best[1])
+
+
+def _piece_ratios(problem: TimingProblem, reparam: Reparam, law: TimeLaw) -> np.ndarray:
+    """Estimated peak velocity, acceleration and jerk ratios of each piece, shape (3, K)."""
+    frac = np.linspace(0.0, 1.0, POINTS_PER_PIECE)
+    frac[0], frac[-1] = 1e-9, 1.0 - 1e-9
+    t = (law.t0_s[:, None] + law.piece_durations[:, None] * frac[None, :]).ravel()
+    r = estimated_ratios(problem, reparam, law, t)
+    return np.max(r.reshape(3, law.t0_s.size, frac.size), axis=2)

@@ -1,0 +1,236 @@
+"""Time a path: generators propose, one step certifies, the fastest certified law wins.
+
+:func:`time_parameterize` runs the base generators (:class:`~.phase_plane.PhasePlane`,
+:class:`~.sections.RuckigSections`), certifies each proposal
+(:func:`~.certification.certify`), then, for short moves or on request, refines the fastest by
+the minimum-time NLP (:class:`~.minimum_time.MinimumTime`) and certifies that too. When
+no generator proposes, one ruckig motion over the whole path
+(:class:`~.sections.SingleSection`) does. The result carries every candidate's outcome.
+
+Units: radians and seconds (and each extra coordinate's unit).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..path import Path
+from ..robot import Robot
+from ..samples import Samples
+from .certification import CertificationError, Certified, certify, estimate
+from .derivatives import ExtraCoordinate, Limits, TimingProblem
+from .generator import Generator, NoProposal, Proposal
+from .law import TimeLaw
+from .minimum_time import MinimumTime
+from .phase_plane import PhasePlane
+from .reparam import Reparam
+from .sections import RuckigSections, SingleSection
+from .trajectory import Trajectory
+
+#: Moves that would take at most this long at their velocity limits all along are refined by
+#: the minimum-time NLP when ``minimum_time`` is None: their start and stop phases are all
+#: of the move, where the other generators lose most.
+SHORT_MOVE_S = 1.0
+#: A proposal estimated within this share of the fastest certified law is certified too
+#: (the estimate reads the derivatives between grid points by interpolation).
+ESTIMATE_MARGIN = 0.01
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """What one generator gave.
+
+    Attributes
+    ----------
+    generator : str
+    status : str
+        ``"certified"``, ``"no proposal"``, ``"not certified"``, or ``"proposed"``: not
+        certified because its estimate (:func:`~.certification.estimate`) could not beat
+        a certified law.
+    proposed_s, certified_s : float
+        Duration as proposed and once certified, s (NaN when absent).
+    estimated_s : float
+        The estimate of the certified duration, s (NaN when nothing was proposed).
+    slowdown : float
+        Time scale the certify step applied (NaN when not certified).
+    ms : float
+        Wall time of proposing and certifying, ms.
+    reason : str
+        Why there is no certified law (empty when certified).
+    """
+
+    generator: str
+    status: str
+    proposed_s: float
+    certified_s: float
+    estimated_s: float
+    slowdown: float
+    ms: float
+    reason: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class Timing:
+    """A certified time law for a path.
+
+    Attributes
+    ----------
+    trajectory : Trajectory
+        The fastest certified motion.
+    samples : Samples
+        It, sampled at the check rate (what the limits were certified on).
+    generator : str
+        The generator of the chosen law.
+    candidates : tuple of Candidate
+        Every generator's outcome, in the order they ran.
+    """
+
+    trajectory: Trajectory
+    samples: Samples
+    generator: str
+    candidates: tuple[Candidate, ...]
+
+    @property
+    def duration_s(self) -> float:
+        """Duration, s."""
+        return self.trajectory.duration_s
+
+
+def base_generators() -> tuple[Generator, ...]:
+    """The generators every path is timed with, in the order they run."""
+    return (PhasePlane(), RuckigSections())
+
+
+def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraCoordinate] = (),
+                      check_rate_hz: float = 1000.0, minimum_time: bool | None = None,
+                      limits: Limits | None = None, start_theta_rad: np.ndarray | None = None,
+                      generators: Sequence[Generator] | None = None) -> Timing:
+    """Time ``path`` (followed exactly in ``mode``) under velocity, acceleration and jerk limits.
+
+    Parameters
+    ----------
+    robot, path, mode :
+        The path is followed exactly in ``mode``.
+    extra : sequence of ExtraCoordinate
+        More coordinates with limits of their own (e.g. the needle tip's travel).
+    check_rate_hz : float
+        Rate of the certify step's samples (returned as ``Timing.samples``).
+    minimum_time : bool or None
+        Refine the fastest base law by the minimum-time NLP: always (True), never (False),
+        or for short moves (None): those whose :func:`cruise_time_s` is at most
+        ``SHORT_MOVE_S``.
+    limits : Limits, optional
+        Bounds of every coordinate (joints, then extras); default the robot's joint limits
+        and each extra's.
+    start_theta_rad : ndarray, shape (3,), optional
+        Continuous joint angles at the start (turns included) for the trajectory.
+    generators : sequence of Generator, optional
+        Base generators instead of :func:`base_generators` (for measurements).
+
+    Returns
+    -------
+    Timing
+        Starts and ends at rest; every limit holds at every checked point.
+
+    Raises
+    ------
+    PlanningFailedError
+        The path passes a singular configuration (infinite joint rates).
+    """
+    problem = TimingProblem.create(robot, path, mode, extra=extra, limits=limits, check_rate_hz=check_rate_hz)
+    if float(np.max(np.ptp(path.control_points, axis=0))) < 1e-12:
+        traj = Trajectory(robot, path, mode, Reparam.identity(float(path.spans)), TimeLaw.still(float(path.spans)),
+                          start_theta_rad)
+        return Timing(traj, traj.sample_rate(check_rate_hz), "still", ())
+    _ = problem.grid          # raises for a singular path before any generator runs
+    runs: list[_Run] = []
+    for gen in (base_generators() if generators is None else generators):
+        runs.append(_Run(gen.name))
+        runs[-1].propose(gen, problem, None)
+    best = _certify_best(problem, runs, start_theta_rad)
+    if best is not None and (minimum_time or (minimum_time is None and cruise_time_s(problem) <= SHORT_MOVE_S)):
+        run = _Run(MinimumTime.name)
+        runs.append(run)
+        run.propose(MinimumTime(), problem, best)
+        best = _certify_best(problem, runs, start_theta_rad)
+    if best is None:
+        run = _Run(SingleSection.name)
+        runs.append(run)
+        run.propose(SingleSection(), problem, None)
+        best = _certify_best(problem, runs, start_theta_rad)
+    if best is None:
+        reasons = "; ".join(f"{r.name}: {r.reason}" for r in runs)
+        raise CertificationError(f"no time law could be certified ({reasons})")
+    return Timing(best.trajectory, best.samples, best.proposal.generator, tuple(r.report() for r in runs))
+
+
+class _Run:
+    """One generator's proposal, its estimate and (when it came to that) its certification."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.proposal: Proposal | None = None
+        self.estimate_s = math.inf
+        self.certified: Certified | None = None
+        self.status = "not run"
+        self.reason = ""
+        self.ms = 0.0
+
+    def propose(self, gen: Generator, problem: TimingProblem, incumbent: Certified | None) -> None:
+        t0 = time.perf_counter()
+        try:
+            self.proposal = gen.propose(problem, incumbent)
+            self.estimate_s = estimate(problem, self.proposal)
+            self.status = "proposed"
+        except NoProposal as exc:
+            self.status, self.reason = "no proposal", str(exc)
+        self.ms += _ms(t0)
+
+    def certify(self, problem: TimingProblem, start_theta_rad: np.ndarray | None) -> None:
+        assert self.proposal is not None
+        t0 = time.perf_counter()
+        try:
+            self.certified = certify(problem, self.proposal, start_theta_rad)
+            self.status = "certified"
+        except CertificationError as exc:
+            self.status, self.reason = "not certified", str(exc)
+        self.ms += _ms(t0)
+
+    def report(self) -> Candidate:
+        nan = float("nan")
+        c = self.certified
+        return Candidate(self.name, self.status, self.proposal.law.duration_s if self.proposal else nan,
+                         c.duration_s if c else nan, self.estimate_s if self.proposal else nan,
+                         c.slowdown if c else nan, self.ms, self.reason)
+
+
+def _certify_best(problem: TimingProblem, runs: list[_Run], start_theta_rad: np.ndarray | None) -> Certified | None:
+    """Certify proposals in the order of their estimates until no uncertified one is
+    estimated faster than the fastest certified law; that law."""
+    while True:
+        done = [r.certified for r in runs if r.certified is not None]
+        best = min(done, key=lambda c: c.duration_s) if done else None
+        waiting = [r for r in runs if r.status == "proposed"]
+        if not waiting:
+            return best
+        nxt = min(waiting, key=lambda r: r.estimate_s)
+        if best is not None and nxt.estimate_s >= best.duration_s * (1.0 - ESTIMATE_MARGIN):
+            return best
+        nxt.certify(problem, start_theta_rad)
+
+
+def cruise_time_s(problem: TimingProblem) -> float:
+    """How long the path would take at its velocity limits all along (no speeding up or
+    slowing down), s: the integral of du / min_i(V_i / |d1_i|) over the grid."""
+    g = problem.grid
+    inv = np.max(np.abs(g.d1) / problem.limits.velocity, axis=1)
+    return float(np.sum(0.5 * (inv[1:] + inv[:-1]) * np.diff(g.u)))
+
+
+def _ms(t0: float) -> float:
+    return (time.perf_counter() - t0) * 1e3

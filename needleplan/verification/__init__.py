@@ -1,0 +1,12 @@
+"""The independent check of a sampled trajectory (numpy kinematics only, never the NLP).
+
+:func:`verify` runs every check of :mod:`.checks` and reports in a
+:class:`VerificationReport`; :func:`check_samples` raises on a bad trajectory.
+"""
+
+from __future__ import annotations
+
+from .report import Tolerances, VerificationReport
+from .verifier import check_samples, verify
+
+__all__ = ["Tolerances", "VerificationReport", "check_samples", "verify"]
