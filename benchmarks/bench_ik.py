@@ -37,7 +37,7 @@ def _best_time(fn: Callable[[], object], repeat: int) -> float:
 
 
 def seed_leg_ik(tx: float, ty: float, l1: float, l2: float) -> tuple[float, float, float, float] | None:
-    """The seed's IK.m for one leg (radians): (theta+, psi+, theta-, psi-) or None."""
+    """The coursework report's IK.m for one leg (radians): (theta+, psi+, theta-, psi-) or None."""
     cos_psi = (tx * tx + ty * ty - l1 * l1 - l2 * l2) / (2 * l1 * l2)
     if tx * tx + ty * ty >= (l1 + l2) ** 2 or cos_psi < -1:
         return None
@@ -90,7 +90,7 @@ def main() -> None:
     print(f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}")
     print(f"batch: {n} legs / {n} poses, best of {args.repeat}; max |leg_ik - seed| = {err:.1e} rad")
     print(f"{'method':<34} {'time_s':>9} {'leg_solutions_per_s':>20} {'vs_baseline':>12}")
-    print(f"{'baseline: the coursework report's IK.m, math, 1 leg':<34} {t_base:>9.4f} {base_rate:>20,.0f} {1.0:>11.1f}x")
+    print(f"{'baseline: coursework IK.m, math, 1 leg':<34} {t_base:>9.4f} {base_rate:>20,.0f} {1.0:>11.1f}x")
     print(f"{'kinematics.leg_ik (1 leg, 2 br.)':<34} {t_leg:>9.4f} {leg_rate:>20,.0f} {leg_rate / base_rate:>11.1f}x")
     print(f"{'kinematics.ik (3 legs per pose)':<34} {t_ik:>9.4f} {ik_rate:>20,.0f} {ik_rate / base_rate:>11.1f}x")
     verdict = "meets" if min(leg_rate, ik_rate) >= GOAL_PER_S else "BELOW"

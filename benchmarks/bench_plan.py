@@ -2,7 +2,7 @@
 
 Run:  python benchmarks/bench_plan.py [--repeats 30] [--pairs 60] [--json out.json]
 
-* seed move (0,0,0) -> (60,60,30 deg): cold plan (builds the NLP), then warm medians of the
+* reference move (0,0,0) -> (60,60,30 deg): cold plan (builds the NLP), then warm medians of the
   whole plan() and of its NLP solves (per solve and per plan);
 * the CLI command ``needleplan plan --from 0,0,0 --to 60,60,30`` wall time, median of 5 fresh
   processes (the console script next to this interpreter, else ``python -m needleplan.cli``),
@@ -229,9 +229,9 @@ def topp_ratio(robot: npl.Robot, results: list[npl.PlanResult]) -> dict[str, flo
 
 def measure(repeats: int = 30, pairs: int = 60, topp_pairs: int = 20, cli_repeats: int = 5,
             cli_env: dict[str, str] | None = None) -> dict[str, object]:
-    """All planner figures: seed move (run first, so its cold plan builds the NLP), CLI runs,
+    """All planner figures: reference move (run first, so its cold plan builds the NLP), CLI runs,
     connected-but-not-straight pairs with their baseline, and the TOPP-RA ratio (``None``
-    without toppra) over the seed move and the first ``topp_pairs`` pairs."""
+    without toppra) over the reference move and the first ``topp_pairs`` pairs."""
     robot = npl.Robot.default()
     seed = seed_move(robot, repeats)
     cli = cli_runs(cli_repeats, cli_env)
@@ -252,7 +252,7 @@ def main() -> None:
     f = measure(args.repeats, args.pairs)
     seed, hp, tr = f["seed_move"], f["hard_pairs"], f["topp_ratio"]
     wall = f["cli"]["wall_s_median"]
-    print(f"seed move: cold plan {seed['cold_plan_ms']:.0f} ms (includes building the NLP); warm plan() median "
+    print(f"reference move: cold plan {seed['cold_plan_ms']:.0f} ms (includes building the NLP); warm plan() median "
           f"{seed['warm_plan_ms_median']:.1f} ms; NLP per solve median {seed['warm_nlp_per_solve_ms_median']:.1f} ms "
           f"({seed['nlp_iterations_median']:.0f} iterations), {seed['nlp_solves_per_plan']:.1f} solves per plan "
           f"(mode auto), NLP per plan {seed['warm_nlp_per_plan_ms_median']:.1f} ms; mode {seed['mode']}, "

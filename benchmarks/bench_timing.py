@@ -119,6 +119,8 @@ BRANCHES = (
     Branch("ruckig-sections generator", (PhasePlane(),)),
     Branch("sections' velocity map w(u)", (PhasePlane(), RuckigSections(maps=("curvature",)))),
     Branch("sections' curvature map w(u)", (PhasePlane(), RuckigSections(maps=("velocity",)))),
+    Branch("sections merged at the ends", (PhasePlane(), RuckigSections(merge=(False,)))),
+    Branch("sections left unmerged", (PhasePlane(), RuckigSections(merge=(True,)))),
     Branch("minimum-time refinement of short moves", None, minimum_time=False),
 )
 
@@ -132,21 +134,23 @@ def limit_sets(count: int, seed: int = 5) -> list[np.ndarray]:
             + [np.array([[1.0] * 3, [10.0] * 3, [1.0] * 3]), np.array([[1.0] * 3, [1.0] * 3, [0.3] * 3])])
 
 
-def branches(paths: Sequence[tuple[Path, str]], factor_sets: Sequence[np.ndarray]) -> dict[str, Any]:
-    """What each branch pays on ``paths`` under each of ``factor_sets`` (:func:`limit_sets`):
-    wins (> WINS_ABOVE), the gain when it wins (the duration without it / with it: median
-    and max), the cases where it costs more than WINS_ABOVE, and the time it takes."""
+def branch_cases(plans: Sequence[npl.PlanResult], random_sets: int) -> list[tuple[npl.Robot, Path, str]]:
+    """(robot, path, mode) of every moving plan under every set of :func:`limit_sets`."""
     robot = npl.Robot.default()
-    whole, whole_ms, cases = [], [], []
-    for factors in factor_sets:
-        r = with_limits(robot, factors)
-        for path, mode in paths:
-            t0 = time.perf_counter()
-            whole.append(npl.time_parameterize(r, path, mode).duration_s)
-            whole_ms.append((time.perf_counter() - t0) * 1e3)
-            cases.append((r, path, mode))
-    out: dict[str, Any] = {"paths": len(paths), "limit_sets": len(factor_sets), "cases": len(cases),
-                           "whole_ms_median": statistics.median(whole_ms), "branches": {}}
+    return [(with_limits(robot, f), r.path, r.mode) for f in limit_sets(random_sets) for r in plans
+            if r.duration_s > 0]
+
+
+def branches(cases: Sequence[tuple[npl.Robot, Path, str]]) -> dict[str, Any]:
+    """What each branch pays on ``cases`` (robot, path, mode): wins (> WINS_ABOVE), the gain
+    when it wins (the duration without it / with it: median and max), the cases where it
+    costs more than WINS_ABOVE, and the time it takes."""
+    whole, whole_ms = [], []
+    for r, path, mode in cases:
+        t0 = time.perf_counter()
+        whole.append(npl.time_parameterize(r, path, mode).duration_s)
+        whole_ms.append((time.perf_counter() - t0) * 1e3)
+    out: dict[str, Any] = {"cases": len(cases), "whole_ms_median": statistics.median(whole_ms), "branches": {}}
     for b in BRANCHES:
         gains, ms = [], []
         for (r, path, mode), full in zip(cases, whole, strict=True):
@@ -175,7 +179,7 @@ def main() -> None:
     plans = topp_samples(robot, hard_pairs(robot, 20))
     short = short_moves(robot, 30)
     f = {"monotonicity": monotonicity(args.monotonicity), "jerk_to_infinity": jerk_to_infinity(plans, topp_duration),
-         "branches": branches([(r.path, r.mode) for r in plans + short if r.duration_s > 0], limit_sets(4))}
+         "branches": branches(branch_cases(plans + short, 4))}
     print(json.dumps(f, indent=2))
     if args.json:
         with open(args.json, "w") as fh:

@@ -7,7 +7,7 @@ Run (single process; numpy's element-wise kernels use one thread):
 It times ``needleplan.workspace_analysis.orientation_workspace`` on the coursework grid (x and y from -180
 to 180 mm in 1 mm steps, 361 x 361 cells) at the 37 orientations of the coursework report's figure 3.11
 (-90 to 90 deg in 5 deg steps), the same with a working mode (type-2 fields), and the
-seed's Matlab loop ported line by line to pure Python (its main program's workspace section
+coursework report's Matlab loop ported line by line to pure Python (its main program's workspace section
 and IK.m) on a coarser grid; the speed-up is the ratio of the times per (cell, orientation).
 Both run in this process, and their cell counts are compared.
 """
@@ -34,7 +34,7 @@ BUDGET_S = 0.15
 
 
 # ---------------------------------------------------------------------------------------
-# The seed's Matlab code, ported line by line (degrees, globals l1 and l2, no early exits)
+# The coursework report's Matlab code, ported line by line (degrees, globals l1 and l2, no early exits)
 # ---------------------------------------------------------------------------------------
 def sind(a: float) -> float:
     return math.sin(math.radians(a))

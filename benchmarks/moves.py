@@ -3,7 +3,7 @@ measurements).
 
 * :func:`hard_pairs`: random start/goal pairs in one working mode whose straight line breaks a
   margin or the type-2 bound but that a grid search over feasible poses connects;
-* :func:`topp_samples`: plans of the seed move and of such pairs;
+* :func:`topp_samples`: plans of the reference move and of such pairs;
 * :func:`short_moves`: plans of random short moves;
 * :func:`topp_duration`: TOPP-RA's time-optimal duration along a plan's path under the
   velocity and acceleration limits alone (the bench extra: pip install -e '.[bench]').
@@ -92,7 +92,7 @@ def hard_pairs(robot: npl.Robot, count: int, seed: int = 7) -> list[tuple[np.nda
 
 
 def topp_samples(robot: npl.Robot, pairs: list[tuple[np.ndarray, np.ndarray, str]]) -> list[npl.PlanResult]:
-    """Plans for the TOPP-RA ratio: the seed move, then each pair that plans (refusals skipped)."""
+    """Plans for the TOPP-RA ratio: the reference move, then each pair that plans (refusals skipped)."""
     samples = [npl.plan(robot, npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30))]
     for a, b, mode in pairs:
         try:

@@ -50,6 +50,7 @@ from typing import Any  # noqa: E402
 import bench_ik  # noqa: E402
 import bench_insertion  # noqa: E402
 import bench_plan  # noqa: E402
+import bench_timing  # noqa: E402
 import bench_workspace  # noqa: E402
 from _machine import cpu_model  # noqa: E402 - a sibling script module
 
@@ -63,16 +64,19 @@ ROWS = (
     "IK throughput, kinematics.leg_ik",
     "Workspace, coursework grid, 37 orientations",
     "Workspace, coursework grid, 37 orientations, mode +++",
-    "Plan cold, seed move",
-    "NLP per solve, seed move, warm median",
-    "NLP per plan, seed move, warm median",
-    "Whole plan(), seed move, warm median",
+    "Plan cold, reference move",
+    "NLP per solve, reference move, warm median",
+    "NLP per plan, reference move, warm median",
+    "Whole plan(), reference move, warm median",
     "Duration / TOPP-RA optimum, median",
     "Duration / TOPP-RA optimum, max",
     "Duration / TOPP-RA optimum, short moves",
     "Duration / TOPP-RA optimum, short moves the jerk limits allow under 1.3",
     "Duration / jerk-limited optimum",
     "Option minimum_time=True",
+    "Time law, one limit raised",
+    "Time law, jerk limit 100 times",
+    "Time law branch",
     "Connected-but-not-straight pairs, success",
     "Connected-but-not-straight pairs, median time",
     "CLI wall time",
@@ -87,7 +91,7 @@ COUNTS = {
     "ik_poses": (1_000_000, 100_000), "ik_repeat": (7, 3), "ik_baseline": (100_000, 10_000),
     "ws_repeat": (20, 3), "ws_port_step": (6, 15), "ws_port_repeat": (3, 1),
     "plan_repeats": (30, 5), "pairs": (60, 4), "topp_pairs": (20, 4), "short_moves": (30, 3), "cli_repeats": (5, 3),
-    "ins_repeats": (15, 3),
+    "ins_repeats": (15, 3), "monotonicity": (200, 6), "branch_limit_sets": (4, 0),
 }
 
 
@@ -98,6 +102,12 @@ class Row:
     goal: str
     baseline: str
     status: str
+
+
+def label(start: str) -> str:
+    """The entry of ROWS that is ``start`` (so the sections name their rows, not indices)."""
+    assert start in ROWS, start
+    return start
 
 
 def label_of(row: Row) -> str:
@@ -175,8 +185,9 @@ def ik_rows(f: dict[str, Any]) -> list[Row]:
     base = f["baseline_per_s"]
     goal = f"≥ {bench_ik.GOAL_PER_S / 1e6:g} M leg solutions/s, one core"
     out = []
-    for label, key, detail in ((ROWS[0], "ik_per_s", "3 legs per pose"), (ROWS[1], "leg_ik_per_s", "1 leg, 2 branches")):
-        out.append(Row(f"{label} ({detail}; {f['poses']:,} per batch, best of {f['repeat']})",
+    for what, key, detail in ((label("IK throughput, kinematics.ik"), "ik_per_s", "3 legs per pose"),
+                              (label("IK throughput, kinematics.leg_ik"), "leg_ik_per_s", "1 leg, 2 branches")):
+        out.append(Row(f"{what} ({detail}; {f['poses']:,} per batch, best of {f['repeat']})",
                        f"{f[key] / 1e6:.2f} M/s", goal,
                        f"the coursework report's IK.m in pure Python: {base / 1e6:.2f} M/s; **{f[key] / base:.1f}×**",
                        status(f[key], bench_ik.GOAL_PER_S, at_least=True)))
@@ -185,7 +196,7 @@ def ik_rows(f: dict[str, Any]) -> list[Row]:
 
 def workspace_rows(f: dict[str, Any]) -> list[Row]:
     port_ns = f["port_best_s"] / f["port_cells"] * 1e9
-    rows = [Row(f"{ROWS[2]} (361×361 cells × 37 orientations, median of {f['repeat']})",
+    rows = [Row(f"{label('Workspace, coursework grid, 37 orientations')} (361×361 cells × 37 orientations, median of {f['repeat']})",
                 f"{f['median_s'] * 1e3:.1f} ms (best {f['best_s'] * 1e3:.1f}, first call {f['first_s'] * 1e3:.0f})",
                 f"≤ {bench_workspace.BUDGET_S * 1e3:.0f} ms",
                 f"seed loop port ({f['port_step_mm']} mm grid, best of {f['port_runs']}): {port_ns:,.0f} ns per "
@@ -193,7 +204,7 @@ def workspace_rows(f: dict[str, Any]) -> list[Row]:
                 f"{f['speedup_best']:,.0f}×)",
                 status(f["median_s"], bench_workspace.BUDGET_S))]
     if "mode_median_s" in f:
-        rows.append(Row(f"{ROWS[3]} (adds type-2 fields and the singularity-free mask)",
+        rows.append(Row(f"{label('Workspace, coursework grid, 37 orientations, mode +++')} (adds type-2 fields and the singularity-free mask)",
                         f"{f['mode_median_s'] * 1e3:.0f} ms", "none set", "same grid without a mode: "
                         f"{f['mode_median_s'] / f['median_s']:.1f}× its time", "info"))
     return rows
@@ -203,17 +214,17 @@ def seed_rows(f: dict[str, Any]) -> list[Row]:
     move = "(0,0,0) → (60 mm, 60 mm, 30°), mode auto"
     warm = f["warm_plan_ms_median"]
     return [
-        Row(f"{ROWS[4]} {move}: first plan() in the process, builds the NLP", f"{f['cold_plan_ms']:.0f} ms",
+        Row(f"{label('Plan cold, reference move')} {move}: first plan() in the process, builds the NLP", f"{f['cold_plan_ms']:.0f} ms",
             "none set", f"warm plan() median {warm:.1f} ms; cold {f['cold_plan_ms'] / warm:.1f}× warm", "info"),
-        Row(f"{ROWS[5]} ({f['nlp_iterations_median']:.0f} IPOPT iterations median)",
+        Row(f"{label('NLP per solve, reference move, warm median')} ({f['nlp_iterations_median']:.0f} IPOPT iterations median)",
             f"{f['warm_nlp_per_solve_ms_median']:.1f} ms", "NLP ≤ 10 ms median",
             f"{100 * f['warm_nlp_per_solve_ms_median'] / warm:.0f} % of the warm plan()",
             status(f["warm_nlp_per_solve_ms_median"], 10.0)),
-        Row(f"{ROWS[6]} ({f['nlp_solves_per_plan']:.1f} solves per plan, mode auto; chose {f['mode']})",
+        Row(f"{label('NLP per plan, reference move, warm median')} ({f['nlp_solves_per_plan']:.1f} solves per plan, mode auto; chose {f['mode']})",
             f"{f['warm_nlp_per_plan_ms_median']:.1f} ms", "NLP ≤ 10 ms median",
             f"{100 * f['warm_nlp_per_plan_ms_median'] / warm:.0f} % of the warm plan()",
             status(f["warm_nlp_per_plan_ms_median"], 10.0)),
-        Row(f"{ROWS[7]} (NLP, timing, verification)", f"{warm:.1f} ms", "≤ 30 ms median",
+        Row(f"{label('Whole plan(), reference move, warm median')} (NLP, timing, verification)", f"{warm:.1f} ms", "≤ 30 ms median",
             f"cold plan {f['cold_plan_ms']:.0f} ms", status(warm, 30.0)),
     ]
 
@@ -221,11 +232,11 @@ def seed_rows(f: dict[str, Any]) -> list[Row]:
 def topp_rows(tr: dict[str, float] | None, n_plans: int) -> list[Row]:
     if tr is None:
         return [Row(label, "not measured", "≤ 1.3", "toppra not installed: pip install -e '.[bench]'",
-                    "not measured") for label in ROWS[8:10]]
+                    "not measured") for label in (label("Duration / TOPP-RA optimum, median"), label("Duration / TOPP-RA optimum, max"))]
     base = (f"TOPP-RA, velocity + acceleration limits only, same path; {tr['paths']} of {n_plans} plans "
-            "(seed move + random connected-but-not-straight pairs)")
-    return [Row(ROWS[8], f"{tr['median']:.3f}", "≤ 1.3", base, status(tr["median"], 1.3)),
-            Row(ROWS[9], f"{tr['max']:.3f}", "≤ 1.3", base, status(tr["max"], 1.3))]
+            "(reference move + random connected-but-not-straight pairs)")
+    return [Row(label("Duration / TOPP-RA optimum, median"), f"{tr['median']:.3f}", "≤ 1.3", base, status(tr["median"], 1.3)),
+            Row(label("Duration / TOPP-RA optimum, max"), f"{tr['max']:.3f}", "≤ 1.3", base, status(tr["max"], 1.3))]
 
 
 def reference_rows(short: dict[str, Any] | None, floor: dict[str, Any] | None, allowed: dict[str, Any] | None,
@@ -234,28 +245,28 @@ def reference_rows(short: dict[str, Any] | None, floor: dict[str, Any] | None, a
     whose floor is within the goal; all plans against the jerk-limited optimum."""
     if short is None or floor is None:
         rows = [Row(label, "not measured", "≤ 1.3", "toppra not installed: pip install -e '.[bench]'",
-                    "not measured") for label in ROWS[10:12]]
+                    "not measured") for label in (label("Duration / TOPP-RA optimum, short moves"), label("Duration / TOPP-RA optimum, short moves the jerk limits allow under 1.3"))]
     else:
-        rows = [Row(f"{ROWS[10]} ({span}, mode auto; {short['paths']} of {short['of']} plans)",
+        rows = [Row(f"{label('Duration / TOPP-RA optimum, short moves')} ({span}, mode auto; {short['paths']} of {short['of']} plans)",
                     f"median {short['median']:.3f}, max {short['max']:.3f}; {short['over_1_3']} of "
                     f"{short['paths']} over 1.3", "≤ 1.3",
                     f"the jerk-limited optimum on the same paths (estimated, benchmarks/jerk_optimum.py): "
                     f"median {floor['median']:.3f}, max {floor['max']:.3f} × TOPP-RA; "
                     f"{floor['over_1_3']} of {floor['paths']} over 1.3", status(short["max"], 1.3))]
         if allowed is None:
-            rows.append(Row(ROWS[11], "none", "≤ 1.3", "every short move's jerk-limited optimum is over 1.3",
+            rows.append(Row(label("Duration / TOPP-RA optimum, short moves the jerk limits allow under 1.3"), "none", "≤ 1.3", "every short move's jerk-limited optimum is over 1.3",
                             "not measured"))
         else:
-            rows.append(Row(f"{ROWS[11]} ({allowed['paths']} of the {short['paths']} short moves: those whose "
+            rows.append(Row(f"{label('Duration / TOPP-RA optimum, short moves the jerk limits allow under 1.3')} ({allowed['paths']} of the {short['paths']} short moves: those whose "
                             "jerk-limited optimum is within 1.3 × TOPP-RA)",
                             f"median {allowed['median']:.3f}, max {allowed['max']:.3f}; {allowed['over_1_3']} of "
                             f"{allowed['paths']} over 1.3", "≤ 1.3",
                             "the goal where the jerk limits allow it; the others cannot meet it (row above)",
                             status(allowed["max"], 1.3)))
     if jerk is None:
-        rows.append(Row(ROWS[12], "not measured", "none set", "no jerk-limited optimum converged", "info"))
+        rows.append(Row(label("Duration / jerk-limited optimum"), "not measured", "none set", "no jerk-limited optimum converged", "info"))
     else:
-        rows.append(Row(f"{ROWS[12]} (velocity, acceleration and jerk limits; all {jerk['paths']} plans above)",
+        rows.append(Row(f"{label('Duration / jerk-limited optimum')} (velocity, acceleration and jerk limits; all {jerk['paths']} plans above)",
                         f"median {jerk['median']:.3f}, p90 {jerk['p90']:.3f}, max {jerk['max']:.3f}", "none set",
                         "direct collocation with IPOPT over equal constant-jerk pieces, limits at the piece "
                         "boundaries (benchmarks/jerk_optimum.py): an estimate, the pieces restricting the motion "
@@ -269,20 +280,20 @@ def option_rows(f: dict[str, Any], default_warm_ms: float | None) -> list[Row]:
     figure = "not measured" if ratio is None else \
         f"duration / TOPP-RA median {ratio['median']:.3f}, max {ratio['max']:.3f} ({ratio['paths']} plans)"
     default = "" if default_warm_ms is None else f" (default options: {default_warm_ms:.1f} ms)"
-    return [Row(f"{ROWS[13]} (the minimum-time NLP on every move, not only short ones; the seed move and "
+    return [Row(f"{label('Option minimum_time=True')} (the minimum-time NLP on every move, not only short ones; the reference move and "
                 "pairs of the TOPP-RA rows, same paths)", figure, "none set",
-                f"seed move: {seed['duration_s']:.3f} s, plan() warm median {seed['warm_plan_ms_median']:.1f} ms"
+                f"reference move: {seed['duration_s']:.3f} s, plan() warm median {seed['warm_plan_ms_median']:.1f} ms"
                 + default, "info")]
 
 
 def pairs_rows(hp: dict[str, Any]) -> list[Row]:
     n = hp["pairs"]
     return [
-        Row(f"{ROWS[14]} ({n} random pairs, one mode each; planned and verified at 1 kHz)",
+        Row(f"{label('Connected-but-not-straight pairs, success')} ({n} random pairs, one mode each; planned and verified at 1 kHz)",
             f"{100 * hp['success_rate']:.1f} % ({hp['planned_and_verified']}/{n})", "≥ 95 %",
             f"straight line + ruckig: {100 * hp['baseline_straight_line_success']:.1f} %",
             status(hp["success_rate"], 0.95, at_least=True)),
-        Row(f"{ROWS[15]} (plan() with its 1 kHz verification, caches warm; p95 {hp['p95_ms']:.0f} ms; "
+        Row(f"{label('Connected-but-not-straight pairs, median time')} (plan() with its 1 kHz verification, caches warm; p95 {hp['p95_ms']:.0f} ms; "
             f"first pass, building the per-mode grids: median {hp['first_pass_median_ms']:.1f} ms)",
             f"{hp['median_ms']:.1f} ms", "≤ 50 ms median",
             f"straight line + ruckig: {hp['baseline_median_ms']:.1f} ms median "
@@ -294,10 +305,10 @@ def pairs_rows(hp: dict[str, Any]) -> list[Row]:
 def cli_rows(c: dict[str, Any]) -> list[Row]:
     mib = c["maxrss_kib_max"] / 1024
     return [
-        Row(f"{ROWS[16]}: `{c['command']}` (median of {c['repeats']} fresh processes)",
+        Row(f"{label('CLI wall time')}: `{c['command']}` (median of {c['repeats']} fresh processes)",
             f"{c['wall_s_median']:.2f} s", "≤ 1 s",
             f"bare `python -c pass`: {c['bare_python_wall_s_median']:.3f} s", status(c["wall_s_median"], 1.0)),
-        Row(f"{ROWS[19]} (ru_maxrss of the `needleplan plan` child, max over its runs)",
+        Row(f"{label('Peak memory, CLI plan process')} (ru_maxrss of the `needleplan plan` child, max over its runs)",
             f"{mib:.0f} MiB", "none set",
             f"bare `python -c pass`: {c['bare_python_maxrss_kib_max'] / 1024:.0f} MiB (both started by a "
             f"launcher of {c['launcher_kib_max'] / 1024:.0f} MiB, the floor of either figure)", "info"),
@@ -308,15 +319,41 @@ def insertion_rows(f: dict[str, Any]) -> list[Row]:
     single, seg = f["cases"]["single"], f["cases"]["segment"]
     goal = f"≤ {bench_insertion.GOAL_MS:g} ms"
     return [
-        Row(f"{ROWS[17]}: target (10, 40) mm via entry (0, 0), approach + insertion + retraction, "
+        Row(f"{label('Insertion plan, single entry, warm median')}: target (10, 40) mm via entry (0, 0), approach + insertion + retraction, "
             f"median of {f['repeats']}", f"{single['median_ms']:.1f} ms (approach {single['approach_ms']:.0f})",
             goal, f"plan() of the approach alone: {f['baseline_approach_ms']:.1f} ms; "
             f"{f['ratio_to_baseline']:.1f}× its time", status(single["median_ms"], bench_insertion.GOAL_MS)),
-        Row(f"{ROWS[18]}: entry chosen on (-40, 0)-(40, -10) mm, one keep-out circle",
+        Row(f"{label('Insertion plan, entry segment + keep-out, warm median')}: entry chosen on (-40, 0)-(40, -10) mm, one keep-out circle",
             f"{seg['median_ms']:.1f} ms (approach {seg['approach_ms']:.0f})", goal,
             f"{seg['median_ms'] / f['baseline_approach_ms']:.1f}× the approach alone",
             status(seg["median_ms"], bench_insertion.GOAL_MS)),
     ]
+
+
+def time_law_rows(mono: dict[str, Any], jerk: dict[str, Any] | None, br: dict[str, Any]) -> list[Row]:
+    """Monotonicity in the limits, the jerk-to-infinity ratio and one row per branch."""
+    w = mono["worst"]
+    rows = [Row(f"{label('Time law, one limit raised')} ({mono['cases']} random paths and per-joint limits, one "
+                "velocity, acceleration or jerk limit raised 1.05 to 20 times, of one joint or all): duration after "
+                "/ before", f"max {mono['max']:.4f}, median {mono['median']:.4f}; {mono['over_1_01']} over 1.01 "
+                f"({mono['slower_at_all']} slower at all)", "≤ 1.01",
+                f"worst: {w['limit']} of joint {w['joint']} × {w['factor']:.2f}", status(mono["max"], 1.01))]
+    if jerk is None:
+        rows.append(Row(label("Time law, jerk limit 100 times"), "not measured", "≤ 1.05",
+                        "toppra not installed: pip install -e '.[bench]'", "not measured"))
+    else:
+        rows.append(Row(f"{label('Time law, jerk limit 100 times')} the default: duration / TOPP-RA's "
+                        f"velocity-and-acceleration optimum ({jerk['paths']} plans: reference move + pairs)",
+                        f"median {jerk['median']:.3f}, max {jerk['max']:.3f}", "≤ 1.05",
+                        "TOPP-RA on the same paths, the jerk limit ignored", status(jerk["max"], 1.05)))
+    for name, b in br["branches"].items():
+        rows.append(Row(f"{label('Time law branch')}: {name} ({br['cases']} timings: the benchmark's plans at the "
+                        "default and at random per-joint limits)",
+                        f"wins on {b['wins']} by more than 0.5 % (median gain {b['gain_median']:.3f}, max "
+                        f"{b['gain_max']:.3f}); costs on {b['costs']}", "kept only where it pays",
+                        f"the time law without it; it takes {b['saves_ms_median']:.1f} ms of the median "
+                        f"{br['whole_ms_median']:.1f} ms", "info"))
+    return rows
 
 
 def error_rows(labels: tuple[str, ...], exc: BaseException) -> list[Row]:
@@ -368,7 +405,7 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
         f = figures.setdefault("seed_move", bench_plan.seed_move(robot, k["plan_repeats"]))
         fixed = figures["seed_move_fixed_mode"] = bench_plan.seed_move(robot, k["plan_repeats"], cold=False,
                                                                        mode=f["mode"])
-        notes.append(f"Seed move in its mode {f['mode']} fixed (no auto choice): plan() warm median "
+        notes.append(f"Reference move in its mode {f['mode']} fixed (no auto choice): plan() warm median "
                      f"{fixed['warm_plan_ms_median']:.1f} ms, NLP per plan {fixed['warm_nlp_per_plan_ms_median']:.1f} ms "
                      f"(auto: {f['warm_plan_ms_median']:.1f} and {f['warm_nlp_per_plan_ms_median']:.1f} ms).")
         return seed_rows(f)
@@ -402,7 +439,7 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
         bench_plan.add_jerk_optimum(robot, plans, plan_refs)
         longer = bench_plan.ratio_summary(plan_refs, "duration_s", "jerk_optimum_s")
         if longer is not None:
-            notes.append(f"Duration / jerk-limited optimum on the {longer['paths']} longer plans (seed move and pairs, "
+            notes.append(f"Duration / jerk-limited optimum on the {longer['paths']} longer plans (reference move and pairs, "
                          f"timed by the sections by default): median {longer['median']:.3f}, max {longer['max']:.3f}.")
         every = plan_refs + short
         f = figures["references"] = {
@@ -451,25 +488,44 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
     def ins() -> list[Row]:
         return insertion_rows(figures.setdefault("insertion", bench_insertion.measure(k["ins_repeats"])))
 
-    section("IK", ROWS[0:2], ik)
-    section("workspace", ROWS[2:4], ws)
-    section("plan, seed move", ROWS[4:8], seed)     # first plan() in the process: the cold figure
-    section("CLI (subprocesses)", (ROWS[16], ROWS[19]), cli)
-    section("connected-but-not-straight pairs", ROWS[14:16], pairs)
-    section("TOPP-RA ratio", ROWS[8:10], topp)
-    section("minimum-time option", ROWS[13:14], option)
-    section("insertion", ROWS[17:19], ins)
-    # last, after every timing: in two full runs with it before them the option's seed move
-    # measured 40.5 and 51.4 ms, in three with it after them 34.4-37.3 ms (a 30-solve
-    # reproduction outside run_all showed no slowdown; the cause is not known)
-    section("jerk-limited optimum", ROWS[10:13], references)
+    def timing() -> list[Row]:
+        mono = bench_timing.monotonicity(k["monotonicity"])
+        jerk = bench_timing.jerk_to_infinity(plans, bench_plan.topp_duration)
+        cases = bench_timing.branch_cases(plans + short_plans(), k["branch_limit_sets"])
+        br = bench_timing.branches(cases)
+        figures["time_law"] = {"monotonicity": mono, "jerk_to_infinity": jerk, "branches": br}
+        return time_law_rows(mono, jerk, br)
+
+    def labels(*starts: str) -> tuple[str, ...]:
+        return tuple(label(x) for x in starts)
+
+    section("IK", labels("IK throughput, kinematics.ik", "IK throughput, kinematics.leg_ik"), ik)
+    section("workspace", labels("Workspace, coursework grid, 37 orientations",
+                                "Workspace, coursework grid, 37 orientations, mode +++"), ws)
+    # first plan() in the process: the cold figure
+    section("plan, reference move", labels("Plan cold, reference move", "NLP per solve, reference move, warm median",
+                                           "NLP per plan, reference move, warm median",
+                                           "Whole plan(), reference move, warm median"), seed)
+    section("CLI (subprocesses)", labels("CLI wall time", "Peak memory, CLI plan process"), cli)
+    section("connected-but-not-straight pairs", labels("Connected-but-not-straight pairs, success",
+                                                       "Connected-but-not-straight pairs, median time"), pairs)
+    section("TOPP-RA ratio", labels("Duration / TOPP-RA optimum, median", "Duration / TOPP-RA optimum, max"), topp)
+    section("minimum-time option", labels("Option minimum_time=True"), option)
+    section("insertion", labels("Insertion plan, single entry, warm median",
+                                "Insertion plan, entry segment + keep-out, warm median"), ins)
+    # after every timing of plan(): its many plans would disturb them
+    section("time law", labels("Time law, one limit raised", "Time law, jerk limit 100 times", "Time law branch"),
+            timing)
+    section("jerk-limited optimum", labels("Duration / TOPP-RA optimum, short moves",
+                                           "Duration / TOPP-RA optimum, short moves the jerk limits allow under 1.3",
+                                           "Duration / jerk-limited optimum"), references)
     rss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     figures["self_maxrss_kib"] = rss_kib
     figures["self_maxrss_mib_after"] = rss
     peak_in = next((name for name, mib in rss.items() if mib >= rss_kib / 1024), "?")
     notes.append("Peak RSS of the benchmark process after each section: "
                  + ", ".join(f"{name} {mib:.0f} MiB" for name, mib in rss.items()) + ".")
-    rows.append(Row(f"{ROWS[20]} (ru_maxrss of this process after all in-process benchmarks)",
+    rows.append(Row(f"{label('Peak memory, benchmark process')} (ru_maxrss of this process after all in-process benchmarks)",
                     f"{rss_kib / 1024:.0f} MiB", "none set",
                     f"peak first reached in the {peak_in} section", "info"))
     rows.sort(key=lambda r: ROWS.index(label_of(r)))

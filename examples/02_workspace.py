@@ -54,7 +54,10 @@ def main(out: Path) -> None:
 
     # 4. A working mode: type-2 index, singularity loci and the singularity-free region.
     wm = npl.workspace(robot, phi_rad=math.radians(30.0), mode="+++")
-    print(f"mode +++ at phi = 30 deg: {wm.singularity_free_area_mm2[0]:,.0f} mm^2 singularity-free "
+    free = wm.singularity_free_area_mm2
+    if free is None:                                            # given whenever a mode is
+        raise RuntimeError("a workspace with a mode has a singularity-free area")
+    print(f"mode +++ at phi = 30 deg: {free[0]:,.0f} mm^2 singularity-free "
           f"(index sign {wm.type2_sign:+d}, |index| >= {wm.type2_min:g}) of {wm.area_mm2[0]:,.0f} mm^2")
 
     out.mkdir(parents=True, exist_ok=True)

@@ -20,3 +20,15 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 def robot() -> Robot:
     """The coursework robot (docs/conventions.md): base 290 mm, platform 130 mm, l1 170 mm, l2 130 mm."""
     return Robot.default()
+
+
+def reverify(robot: Robot, result: object, rate_hz: float = 1500.0) -> list[str]:
+    """The reasons the independent verifier gives against ``result`` (a PlanResult or an
+    InsertionResult) resampled at ``rate_hz``, a rate the planner did not verify at, with the
+    requested start and goal; empty when valid. (A result's own ``verification.ok`` is true by
+    construction, so tests check again.)"""
+    from needleplan import verify
+
+    smp = result.sample_rate(rate_hz)  # type: ignore[attr-defined]
+    rep = verify(robot, smp, mode=result.mode, start=result.start, goal=result.goal)  # type: ignore[attr-defined]
+    return rep.reasons

@@ -13,30 +13,9 @@ import sys
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 
-# The rows the README table must keep (benchmarks/run_all.py: ROWS).
-ROWS = (
-    "IK throughput, kinematics.ik",
-    "IK throughput, kinematics.leg_ik",
-    "Workspace, coursework grid, 37 orientations",
-    "Workspace, coursework grid, 37 orientations, mode +++",
-    "Plan cold, seed move",
-    "NLP per solve, seed move, warm median",
-    "NLP per plan, seed move, warm median",
-    "Whole plan(), seed move, warm median",
-    "Duration / TOPP-RA optimum, median",
-    "Duration / TOPP-RA optimum, max",
-    "Duration / TOPP-RA optimum, short moves",
-    "Duration / TOPP-RA optimum, short moves the jerk limits allow under 1.3",
-    "Duration / jerk-limited optimum",
-    "Option minimum_time=True",
-    "Connected-but-not-straight pairs, success",
-    "Connected-but-not-straight pairs, median time",
-    "CLI wall time",
-    "Insertion plan, single entry, warm median",
-    "Insertion plan, entry segment + keep-out, warm median",
-    "Peak memory, CLI plan process",
-    "Peak memory, benchmark process",
-)
+sys.path.insert(0, str(REPO / "benchmarks"))
+from run_all import ROWS  # noqa: E402 - the benchmark scripts are not a package
+
 STATUSES = {"meets", "**misses**", "info", "not measured"}
 
 
@@ -61,7 +40,8 @@ def test_quick_run_writes_the_whole_table(tmp_path: pathlib.Path) -> None:
     assert all(len(c) == 5 for c in cells), cells
     whats = [c[0] for c in cells]
     labels = [max((r for r in ROWS if w.startswith(r)), key=len, default=None) for w in whats]
-    assert labels == list(ROWS), whats                     # every row, once, in order
+    # every row in order; "Time law branch" once per branch
+    assert [x for i, x in enumerate(labels) if i == 0 or x != labels[i - 1]] == list(ROWS), whats
     for what, figure, _goal, _baseline, status in cells:
         assert status in STATUSES, (what, status)
         assert figure and figure != "—", what

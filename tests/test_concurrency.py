@@ -12,10 +12,10 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
+from needleplan import plan
 from needleplan.errors import InfeasibleError
 from needleplan.io import samples_to_csv_text
 from needleplan.needle import plan_insertion
-from needleplan import plan
 from needleplan.robot import PlanningMargins, Robot
 
 RATE_HZ = 100.0

@@ -12,11 +12,11 @@ from pathlib import Path
 
 import pytest
 
+from needleplan import plan
 from needleplan.cli import main
 from needleplan.io import samples_to_csv_text
 from needleplan.kinematics import Pose
 from needleplan.needle import plan_insertion
-from needleplan import plan
 from needleplan.robot import Robot
 
 RATE_HZ = 100.0

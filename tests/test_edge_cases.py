@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from needleplan import kinematics as kin
+from needleplan import plan
 from needleplan.cli import main
 from needleplan.errors import (
     InfeasibleError,
@@ -19,7 +20,6 @@ from needleplan.errors import (
     SingularityError,
 )
 from needleplan.kinematics import Pose
-from needleplan import plan
 from needleplan.robot import Robot
 from needleplan.verification import verify
 
@@ -50,7 +50,6 @@ def test_start_equals_goal(robot: Robot, goal_phi_deg: float) -> None:
     smp = res.sample_rate(100.0)
     assert len(smp) == 1
     assert np.allclose(smp.poses[0], start.as_array(), atol=1e-12)
-    assert res.verification.ok
     verified(robot, res, start, start)
     # joint angles are the IK of the pose in the plan's mode
     assert np.allclose(smp.theta_rad[0], kin.joint_angles(robot, start, res.mode), atol=1e-12)

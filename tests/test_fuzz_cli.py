@@ -268,8 +268,8 @@ class CsvText(str):
 @pytest.fixture(scope="module")
 def good_csv() -> str:
     """A valid trajectory CSV (the verify command's valid base)."""
-    from needleplan.io import samples_to_csv_text
     from needleplan import plan
+    from needleplan.io import samples_to_csv_text
 
     r = plan(Robot.default(), (0.0, 0.0, 0.0), (20.0, 10.0, 0.1))
     return CsvText(samples_to_csv_text(r.sample_rate(50.0)))

@@ -52,7 +52,7 @@ def test_ik_matches_seed(robot: Robot, pose: tuple[int, int, int], leg: int, col
     arr = sol.theta_rad if col % 2 == 0 else sol.psi_rad
     got = math.degrees(arr[leg, branch])
     want = SEED_IK[pose][leg][col]
-    # The seed prints 2 decimals: agreement to 0.01 deg (its rounding step, plus float slack).
+    # The coursework report prints 2 decimals: agreement to 0.01 deg (its rounding step, plus float slack).
     assert abs(got - want) <= 0.005 + 1e-9, (pose, leg + 1, col, got, want)
 
 

@@ -7,12 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import reverify
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import needleplan as npl
+from needleplan import InsertionError, check_path, needle
 from needleplan import kinematics as kin
-from needleplan import needle
 from needleplan.errors import (
     InfeasibleError,
     InputError,
@@ -21,9 +22,7 @@ from needleplan.errors import (
     UnreachableError,
 )
 from needleplan.io import read_trajectory_csv, write_csv
-from needleplan import InsertionError
 from needleplan.needle.geometry import LINE_TOLERANCE_MM
-from needleplan import check_path
 from needleplan.robot import Needle, Robot
 from needleplan.verification import verify
 
@@ -105,7 +104,7 @@ def test_insertion_line_poses(offset_robot: Robot) -> None:
 # ---------------------------------------------------------------------------------------
 def test_single_insertion_verified_and_phased(robot: Robot, single: needle.InsertionResult) -> None:
     r = single
-    assert r.verification.ok
+    assert not reverify(robot, r)
     assert list(r.phase_durations_s) == ["approach", "insert", "retract"]
     assert math.isclose(r.duration_s, sum(r.phase_durations_s.values()))
     assert math.isclose(r.phase_durations_s["insert"], r.phase_durations_s["retract"])
@@ -227,7 +226,7 @@ def test_auto_mode_is_the_best_that_serves_every_phase(robot: Robot, single: nee
 def test_segment_choice_beats_the_ends_and_reports_the_runner_up(robot: Robot) -> None:
     r = npl.plan_insertion(robot, TARGET, entry_segment=SEGMENT, avoid=[(0.0, 20.0, 5.0)])
     ch = r.entry_choice
-    assert r.verification.ok and ch.segment_mm is not None
+    assert not reverify(robot, r) and ch.segment_mm is not None
     lam = np.linspace(0, 1, 200)
     e = np.asarray(SEGMENT[0]) + lam[:, None] * (np.subtract(SEGMENT[1], SEGMENT[0]))
     modes = [(m, float(np.sign(kin.type2_index(robot, (0, 0, 0), m)))) for m in kin.MODES]
@@ -304,7 +303,7 @@ def test_refuse_start_and_pre_insertion_across_a_singularity(robot: Robot) -> No
     assert "opposite sides of a type-2 singularity" in str(exc.value) and "+++" in str(exc.value)
     # auto mode finds a working mode without that crossing
     r = npl.plan_insertion(robot, (0.0, 40.0), entry=(0.0, 0.0), start=SINGULAR_START)
-    assert r.mode != "+++" and r.verification.ok
+    assert r.mode != "+++" and not reverify(robot, r)
 
 
 def test_refuse_zero_length_segment(robot: Robot) -> None:
@@ -356,7 +355,7 @@ def test_malformed_requests_are_input_errors(robot: Robot, kw: dict) -> None:
 
 
 def test_offset_needle_verified(offset: needle.InsertionResult) -> None:
-    assert offset.verification.ok
+    assert not reverify(offset.robot, offset)
     assert offset.max_line_error_mm <= 0.01 and offset.max_axis_error_mm <= 0.01
     assert math.isclose(offset.max_tip_speed_mm_s, 8.0 * 0.97, rel_tol=0.02)
 

@@ -8,6 +8,7 @@ import threading
 
 import numpy as np
 import pytest
+from conftest import reverify
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -21,9 +22,9 @@ from needleplan.errors import (
     SingularityError,
     UnreachableError,
 )
-from needleplan.planning.path_nlp import get_nlp
 from needleplan.path import straight_control_points
 from needleplan.planning import Planner, PlanOptions, check_path, get_planner, plan
+from needleplan.planning.path_nlp import get_nlp
 from needleplan.robot import JointLimits, Robot
 from needleplan.verification import verify
 
@@ -39,7 +40,7 @@ def seed_plan() -> npl.PlanResult:
 
 def test_seed_move_is_verified_and_exact(seed_plan: npl.PlanResult) -> None:
     r = seed_plan
-    assert r.verification.ok
+    assert not reverify(SEED, r)
     smp = r.sample_rate(1000.0)
     np.testing.assert_allclose(smp.poses[0], START.as_array(), atol=1e-12)
     np.testing.assert_allclose(smp.poses[-1], GOAL.as_array(), atol=1e-9)
@@ -169,12 +170,6 @@ def test_orientation_wraps_the_short_way() -> None:
     assert r.goal.phi_deg == pytest.approx(5.0)
 
 
-def test_start_equals_goal() -> None:
-    r = plan(SEED, START, START)
-    assert r.duration_s >= 0.0
-    assert r.verification.ok
-
-
 def test_joint_position_limits_are_kept() -> None:
     free = plan(SEED, START, GOAL, mode="+++")
     th = free.sample_rate(200.0).theta_rad
@@ -256,7 +251,7 @@ def test_other_geometry_plans() -> None:
         proximal_mm=(170.0, 175.0, 165.0), distal_mm=(130.0, 135.0, 128.0),
     )
     r = plan(irregular, (0.0, 0.0, 0.0), (30.0, 20.0, 0.2))
-    assert r.verification.ok
+    assert not reverify(irregular, r)
 
 
 def test_options_are_part_of_the_cache_key() -> None:

@@ -12,9 +12,9 @@ import pytest
 
 matplotlib.use("Agg")
 
+from needleplan import PlanResult, plan  # noqa: E402
 from needleplan import kinematics as kin  # noqa: E402
 from needleplan.errors import InputError  # noqa: E402
-from needleplan import PlanResult, plan  # noqa: E402
 from needleplan.plots.trajectory import plot_joints, plot_margins, plot_path  # noqa: E402
 from needleplan.robot import JointLimits, Robot  # noqa: E402
 from needleplan.samples import Samples  # noqa: E402

@@ -29,7 +29,7 @@ def _paths() -> dict[str, tuple[Path, str]]:
     short = Path(straight_control_points(np.array([-45.0, 23.0, -0.63]), np.array([-49.4, 16.7, -0.68]), 10))
     bend = Path(polyline_control_points(np.array([[-40.0, -20.0, 0.1], [10.0, -40.0, 0.3], [40.0, 20.0, -0.2]]), 10))
     corner = Path(straight_control_points(np.array([-11.5, -7.4, -0.58]), np.array([-31.2, 28.9, -0.73]), 10))
-    return {"seed move": (seed.path, seed.mode), "short straight move": (short, "+++"), "bent path": (bend, "+++"),
+    return {"reference move": (seed.path, seed.mode), "short straight move": (short, "+++"), "bent path": (bend, "+++"),
             "short move with bending joints": (corner, "+--")}
 
 
@@ -142,7 +142,7 @@ def test_duration_lies_between_physical_bounds(name: str) -> None:
     assert timing.duration_s >= float(np.sum(0.5 * (crawl[1:] + crawl[:-1]) * np.diff(u))) * (1 - 1e-3)
 
 
-@pytest.mark.parametrize("name", ["seed move", "bent path"])
+@pytest.mark.parametrize("name", ["reference move", "bent path"])
 def test_a_generous_jerk_limit_approaches_the_velocity_acceleration_optimum(name: str) -> None:
     # with the jerk limit at 100 times the default, the jerk-limited optimum is within a few
     # percent of the velocity-and-acceleration optimum: the law must be within 5 % of it
@@ -154,7 +154,7 @@ def test_a_generous_jerk_limit_approaches_the_velocity_acceleration_optimum(name
 
 
 def test_seed_move_is_within_the_goal_of_the_optimum_at_the_default_limits() -> None:
-    path, mode = PATHS["seed move"]
+    path, mode = PATHS["reference move"]
     optimum = velocity_acceleration_optimum(SEED, path, mode)
     assert npl.time_parameterize(SEED, path, mode).duration_s <= 1.2 * optimum
 
@@ -276,7 +276,7 @@ def test_the_minimum_time_nlp_gains_on_a_short_move_and_runs_there_by_default() 
     base = npl.time_parameterize(SEED, path, mode, minimum_time=False)
     default = npl.time_parameterize(SEED, path, mode)
     assert default.generator == "minimum-time NLP" and default.duration_s < 0.95 * base.duration_s
-    long_path, long_mode = PATHS["seed move"]
+    long_path, long_mode = PATHS["reference move"]
     assert "minimum-time NLP" not in [c.generator for c in npl.time_parameterize(SEED, long_path, long_mode).candidates]
 
 

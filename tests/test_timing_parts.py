@@ -16,8 +16,23 @@ from ruckig import Trajectory as RuckigTrajectory
 
 import needleplan as npl
 from needleplan import kinematics as kin
-from needleplan.path import Path, basis_matrix, greville, polyline_control_points, span_coefficients, span_eval
-from needleplan.timing import Proposal, certification, jerk_nlp, minimum_time, phase_plane, reparam, sections
+from needleplan.path import (
+    Path,
+    basis_matrix,
+    greville,
+    polyline_control_points,
+    span_coefficients,
+    span_eval,
+)
+from needleplan.timing import (
+    Proposal,
+    certification,
+    jerk_nlp,
+    minimum_time,
+    phase_plane,
+    reparam,
+    sections,
+)
 from needleplan.timing.derivatives import TimingProblem, path_joint_derivatives
 from needleplan.timing.law import TimeLaw
 from needleplan.timing.pieces import chain3

@@ -78,7 +78,7 @@ def test_area_equals_count_of_ik_on_flattened_grid(robot: npl.Robot) -> None:
 
 
 def _seed_ik_state(tx: float, ty: float, l1: float, l2: float) -> int:
-    """The seed's IK.m reach test."""
+    """The coursework report's IK.m reach test."""
     cos_t2 = (tx * tx + ty * ty - l1 * l1 - l2 * l2) / (2 * l1 * l2)
     if tx * tx + ty * ty >= (l1 + l2) ** 2 or cos_t2 < -1:
         return 0

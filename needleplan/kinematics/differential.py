@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..robot import Robot
-from .formulas import cross2, platform_point, type2_determinant
+from .formulas import cross2, elbow_cosine, platform_point, proximal_direction, type2_determinant
 from .inverse import elbow_points, joint_angles_from_points, leg_ik, legs, platform_points
 from .poses import MODES, as_poses, parse_mode
 
@@ -96,36 +96,44 @@ def joint_path_derivatives(robot: Robot, poses: Any, d1: Any, d2: Any, d3: Any,
         singularity.
     """
     q = as_poses(poses)
-    q1, q2, q3 = (np.asarray(d, dtype=float) for d in (d1, d2, d3))
-    c_phi, s_phi = np.cos(q[..., 2:3]), np.sin(q[..., 2:3])
-    bx, by = robot.platform_xy[:, 0], robot.platform_xy[:, 1]
-    rx, ry = platform_point(0.0, 0.0, c_phi, s_phi, bx, by)           # (..., 3)
-    px, py = rx + q[..., 0:1], ry + q[..., 1:2]
-    theta = joint_angles_from_points(robot, np.stack([px, py], axis=-1), mode)
-    f1, f2, f3 = q1[..., 2:3], q2[..., 2:3], q3[..., 2:3]
-    # platform point derivatives (t' = P', ...), components (..., 3)
-    t1x, t1y = q1[..., 0:1] - f1 * ry, q1[..., 1:2] + f1 * rx
-    t2x = q2[..., 0:1] - f2 * ry - f1 * f1 * rx
-    t2y = q2[..., 1:2] + f2 * rx - f1 * f1 * ry
-    k3 = f3 - f1 ** 3
-    t3x = q3[..., 0:1] - k3 * ry - 3.0 * f1 * f2 * rx
-    t3y = q3[..., 1:2] + k3 * rx - 3.0 * f1 * f2 * ry
-    tx, ty = px - robot.base_xy[:, 0], py - robot.base_xy[:, 1]
-    ex, ey = np.cos(theta), np.sin(theta)
-    l1 = robot.l1
-    a = tx * ex + ty * ey
-    c = ty * ex - tx * ey                                              # t . e_perp
-    den = l1 * c
-    t1e, t1p = t1x * ex + t1y * ey, t1y * ex - t1x * ey
-    t2e, t2p = t2x * ex + t2y * ey, t2y * ex - t2x * ey
-    t3e = t3x * ex + t3y * ey
+    shape = q.shape[:-1]
+    # one leg at a time on contiguous 1-D arrays (much faster than (..., 3) broadcasting)
+    cols = [np.ascontiguousarray(np.asarray(d, dtype=float).reshape(-1, 3).T) for d in (q, d1, d2, d3)]
+    (x, y, phi), (x1, y1, f1), (x2, y2, f2), (x3, y3, f3) = cols
+    c_phi, s_phi = np.cos(phi), np.sin(phi)
+    f1_sq = f1 * f1
+    k3 = f3 - f1_sq * f1
+    f12 = 3.0 * f1 * f2
+    sigma = parse_mode(mode)
+    out = np.empty((4, 3, x.size))
     with np.errstate(divide="ignore", invalid="ignore"):
-        th1 = (t1x * tx + t1y * ty - l1 * t1e) / den
-        th2 = (t1x * t1x + t1y * t1y + tx * t2x + ty * t2y
-               - l1 * (t2e + 2.0 * th1 * t1p - th1 * th1 * a)) / den
-        th3 = (3.0 * (t1x * t2x + t1y * t2y) + tx * t3x + ty * t3y
-               - l1 * (t3e + 3.0 * th1 * t2p + 3.0 * th2 * t1p - 3.0 * th1 * th1 * t1e
-                       - 3.0 * th1 * th2 * a - th1 ** 3 * c)) / den
+        for i in range(3):
+            l1, l2 = float(robot.l1[i]), float(robot.l2[i])
+            rx, ry = platform_point(0.0, 0.0, c_phi, s_phi, float(robot.platform_xy[i, 0]),
+                                    float(robot.platform_xy[i, 1]))
+            tx, ty = x + rx - float(robot.base_xy[i, 0]), y + ry - float(robot.base_xy[i, 1])
+            d_sq = tx * tx + ty * ty
+            cpsi = elbow_cosine(d_sq, l1, l2)
+            spsi = sigma[i] * np.sqrt(1.0 - cpsi * cpsi)                 # NaN out of reach
+            ex, ey = proximal_direction(tx, ty, cpsi, spsi, l1, l2, d_sq)
+            # platform point derivatives (t' = P', ...)
+            t1x, t1y = x1 - f1 * ry, y1 + f1 * rx
+            t2x, t2y = x2 - f2 * ry - f1_sq * rx, y2 + f2 * rx - f1_sq * ry
+            t3x, t3y = x3 - k3 * ry - f12 * rx, y3 + k3 * rx - f12 * ry
+            a = tx * ex + ty * ey
+            c = ty * ex - tx * ey                                      # t . e_perp
+            den = l1 * c
+            t1e, t1p = t1x * ex + t1y * ey, t1y * ex - t1x * ey
+            t2p = t2y * ex - t2x * ey
+            th1 = (t1x * tx + t1y * ty - l1 * t1e) / den
+            th2 = (t1x * t1x + t1y * t1y + tx * t2x + ty * t2y
+                   - l1 * (t2x * ex + t2y * ey + th1 * (2.0 * t1p - th1 * a))) / den
+            th3 = (3.0 * (t1x * t2x + t1y * t2y) + tx * t3x + ty * t3y
+                   - l1 * (t3x * ex + t3y * ey + 3.0 * (th1 * (t2p - th1 * t1e - th2 * a) + th2 * t1p)
+                           - th1 * th1 * th1 * c)) / den
+            out[0, i] = np.arctan2(ey, ex)
+            out[1, i], out[2, i], out[3, i] = th1, th2, th3
+    theta, th1, th2, th3 = (np.ascontiguousarray(o.T).reshape(*shape, 3) for o in out)
     return theta, th1, th2, th3
 
 

@@ -135,7 +135,7 @@ def plot_insertion_path(result: InsertionResult, ax: Any = None, *, backdrop: bo
     """
     from matplotlib.patches import Patch
 
-    from .workspace import _REACH_FILL, plot_orientation
+    from .workspace import REACH_FILL, plot_orientation
 
     s = result.samples(rate_hz)
     phi = float(result.final_pose.phi_rad)
@@ -149,7 +149,7 @@ def plot_insertion_path(result: InsertionResult, ax: Any = None, *, backdrop: bo
     if backdrop:
         plot_orientation(result.robot, phi_rad=phi, ax=full, grid=grid, legend=False, colorbar=False,
                          show_base=False, zorder=0.0, alpha=0.7)
-        handles.append(Patch(fc=_REACH_FILL, label=f"reachable at phi = {math.degrees(phi):.1f} deg"))
+        handles.append(Patch(fc=REACH_FILL, label=f"reachable at phi = {math.degrees(phi):.1f} deg"))
     handles += _draw_scene(full, result, s, robots=True)
     head = title if title is not None else (
         f"Needle insertion, mode {result.mode}, {result.duration_s:.2f} s "

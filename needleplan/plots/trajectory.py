@@ -300,7 +300,7 @@ def plot_path(result: PlanResult, *, ax: Any = None, rate_hz: float = 200.0, bac
 
     from .. import kinematics as kin
     from .robot import draw_robot
-    from .workspace import _FREE_FILL, _LOCUS, _REACH_FILL, plot_orientation
+    from .workspace import FREE_FILL, LOCUS_COLOR, REACH_FILL, plot_orientation
 
     s, robot, mode, dur = _samples_of(result, None, None, rate_hz)
     assert mode is not None
@@ -311,9 +311,9 @@ def plot_path(result: PlanResult, *, ax: Any = None, rate_hz: float = 200.0, bac
     if backdrop:
         plot_orientation(robot, phi_rad=float(start[2]), ax=ax, mode=mode, grid=grid, legend=False,
                          colorbar=False, show_base=False, zorder=0.0, alpha=0.8)
-        handles += [Patch(fc=_REACH_FILL, label=f"reachable at phi = {math.degrees(start[2]):.0f} deg"),
-                    Patch(fc=_FREE_FILL, label=f"singularity-free ({mode})"),
-                    Line2D([], [], color=_LOCUS, lw=1.4, label="type-2 singularity")]
+        handles += [Patch(fc=REACH_FILL, label=f"reachable at phi = {math.degrees(start[2]):.0f} deg"),
+                    Patch(fc=FREE_FILL, label=f"singularity-free ({mode})"),
+                    Line2D([], [], color=LOCUS_COLOR, lw=1.4, label="type-2 singularity")]
     draw_robot(robot, start, ax=ax, modes=mode, color=START_COLOR, alpha=0.9, draw_base=True,
                legend=False, title="", label="robot at start")
     draw_robot(robot, goal, ax=ax, modes=mode, color=GOAL_COLOR, alpha=0.9, draw_base=False,

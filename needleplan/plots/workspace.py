@@ -30,11 +30,11 @@ from .figures import new_axes
 #: Fields :func:`plot_orientation` can draw.
 FIELDS = ("reachable", "margin", "type2")
 
-_REACH_FILL = "#c6dbef"     # light blue: reachable
+REACH_FILL = "#c6dbef"     # light blue: reachable
 _REACH_EDGE = "#08306b"     # dark blue: workspace boundary
-_FREE_FILL = "#a1d99b"      # light green: singularity-free for the mode
+FREE_FILL = "#a1d99b"      # light green: singularity-free for the mode
 _FREE_EDGE = "#00441b"
-_LOCUS = "#d62728"          # red: type-2 singularity locus
+LOCUS_COLOR = "#d62728"          # red: type-2 singularity locus
 
 
 # ---------------------------------------------------------------------------------------
@@ -190,21 +190,21 @@ def _draw_reachable(ax: Any, res: WorkspaceResult, k: int, with_mode: bool, zord
 
     x, y = res.x_mm, res.y_mm
     reach = np.where(res.reachable[k], 1.0, np.nan)
-    ax.imshow(_mask(reach), extent=res.extent_mm, origin="lower", cmap=ListedColormap([_REACH_FILL]),
+    ax.imshow(_mask(reach), extent=res.extent_mm, origin="lower", cmap=ListedColormap([REACH_FILL]),
               vmin=0, vmax=1, interpolation="nearest", zorder=zorder, alpha=alpha)
-    handles: list[Any] = [Patch(fc=_REACH_FILL, ec=_REACH_EDGE, label="reachable")]
+    handles: list[Any] = [Patch(fc=REACH_FILL, ec=_REACH_EDGE, label="reachable")]
     if with_mode and res.singularity_free is not None and res.type2_index is not None:
         free = np.where(res.singularity_free[k], 1.0, np.nan)
-        ax.imshow(_mask(free), extent=res.extent_mm, origin="lower", cmap=ListedColormap([_FREE_FILL]),
+        ax.imshow(_mask(free), extent=res.extent_mm, origin="lower", cmap=ListedColormap([FREE_FILL]),
                   vmin=0, vmax=1, interpolation="nearest", zorder=zorder + 0.01, alpha=alpha)
         t2 = res.type2_index[k]
         if np.nanmin(t2) < 0 < np.nanmax(t2):
-            ax.contour(x, y, _mask(t2), levels=[0.0], colors=_LOCUS, linewidths=1.4,
+            ax.contour(x, y, _mask(t2), levels=[0.0], colors=LOCUS_COLOR, linewidths=1.4,
                        zorder=zorder + 0.03)
         sign = "+" if (res.type2_sign or 1) > 0 else "-"
-        handles.append(Patch(fc=_FREE_FILL, ec=_FREE_EDGE,
+        handles.append(Patch(fc=FREE_FILL, ec=_FREE_EDGE,
                              label=f"singularity-free ({res.mode}, {sign}, |index| ≥ {res.type2_min:g})"))
-        handles.append(Line2D([], [], color=_LOCUS, lw=1.4, label="type-2 singularity (index = 0)"))
+        handles.append(Line2D([], [], color=LOCUS_COLOR, lw=1.4, label="type-2 singularity (index = 0)"))
     if np.any(res.reachable[k]):
         ax.contour(x, y, res.margin_mm[k], levels=[0.0], colors=_REACH_EDGE, linewidths=1.2,
                    zorder=zorder + 0.02)

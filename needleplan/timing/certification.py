@@ -9,7 +9,9 @@ rule (the path's analytic first derivative, its differences for the second and t
 * both ends and the middle of every constant-jerk piece, where a piece shorter than the
   sampling interval could hide an excess,
 * both sides of every interior knot of the path, where the path's third derivative (so
-  the joints' jerk) jumps.
+  the joints' jerk) jumps;
+
+and the mean jerk of every sample interval (the differences of the sampled accelerations).
 
 Where a limit is exceeded by the ratios (rv, ra, rj), the law is run uniformly slower by
 ``c = max(rv, ra**(1/2), rj**(1/3))`` (:meth:`~needleplan.timing.law.TimeLaw.slowed`
@@ -136,10 +138,17 @@ def check(problem: TimingProblem, reparam: Reparam, law: TimeLaw,
     traj = Trajectory(problem.robot, problem.path, problem.mode, reparam, law, start_theta_rad)
     smp = traj.sample_rate(problem.check_rate_hz)
     more = traj.sample(extra_check_times(law, reparam, problem.path.spans))
-    ratio = np.hstack([limit_ratios(problem, traj, smp), limit_ratios(problem, traj, more)])
+    ratio = np.max(np.hstack([limit_ratios(problem, traj, smp), limit_ratios(problem, traj, more)]), axis=1)
     if not np.all(np.isfinite(ratio)):
         raise CertificationError("the time law's joint derivatives are not finite")
-    return traj, smp, np.max(ratio, axis=1)
+    # the mean jerk of every sample interval (what a check of the samples' accelerations
+    # by differences sees) is no larger than the largest jerk inside it, which may lie
+    # between the points above
+    assert smp.ddtheta_rad_s2 is not None
+    if len(smp) > 1:
+        mean_jerk = np.abs(np.diff(smp.ddtheta_rad_s2, axis=0)) / np.diff(smp.t_s)[:, None]
+        ratio[2] = max(ratio[2], float(np.max(mean_jerk / problem.bound[2, :3])))
+    return traj, smp, ratio
 
 
 #: Rate of the estimate's samples, Hz.

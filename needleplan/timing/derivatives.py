@@ -162,7 +162,8 @@ class TimingProblem:
 
     @cached_property
     def grid(self) -> PathGrid:
-        """The derivatives on a dense uniform grid of u (``GRID_PER_SPAN`` per span).
+        """The derivatives on a dense uniform grid of u (``GRID_PER_SPAN`` per span); on a
+        knot of the path, where the third derivative jumps, the mean of its two sides.
 
         Raises
         ------
@@ -170,7 +171,14 @@ class TimingProblem:
             The path passes a singular configuration (infinite joint rates).
         """
         g = max(GRID_PER_SPAN * self.path.spans, 16)
-        return self._grid(np.linspace(0.0, float(self.path.spans), g + 1))
+        grid = self._grid(np.linspace(0.0, float(self.path.spans), g + 1))
+        # on a knot the third derivative jumps: the grid keeps the mean of its two sides
+        knots = np.arange(1.0, float(self.path.spans))
+        if knots.size:
+            at = np.searchsorted(grid.u, knots)
+            left = self.derivatives(np.nextafter(knots, -np.inf))[2]
+            grid.d3[at] = 0.5 * (grid.d3[at] + left)
+        return grid
 
     @cached_property
     def sided_grid(self) -> PathGrid:

@@ -32,15 +32,16 @@ if TYPE_CHECKING:
 PIECES = 30
 #: Share of each limit the NLP plans for at its nodes.
 NODE_SHARE = 0.995
-#: Largest number of solves, and the estimated excess above which nodes are tightened.
+#: Largest number of solves, and the estimated excess above which a piece gets a node.
 SOLVES = 3
 TIGHTEN_ABOVE = 1.01
 #: Points per piece of the excess estimate.
 POINTS_PER_PIECE = 9
 
 
-def refine_nodes(problem: TimingProblem, reparam: Reparam, law: TimeLaw) -> NodeDerivatives:
-    """Nodes in w with every coordinate's derivatives in w there (see the module docstring)."""
+def initial_nodes(problem: TimingProblem, reparam: Reparam, law: TimeLaw) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes in w (K + 1,) and, per node, the knot's u where the node is a knot of the path
+    (NaN elsewhere); see the module docstring."""
     spans = problem.path.spans
     knots_u = np.arange(1.0, float(spans))
     if knots_u.size > PIECES // 2:
@@ -56,16 +57,53 @@ def refine_nodes(problem: TimingProblem, reparam: Reparam, law: TimeLaw) -> Node
             w_time[k] = 0.5 * (w_time[k + 1] + wk) if w_time[k] >= wk else 0.5 * (w_time[k - 1] + wk)
     order = np.argsort(np.concatenate([w_time, w_knots]), kind="stable")
     w = np.concatenate([w_time, w_knots])[order]
-    at_knot = np.concatenate([np.zeros(w_time.size, bool), np.ones(knots_u.size, bool)])[order]
+    knot_u = np.concatenate([np.full(w_time.size, np.nan), knots_u])[order]
+    return w, knot_u
+
+
+def node_derivatives(problem: TimingProblem, reparam: Reparam, w: np.ndarray, knot_u: np.ndarray) -> NodeDerivatives:
+    """Every coordinate's derivatives in w at the nodes ``w``; a knot node (``knot_u`` not
+    NaN) gets each side's third derivative."""
+    at_knot = np.isfinite(knot_u)
     u = reparam.invert(w)[0]
-    u[at_knot] = knots_u            # in order: the knots are increasing, and so is w
-    n, k = u.size, knots_u.size
+    u[at_knot] = knot_u[at_knot]            # exactly on the knot
+    knots = knot_u[at_knot]
+    n, k = u.size, knots.size
     # one pass: the nodes, then each knot's two sides
-    uu = np.concatenate([u, knots_u - KNOT_OFFSET, knots_u + KNOT_OFFSET])
+    uu = np.concatenate([u, knots - KNOT_OFFSET, knots + KNOT_OFFSET])
     e1, e2, e3 = chain3(*problem.derivatives(uu), *reparam.inverse_derivatives(uu))
     e3_before, e3_after = e3[:n].copy(), e3[:n].copy()
     e3_before[at_knot], e3_after[at_knot] = e3[n:n + k], e3[n + k:]
     return NodeDerivatives(w, e1[:n], e2[:n], e3_before, e3_after)
+
+
+def adapt_nodes(w: np.ndarray, knot_u: np.ndarray, law: TimeLaw,
+                per_piece: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Nodes moved to where the law exceeds a limit: every piece whose estimated peak ratio
+    (``per_piece``, (3, K)) is over ``TIGHTEN_ABOVE`` gets a node in its middle (in time), and
+    as many nodes that are not knots leave from where the ratios are lowest, so the number
+    of pieces stays. None when nothing can move."""
+    peak = np.max(per_piece, axis=0)                                  # (K,)
+    split = np.flatnonzero(peak > TIGHTEN_ABOVE)
+    # a node can leave when it is not an end, not a knot, and not beside a split piece
+    k = np.arange(1, w.size - 1)
+    keep_out = np.zeros(w.size, bool)
+    keep_out[split] = keep_out[split + 1] = True
+    movable = k[~np.isfinite(knot_u[k]) & ~keep_out[k]]
+    if split.size == 0 or movable.size == 0:
+        return None
+    load = np.maximum(peak[movable - 1], peak[movable])              # its two pieces
+    leave = movable[np.argsort(load, kind="stable")[: min(split.size, movable.size)]]
+    split = split[np.argsort(-peak[split], kind="stable")][: leave.size]
+    t_mid = law.t0_s[split] + 0.5 * law.piece_durations[split]
+    w_mid = law.evaluate(t_mid)[0]
+    w_new = np.concatenate([np.delete(w, leave), w_mid])
+    knot_new = np.concatenate([np.delete(knot_u, leave), np.full(w_mid.size, np.nan)])
+    order = np.argsort(w_new, kind="stable")
+    w_new, knot_new = w_new[order], knot_new[order]
+    if not np.all(np.diff(w_new) > 1e-12 * w_new[-1]):
+        return None
+    return w_new, knot_new
 
 
 def motion_at(law: TimeLaw, w_nodes: np.ndarray) -> MotionAtNodes:
@@ -81,11 +119,12 @@ def motion_at(law: TimeLaw, w_nodes: np.ndarray) -> MotionAtNodes:
 class MinimumTime(Generator):
     """The minimum-time NLP through nodes fixed in the incumbent's timing parameter.
 
-    The NLP keeps the limits at its nodes; between them a piece may exceed them. Each
-    solve's excess per piece is estimated (:func:`~.certification.estimated_ratios`); where
-    a piece exceeds a limit by more than ``TIGHTEN_ABOVE``, its nodes' share of that limit
-    is lowered by the excess and the NLP solved again (at most ``SOLVES`` times). The
-    solve whose law is estimated fastest once slowed to the limits is proposed.
+    The NLP keeps the limits at its nodes and the pieces' middles; between them a piece may
+    still exceed them. Each solve's excess per piece is estimated
+    (:func:`~.certification.estimated_ratios`); every piece over ``TIGHTEN_ABOVE`` gets a
+    node in its middle, nodes leave where the law is far from its limits
+    (:func:`adapt_nodes`), and the NLP is solved again from the last law (at most ``SOLVES``
+    times). The solve estimated fastest once slowed to the limits is proposed.
     """
 
     name = "minimum-time NLP"
@@ -95,18 +134,18 @@ class MinimumTime(Generator):
             raise NoProposal("minimum-time NLP: no law to start from")
         traj = incumbent.trajectory
         reparam, start = traj.reparam, traj.law
-        nodes = refine_nodes(problem, reparam, start)
+        w_nodes, knot_u = initial_nodes(problem, reparam, start)
         bound = problem.bound
         m = bound.shape[1]
         nlp = minimum_time_nlp(PIECES, m)
-        share = np.full((3, PIECES + 1), NODE_SHARE)
-        guess = motion_at(start, nodes.w)
+        limits = np.ascontiguousarray(NODE_SHARE * np.broadcast_to(bound[:, None, :], (3, PIECES + 1, m)))
+        guess_law = start
         best: tuple[float, TimeLaw] | None = None
         reason = ""
         for _ in range(SOLVES):
-            limits = share[:, :, None] * bound[:, None, :]
+            nodes = node_derivatives(problem, reparam, w_nodes, knot_u)
             try:
-                sol = nlp.solve(nodes, np.ascontiguousarray(limits), guess)
+                sol = nlp.solve(nodes, limits, motion_at(guess_law, nodes.w))
             except NoProposal as exc:
                 reason = str(exc)
                 break
@@ -121,12 +160,11 @@ class MinimumTime(Generator):
             slowed = law.duration_s * slowdown_factor(np.max(per_piece, axis=1))
             if best is None or slowed < best[0]:
                 best = (slowed, law)
-            if np.max(per_piece) <= TIGHTEN_ABOVE:
+            moved = adapt_nodes(w_nodes, knot_u, law, per_piece)
+            if moved is None:
                 break
-            # a node takes the tighter of its two pieces' factors
-            factor = 1.0 / np.maximum(per_piece, 1.0)
-            share *= np.minimum(np.append(factor, np.ones((3, 1)), axis=1), np.insert(factor, 0, 1.0, axis=1))
-            guess = sol
+            w_nodes, knot_u = moved
+            guess_law = law
         if best is None:
             raise NoProposal(reason or "minimum-time NLP: no solve")
         if best[0] >= start.duration_s:

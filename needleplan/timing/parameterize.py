@@ -219,7 +219,7 @@ def _certify_best(problem: TimingProblem, runs: list[_Run], start_theta_rad: np.
         if not waiting:
             return best
         nxt = min(waiting, key=lambda r: r.estimate_s)
-        if best is not None and nxt.estimate_s >= best.duration_s * (1.0 - ESTIMATE_MARGIN):
+        if best is not None and nxt.estimate_s >= best.duration_s * (1.0 + ESTIMATE_MARGIN):
             return best
         nxt.certify(problem, start_theta_rad)
 

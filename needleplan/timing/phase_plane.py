@@ -51,8 +51,9 @@ VELOCITY_SHARE = 0.995
 JERK_CRUISE_SHARE = 0.5
 #: Share of each jerk limit the filter's ramps may use.
 JERK_FILTER_SHARE = 0.9
-#: Largest number of bisection steps for the filter's window.
+#: Largest number of bisection steps for the filter's window, and its relative precision.
 TAU_STEPS = 10
+TAU_RTOL = 2e-3
 #: Grid points per knot span of the path.
 PER_SPAN = 16
 _TINY = 1e-300
@@ -328,7 +329,7 @@ def filter_window(law: ConstantAcceleration, d1: np.ndarray, d2: np.ndarray, jer
     if fits(lo):
         return lo
     for _ in range(TAU_STEPS):
-        if hi <= lo * (1.0 + 2e-3):
+        if hi <= lo * (1.0 + TAU_RTOL):
             break
         mid = math.sqrt(lo * hi)
         lo, hi = (lo, mid) if fits(mid) else (mid, hi)

@@ -14,8 +14,8 @@ limits vary, so:
 2. The grid in w is cut into sections, each with the worst-case bounds of its points.
    Boundaries are crossed at a constant speed (zero acceleration in w); a backward and a
    forward pass choose the largest boundary speeds the neighbouring sections can still
-   reach. (Merging the start and stop sections so that no speed change is cut in two was
-   measured and never paid: benchmarks/bench_timing.py.)
+   reach, and sections whose boundary is not at cruise speed are merged so that no speed
+   change is cut in two (or, the ``merge`` choice, not merged).
 3. ruckig times each section; then a few rounds estimate each section's peak use of the
    limits from the grid derivatives and rescale its bounds towards ``GROW_TARGET`` of them
    (a section's worst-case bounds leave most of them unused); the fastest law estimated
@@ -256,8 +256,10 @@ class WGrid:
         return w_t, r[0], np.maximum(r[1], r[2])
 
 
-def plan_sections(limits: Limits, grid: WGrid, sections: list[Section], slack: float) -> TimeLaw:
-    """Bounds per section, boundary speeds, then ruckig per section."""
+def plan_sections(limits: Limits, grid: WGrid, sections: list[Section], merge_ends: bool,
+                  slack: float) -> TimeLaw:
+    """Bounds per section, boundary speeds, merging (modifies ``sections``), then ruckig
+    per section."""
     cache: dict[tuple[int, int, float, float], SectionBounds] = {}
     w = grid.w
 
@@ -271,10 +273,23 @@ def plan_sections(limits: Limits, grid: WGrid, sections: list[Section], slack: f
             cache[key] = (vmax, amax, jmax, float(w[s.i1] - w[s.i0]))
         return cache[key]
 
-    lims = [bounds_of(s) for s in sections]
-    n = len(sections)
-    cap = [0.0] + [min(lims[k - 1][0], lims[k][0]) for k in range(1, n)] + [0.0]
-    v = speed_passes(cap, lims, slack)
+    while True:
+        lims = [bounds_of(s) for s in sections]
+        n = len(sections)
+        cap = [0.0] + [min(lims[k - 1][0], lims[k][0]) for k in range(1, n)] + [0.0]
+        v = speed_passes(cap, lims, slack)
+        # The start and stop phases accelerate hard: a section boundary inside them (where
+        # the boundary speed is below its cap) would force the acceleration back to zero
+        # mid-ramp, so merge those sections. Between them, boundaries below the cap cost
+        # little (the speed cap changes slowly) and are kept.
+        if merge_ends and n > 1 and v[1] < 0.999 * cap[1]:
+            k = 1
+        elif merge_ends and n > 1 and v[n - 1] < 0.999 * cap[n - 1]:
+            k = n - 1
+        else:
+            break
+        a_, b_ = sections[k - 1], sections[k]
+        sections[k - 1:k + 1] = [Section(a_.i0, b_.i1, min(a_.scale, b_.scale), min(a_.vscale, b_.vscale))]
     v = flatten_cruise(v, lims, slack)
     pieces: list[Piece] = []
     v_start = 0.0
@@ -311,17 +326,19 @@ def plan_sections(limits: Limits, grid: WGrid, sections: list[Section], slack: f
     return TimeLaw.from_pieces(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], arr[:, 4], float(w[-1]))
 
 
-def plan_with_slack(limits: Limits, grid: WGrid, sections: list[Section]) -> TimeLaw:
+def plan_with_slack(limits: Limits, grid: WGrid, sections: list[Section],
+                    merge_ends: bool) -> tuple[TimeLaw, list[Section]]:
     """:func:`plan_sections` with growing slack in the speed passes until ruckig meets
-    every section's target."""
+    every section's target; the law and the sections it was timed in (after merging)."""
     for slack in SLACKS:
+        timed = [Section(s.i0, s.i1, s.scale, s.vscale) for s in sections]
         try:
-            law = plan_sections(limits, grid, sections, slack)
+            law = plan_sections(limits, grid, timed, merge_ends, slack)
         except _Overshoot:
             continue
         if not law.joins_up():
             raise NoProposal("ruckig sections: the pieces do not join up")
-        return law
+        return law, timed
     raise NoProposal("ruckig sections: no monotone motion through a path section")
 
 
@@ -332,21 +349,21 @@ def _growth(usage: float) -> float:
     return float(g ** GROW_GAIN if g > 1.0 else g)
 
 
-def grow_sections(limits: Limits, grid: WGrid, sections: list[Section], bound: np.ndarray,
-                  law: TimeLaw) -> TimeLaw:
+def grow_sections(limits: Limits, grid: WGrid, sections: list[Section], merge: bool, bound: np.ndarray,
+                  law: TimeLaw, timed: list[Section]) -> TimeLaw:
     """Rescale each section's bounds towards the share of the limits it really uses.
 
-    Each round estimates each section's peak velocity and acceleration-or-jerk ratios from
-    the grid derivatives, scales its bounds towards ``GROW_TARGET`` and times the path
-    again. Returns the fastest law whose estimate stays below ``GROW_ACCEPT`` (the first law
-    when none does).
+    Each round estimates each timed (merged) section's peak velocity and
+    acceleration-or-jerk ratios from the grid derivatives, scales its members' bounds
+    towards ``GROW_TARGET`` and times the path again. Returns the fastest law whose estimate
+    stays below ``GROW_ACCEPT`` (the first law when none does).
     """
     w = grid.w
     initial = law
     best: TimeLaw | None = None
     for round_ in range(GROW_ROUNDS + 1):
         if round_ > 0:
-            law = plan_with_slack(limits, grid, sections)
+            law, timed = plan_with_slack(limits, grid, sections, merge)
         w_t, r_v, r_aj = grid.ratios(law, bound)
         peak = max(float(np.max(r_v)), float(np.max(r_aj)))
         if peak <= GROW_ACCEPT and (best is None or law.duration_s < best.duration_s):
@@ -354,17 +371,19 @@ def grow_sections(limits: Limits, grid: WGrid, sections: list[Section], bound: n
         if round_ == GROW_ROUNDS:
             break
         settled = True
-        for s in sections:
-            inside = (w_t >= w[s.i0]) & (w_t <= w[s.i1])
+        for m in timed:
+            inside = (w_t >= w[m.i0]) & (w_t <= w[m.i1])
             if not np.any(inside):
                 continue
             g_v, g_aj = (_growth(float(np.max(r[inside]))) for r in (r_v, r_aj))
             settled &= max(abs(g_v - 1.0), abs(g_aj - 1.0)) < GROW_SETTLED
-            # absolute caps: a cruise uses little of its acceleration budget, and an
-            # unbounded scale would let a later speed change use all of it at once
-            v_total = min(s.scale * s.vscale * g_v, GROW_MAX)
-            s.scale = min(s.scale * g_aj, GROW_MAX)
-            s.vscale = v_total / s.scale
+            for s in sections:
+                if m.i0 <= s.i0 and s.i1 <= m.i1:
+                    # absolute caps: a cruise uses little of its acceleration budget, and an
+                    # unbounded scale would let a later speed change use all of it at once
+                    v_total = min(s.scale * s.vscale * g_v, GROW_MAX)
+                    s.scale = min(s.scale * g_aj, GROW_MAX)
+                    s.vscale = v_total / s.scale
         if settled:
             break
     return best if best is not None else initial
@@ -377,31 +396,35 @@ class RuckigSections(Generator):
     ----------
     maps : sequence of str
         Which maps w(u) to time in (``MAPS``); the faster first law is refined.
+    merge : sequence of bool
+        Merge the start and stop sections (True), not (False), or time both and keep the
+        faster.
     """
 
     name = "ruckig sections"
 
-    def __init__(self, maps: tuple[str, ...] = MAPS) -> None:
-        if not maps or any(m not in MAPS for m in maps):
-            raise ValueError(f"maps must be a non-empty subset of {MAPS}")
-        self.maps = tuple(maps)
+    def __init__(self, maps: tuple[str, ...] = MAPS, merge: tuple[bool, ...] = (True, False)) -> None:
+        if not maps or any(m not in MAPS for m in maps) or not merge:
+            raise ValueError(f"maps must be a non-empty subset of {MAPS} and merge a non-empty choice")
+        self.maps, self.merge = tuple(maps), tuple(merge)
 
     def propose(self, problem: TimingProblem, incumbent: Certified | None) -> Proposal:
         g = problem.grid
         limits = problem.limits
-        best: tuple[Reparam, WGrid, list[Section], TimeLaw] | None = None
+        best: tuple[Reparam, WGrid, list[Section], bool, TimeLaw, list[Section]] | None = None
         for kind in self.maps:
             cand = self._candidate(limits, g.u, g.d1, g.d2, g.d3, problem.path.spans, kind == "velocity")
-            if best is None or cand[3].duration_s < best[3].duration_s:
+            if best is None or cand[4].duration_s < best[4].duration_s:
                 best = cand
         assert best is not None
-        reparam, wgrid, sections, law = best
-        return Proposal(self.name, reparam, grow_sections(limits, wgrid, sections, problem.bound, law))
+        reparam, wgrid, sections, merge, law, timed = best
+        return Proposal(self.name, reparam, grow_sections(limits, wgrid, sections, merge, problem.bound, law, timed))
 
-    @staticmethod
-    def _candidate(limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.ndarray, d3: np.ndarray,
-                   spans: int, velocity_only: bool) -> tuple[Reparam, WGrid, list[Section], TimeLaw]:
-        """A timing parameter, its grid, its sections and the first law timed in it."""
+    def _candidate(self, limits: Limits, u: np.ndarray, d1: np.ndarray, d2: np.ndarray, d3: np.ndarray,
+                   spans: int, velocity_only: bool) -> tuple[Reparam, WGrid, list[Section], bool, TimeLaw,
+                                                             list[Section]]:
+        """A timing parameter, its grid, its sections, the merge choice and the first law
+        timed in it with the sections it was timed in."""
         acc_u = REPARAM_ACCEL_SHARE * SAFETY * np.min(limits.acceleration / np.maximum(np.abs(d1), 1e-12), axis=1)
         cap = parameter_limits(limits, d1, d2, d3, velocity_only=velocity_only)
         reparam = fit_reparam(u, acceleration_feasible(u, cap, acc_u), spans)
@@ -413,7 +436,15 @@ class RuckigSections(Generator):
         edges[0], edges[-1] = 0, g
         edges = np.unique(edges)
         sections = [Section(int(edges[k]), int(edges[k + 1])) for k in range(edges.size - 1)]
-        return reparam, grid, sections, plan_with_slack(limits, grid, sections)
+        best: tuple[bool, TimeLaw, list[Section]] | None = None
+        for merge in self.merge:
+            law, timed = plan_with_slack(limits, grid, sections, merge)
+            if best is None or law.duration_s < best[1].duration_s:
+                best = (merge, law, timed)
+            if merge and len(timed) == len(sections):
+                break                      # nothing was merged: the same law either way
+        assert best is not None
+        return reparam, grid, sections, best[0], best[1], best[2]
 
 
 class SingleSection(Generator):
