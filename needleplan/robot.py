@@ -1,15 +1,18 @@
-"""Robot description: geometry, joint limits, planning margins and needle, with TOML loading.
+"""Robot description: geometry, joint limits, planning margins, assembly, collision shape and
+needle.
 
 Everything here is validated on construction and frozen, so a :class:`Robot` can be shared
 between threads and used as a cache key. Lengths are millimetres, angles radians; the TOML
-robot file (see docs/conventions.md) uses millimetres and degrees with the unit in every key.
+robot file (:mod:`needleplan.robot_file`, docs/conventions.md) uses millimetres and degrees
+with the unit in every key.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
-import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -18,15 +21,32 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError, RobotFileError
+from .validate import finite, in_range, per_leg, points3
 
 Point = tuple[float, float]
 Triple = tuple[float, float, float]
 
-#: Seed robot (coursework report, section 2.1).
+#: Coursework robot (report, section 2.1).
 COURSEWORK_BASE_RADIUS_MM = 290.0
 COURSEWORK_PLATFORM_RADIUS_MM = 130.0
 COURSEWORK_PROXIMAL_MM = 170.0
 COURSEWORK_DISTAL_MM = 130.0
+
+#: Supported ranges (inclusive) of the robot's numbers, in the robot file's units. Outside
+#: them the planner's arithmetic (or its memory) is not trusted, so they are refused.
+LENGTH_RANGE_MM = (0.1, 1e4)
+COORDINATE_RANGE_MM = (-1e4, 1e4)
+VELOCITY_RANGE_DEG_S = (1e-2, 1e5)
+ACCELERATION_RANGE_DEG_S2 = (1e-2, 1e6)
+JERK_RANGE_DEG_S3 = (1e-1, 1e7)
+JOINT_RANGE_DEG = (-1e5, 1e5)
+REACH_MARGIN_RANGE_MM = (0.0, 1e3)
+TYPE2_MIN_RANGE = (1e-3, 10.0)
+INSERTION_SPEED_RANGE_MM_S = (1e-3, 1e4)
+INSERTION_ACCELERATION_RANGE_MM_S2 = (1e-3, 1e5)
+INSERTION_JERK_RANGE_MM_S3 = (1e-2, 1e7)
+CLEARANCE_RANGE_MM = (0.0, 1e3)
+DEFAULT_JOINT_NAMES = ("theta1", "theta2", "theta3")
 
 
 def coursework_layout(radius_mm: float) -> tuple[Point, Point, Point]:
@@ -48,57 +68,24 @@ def coursework_layout(radius_mm: float) -> tuple[Point, Point, Point]:
     return (pts[0], pts[1], pts[2])
 
 
-def _finite(key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise RobotFileError(key, f"expected a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise RobotFileError(key, f"expected a finite number, got {value!r}")
-    return v
-
-
-def _positive(key: str, value: Any) -> float:
-    v = _finite(key, value)
-    if v <= 0.0:
-        raise RobotFileError(key, f"must be > 0, got {value!r}")
-    return v
-
-
-def _per_leg(key: str, value: Any, check: Any = _positive) -> Triple:
-    """One number for all legs, or a list of three."""
-    if isinstance(value, Sequence) and not isinstance(value, str):
-        if len(value) != 3:
-            raise RobotFileError(key, f"expected one number or a list of 3, got {len(value)} values")
-        a, b, c = (check(f"{key}[{i}]", v) for i, v in enumerate(value))
-        return (a, b, c)
-    v = check(key, value)
-    return (v, v, v)
-
-
-def _points(key: str, value: Any) -> tuple[Point, Point, Point]:
-    if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != 3:
-        raise RobotFileError(key, f"expected 3 points [[x, y], [x, y], [x, y]], got {value!r}")
-    pts = []
-    for i, p in enumerate(value):
-        if not isinstance(p, Sequence) or isinstance(p, str) or len(p) != 2:
-            raise RobotFileError(f"{key}[{i}]", f"expected a point [x, y], got {p!r}")
-        pts.append((_finite(f"{key}[{i}][0]", p[0]), _finite(f"{key}[{i}][1]", p[1])))
-    _check_triangle(key, pts)
-    return (pts[0], pts[1], pts[2])
-
-
-def _check_triangle(key: str, pts: Sequence[Point]) -> None:
+def _check_triangle(key: str, pts: tuple[Point, Point, Point]) -> None:
     """Refuse coincident or collinear attachment points (the robot would be degenerate)."""
     p = np.asarray(pts, dtype=float)
     size = max(float(np.max(np.linalg.norm(p - p.mean(axis=0), axis=1))), 1e-300)
     for i in range(3):
         for j in range(i + 1, 3):
-            if np.linalg.norm(p[i] - p[j]) <= 1e-9 * size or np.linalg.norm(p[i] - p[j]) == 0.0:
+            if np.linalg.norm(p[i] - p[j]) <= 1e-6 * size:
                 raise RobotFileError(key, f"points {i + 1} and {j + 1} coincide: {pts[i]} and {pts[j]}")
     u, v = p[1] - p[0], p[2] - p[0]
-    area2 = abs(u[0] * v[1] - u[1] * v[0])
-    if area2 <= 1e-6 * size * size:
+    if abs(u[0] * v[1] - u[1] * v[0]) <= 1e-6 * size * size:
         raise RobotFileError(key, f"points are collinear: {list(pts)}")
+
+
+def _rad_range(key: str, values: Any, lo_deg: float, hi_deg: float) -> Triple:
+    """Per-joint limits given in radians, checked against a range given in degrees."""
+    lo, hi = math.radians(lo_deg), math.radians(hi_deg)
+    v = per_leg(key, values, lambda k, x: in_range(k, x, lo, hi, unit_scale=180.0 / math.pi))
+    return v
 
 
 @dataclass(frozen=True)
@@ -110,7 +97,9 @@ class JointLimits:
     max_velocity_rad_s, max_acceleration_rad_s2, max_jerk_rad_s3 : tuple of 3 floats
         Symmetric bounds on |theta_dot|, |theta_ddot|, |theta_dddot|.
     position_min_rad, position_max_rad : tuple of 3 floats or None
-        Optional position range of each joint within (-pi, pi].
+        Optional range of each joint's continuous angle (turns included, so a range may
+        cross +-pi or span more than a turn); ``-inf`` / ``inf`` leave that side of that
+        joint unlimited. None: no joint has a range.
     """
 
     max_velocity_rad_s: Triple = (math.radians(30.0),) * 3
@@ -120,30 +109,43 @@ class JointLimits:
     position_max_rad: Triple | None = None
 
     def __post_init__(self) -> None:
-        for name in ("max_velocity_rad_s", "max_acceleration_rad_s2", "max_jerk_rad_s3"):
-            object.__setattr__(self, name, _per_leg(f"limits.{name}", getattr(self, name)))
-        lo, hi = self.position_min_rad, self.position_max_rad
-        if (lo is None) != (hi is None):
+        for name, (lo, hi) in (("max_velocity_rad_s", VELOCITY_RANGE_DEG_S),
+                               ("max_acceleration_rad_s2", ACCELERATION_RANGE_DEG_S2),
+                               ("max_jerk_rad_s3", JERK_RANGE_DEG_S3)):
+            object.__setattr__(self, name, _rad_range(f"limits.{name}", getattr(self, name), lo, hi))
+        lo3, hi3 = self.position_min_rad, self.position_max_rad
+        if (lo3 is None) != (hi3 is None):
             raise RobotFileError("limits.joint_min_deg", "joint_min_deg and joint_max_deg go together")
-        if lo is not None and hi is not None:
-            lo3 = _per_leg("limits.joint_min_deg", lo, _finite)
-            hi3 = _per_leg("limits.joint_max_deg", hi, _finite)
-            for i in range(3):
-                if not (-math.pi - 1e-12 <= lo3[i] < hi3[i] <= math.pi + 1e-12):
-                    raise RobotFileError(
-                        f"limits.joint_min_deg[{i}]",
-                        f"need -180 <= min < max <= 180 deg, got [{math.degrees(lo3[i]):g}, "
-                        f"{math.degrees(hi3[i]):g}]",
-                    )
-            object.__setattr__(self, "position_min_rad", lo3)
-            object.__setattr__(self, "position_max_rad", hi3)
+        if lo3 is None or hi3 is None:
+            return
+        a, b = math.radians(JOINT_RANGE_DEG[0]), math.radians(JOINT_RANGE_DEG[1])
+        mins = per_leg("limits.joint_min_deg", lo3,
+                       lambda k, x: in_range(k, x, a, b, unit_scale=180.0 / math.pi, allow=(-math.inf,)))
+        maxs = per_leg("limits.joint_max_deg", hi3,
+                       lambda k, x: in_range(k, x, a, b, unit_scale=180.0 / math.pi, allow=(math.inf,)))
+        for i in range(3):
+            if not mins[i] < maxs[i]:
+                raise RobotFileError(f"limits.joint_min_deg[{i}]",
+                                     f"need min < max, got [{math.degrees(mins[i]):g}, {math.degrees(maxs[i]):g}] deg")
+        object.__setattr__(self, "position_min_rad", mins)
+        object.__setattr__(self, "position_max_rad", maxs)
 
     @property
     def has_position_limits(self) -> bool:
-        """True when a position range is set (and narrower than the full circle)."""
+        """True when some joint has a finite bound on its continuous angle."""
+        return any(self.position_limited(i) for i in range(3))
+
+    def position_limited(self, joint: int) -> bool:
+        """True when joint ``joint`` (0-based) has a finite bound."""
         if self.position_min_rad is None or self.position_max_rad is None:
             return False
-        return any(h - lo < 2 * math.pi - 1e-9 for lo, h in zip(self.position_min_rad, self.position_max_rad, strict=True))
+        return math.isfinite(self.position_min_rad[joint]) or math.isfinite(self.position_max_rad[joint])
+
+    def position_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(min, max) of the continuous joint angles, shape (3,) each, rad; +-inf where free."""
+        if self.position_min_rad is None or self.position_max_rad is None:
+            return np.full(3, -np.inf), np.full(3, np.inf)
+        return np.array(self.position_min_rad, dtype=float), np.array(self.position_max_rad, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -162,14 +164,53 @@ class PlanningMargins:
     type2_min: float = 0.2
 
     def __post_init__(self) -> None:
-        m = _finite("planning.reach_margin_mm", self.reach_margin_mm)
-        if m < 0:
-            raise RobotFileError("planning.reach_margin_mm", f"must be >= 0, got {m:g}")
-        t = _finite("planning.type2_min", self.type2_min)
-        if not 0 < t < 10:
-            raise RobotFileError("planning.type2_min", f"must be in (0, 10), got {t:g}")
-        object.__setattr__(self, "reach_margin_mm", m)
-        object.__setattr__(self, "type2_min", t)
+        object.__setattr__(self, "reach_margin_mm",
+                           in_range("planning.reach_margin_mm", self.reach_margin_mm, *REACH_MARGIN_RANGE_MM))
+        lo, hi = TYPE2_MIN_RANGE
+        object.__setattr__(self, "type2_min", in_range("planning.type2_min", self.type2_min, lo, hi))
+
+
+@dataclass(frozen=True)
+class AssemblyConfig:
+    """How the robot is assembled: the branch it cannot leave without being taken apart.
+
+    Attributes
+    ----------
+    working_mode : str
+        Elbow branch of every leg, e.g. ``"+++"`` (docs/conventions.md, working modes); what
+        ``plan`` and ``insert`` use unless told otherwise.
+    type2_sign : float
+        +1 or -1: the side of the type-2 singularity the platform is on.
+    """
+
+    working_mode: str = "+++"
+    type2_sign: float = 1.0
+
+    def __post_init__(self) -> None:
+        m = self.working_mode
+        if not isinstance(m, str) or len(m) != 3 or set(m) - {"+", "-"}:
+            raise RobotFileError("assembly.working_mode", f"expected three signs such as \"+-+\", got {m!r}")
+        s = self.type2_sign
+        if isinstance(s, bool) or not isinstance(s, int | float) or float(s) not in (1.0, -1.0):
+            raise RobotFileError("assembly.type2_sign", f"expected +1 or -1, got {s!r}")
+        object.__setattr__(self, "type2_sign", float(s))
+
+
+@dataclass(frozen=True)
+class CollisionModel:
+    """The robot's shape for collision checks.
+
+    Attributes
+    ----------
+    link_radius_mm : float
+        Proximal and distal links are capsules of this radius around their axes, mm.
+    """
+
+    link_radius_mm: float = 10.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "link_radius_mm",
+                           in_range("collision.link_radius_mm", self.link_radius_mm, *CLEARANCE_RANGE_MM))
 
 
 @dataclass(frozen=True)
@@ -182,6 +223,12 @@ class Needle:
         Needle tip in the platform frame, mm.
     axis_rad : float
         Direction the needle points in the platform frame, radians (default pi/2).
+    length_mm : float or None
+        Shaft length from the tip back along the axis to the holder, mm. None: the holder
+        sits where the axis passes closest to the platform centre (length
+        ``max(0, tip . axis)``).
+    holder_clearance_mm : float
+        How far the holder stays outside a body, mm.
     insertion_speed_mm_s, insertion_acceleration_mm_s2, insertion_jerk_mm_s3 : float
         Limits of the tip's motion along the insertion line.
     """
@@ -191,15 +238,39 @@ class Needle:
     insertion_speed_mm_s: float = 5.0
     insertion_acceleration_mm_s2: float = 20.0
     insertion_jerk_mm_s3: float = 200.0
+    length_mm: float | None = None
+    holder_clearance_mm: float = 10.0
 
     def __post_init__(self) -> None:
-        tip = self.tip_mm
-        if not isinstance(tip, Sequence) or isinstance(tip, str) or len(tip) != 2:
-            raise RobotFileError("needle.tip_mm", f"expected [x, y], got {tip!r}")
-        object.__setattr__(self, "tip_mm", (_finite("needle.tip_mm[0]", tip[0]), _finite("needle.tip_mm[1]", tip[1])))
-        object.__setattr__(self, "axis_rad", _finite("needle.axis_deg", self.axis_rad))
-        for name in ("insertion_speed_mm_s", "insertion_acceleration_mm_s2", "insertion_jerk_mm_s3"):
-            object.__setattr__(self, name, _positive(f"needle.{name}", getattr(self, name)))
+        tip = points3("needle.tip_mm", [self.tip_mm], COORDINATE_RANGE_MM, count=1)[0]
+        object.__setattr__(self, "tip_mm", tip)
+        object.__setattr__(self, "axis_rad", finite("needle.axis_deg", self.axis_rad))
+        for name, (lo, hi) in (("insertion_speed_mm_s", INSERTION_SPEED_RANGE_MM_S),
+                               ("insertion_acceleration_mm_s2", INSERTION_ACCELERATION_RANGE_MM_S2),
+                               ("insertion_jerk_mm_s3", INSERTION_JERK_RANGE_MM_S3)):
+            object.__setattr__(self, name, in_range(f"needle.{name}", getattr(self, name), lo, hi))
+        if self.length_mm is not None:
+            object.__setattr__(self, "length_mm", in_range("needle.length_mm", self.length_mm, 0.0, LENGTH_RANGE_MM[1]))
+        object.__setattr__(self, "holder_clearance_mm",
+                           in_range("needle.holder_clearance_mm", self.holder_clearance_mm, *CLEARANCE_RANGE_MM))
+
+    @property
+    def axis_xy(self) -> np.ndarray:
+        """Unit vector of the needle axis in the platform frame, shape (2,)."""
+        return np.array([math.cos(self.axis_rad), math.sin(self.axis_rad)])
+
+    @property
+    def shaft_length_mm(self) -> float:
+        """Tip to holder along the axis, mm (``length_mm``, or its default)."""
+        if self.length_mm is not None:
+            return self.length_mm
+        return max(0.0, float(np.asarray(self.tip_mm) @ self.axis_xy))
+
+    @property
+    def holder_mm(self) -> Point:
+        """The holder (back end of the shaft) in the platform frame, mm."""
+        h = np.asarray(self.tip_mm) - self.shaft_length_mm * self.axis_xy
+        return (float(h[0]), float(h[1]))
 
 
 @dataclass(frozen=True)
@@ -217,6 +288,13 @@ class Robot:
     limits : JointLimits
     planning : PlanningMargins
     needle : Needle
+    assembly : AssemblyConfig
+        The working mode and type-2 side it is assembled in.
+    collision : CollisionModel
+    name : str
+        Free text (robot file ``[robot] name``).
+    joint_names : three str
+        Names of the active joints in trajectory messages.
     """
 
     base_points_mm: tuple[Point, Point, Point]
@@ -226,17 +304,31 @@ class Robot:
     limits: JointLimits = field(default_factory=JointLimits)
     planning: PlanningMargins = field(default_factory=PlanningMargins)
     needle: Needle = field(default_factory=Needle)
+    assembly: AssemblyConfig = field(default_factory=AssemblyConfig)
+    collision: CollisionModel = field(default_factory=CollisionModel)
+    name: str = ""
+    joint_names: tuple[str, str, str] = DEFAULT_JOINT_NAMES
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "base_points_mm", _points("geometry.base_points_mm", self.base_points_mm))
-        object.__setattr__(
-            self, "platform_points_mm", _points("geometry.platform_points_mm", self.platform_points_mm)
-        )
-        object.__setattr__(self, "proximal_mm", _per_leg("geometry.proximal_mm", self.proximal_mm))
-        object.__setattr__(self, "distal_mm", _per_leg("geometry.distal_mm", self.distal_mm))
-        for name, typ in (("limits", JointLimits), ("planning", PlanningMargins), ("needle", Needle)):
-            if not isinstance(getattr(self, name), typ):
-                raise InputError(f"Robot.{name} must be a {typ.__name__}")
+        for key in ("base_points_mm", "platform_points_mm"):
+            pts = points3(f"geometry.{key}", getattr(self, key), COORDINATE_RANGE_MM)
+            _check_triangle(f"geometry.{key}", pts)
+            object.__setattr__(self, key, pts)
+        for key in ("proximal_mm", "distal_mm"):
+            object.__setattr__(self, key, per_leg(f"geometry.{key}", getattr(self, key),
+                                                  lambda k, x: in_range(k, x, *LENGTH_RANGE_MM)))
+        for key, typ in (("limits", JointLimits), ("planning", PlanningMargins), ("needle", Needle),
+                         ("assembly", AssemblyConfig), ("collision", CollisionModel)):
+            if not isinstance(getattr(self, key), typ):
+                raise InputError(f"Robot.{key} must be a {typ.__name__}")
+        if not isinstance(self.name, str) or len(self.name) > 200:
+            raise RobotFileError("robot.name", "expected a string of at most 200 characters")
+        names = self.joint_names
+        if (isinstance(names, str) or not isinstance(names, tuple | list) or len(names) != 3
+                or not all(isinstance(n, str) and 0 < len(n) <= 100 and n.isprintable() for n in names)
+                or len(set(names)) != 3):
+            raise RobotFileError("robot.joint_names", f"expected 3 distinct non-empty names, got {names!r}")
+        object.__setattr__(self, "joint_names", tuple(names))
 
     # -- numpy views (computed once per instance) ------------------------------------------
     @cached_property
@@ -264,6 +356,15 @@ class Robot:
         """Mean distance of the platform points from CP, mm (the type-2 index's length scale)."""
         return float(np.mean(np.linalg.norm(self.platform_xy, axis=1)))
 
+    @cached_property
+    def fingerprint(self) -> str:
+        """A short hash of everything that shapes a plan (the robot-file tables but the name
+        and the joint names): plan files made for one robot are refused by another."""
+        tables = self.to_dict()
+        tables.pop("robot", None)
+        text = json.dumps(tables, sort_keys=True, allow_nan=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
     # -- constructors ---------------------------------------------------------------------
     @classmethod
     def default(cls) -> Robot:
@@ -277,144 +378,24 @@ class Robot:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Robot:
-        """Read a robot file (docs/conventions.md, "Robot file").
-
-        Raises
-        ------
-        InputError
-            The file is missing or unreadable.
-        RobotFileError
-            A key is unknown, missing or has a bad value; the message names it.
-        """
-        p = Path(path)
-        try:
-            text = p.read_bytes().decode("utf-8")
-        except FileNotFoundError:
-            raise InputError(f"robot file not found: {p}") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise InputError(f"cannot read robot file {p}: {exc}") from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise InputError(f"robot file {p} is not valid TOML: {exc}") from None
-        return cls.from_dict(data)
+        """Read a robot file (docs/conventions.md, "Robot file"); see
+        :func:`needleplan.robot_file.read_robot_file`."""
+        from .robot_file import read_robot_file
+        return read_robot_file(path)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Robot:
-        """Build a robot from the parsed robot-file tables (mm and degrees)."""
-        _known("", data, {"geometry", "limits", "planning", "needle"})
-        if "geometry" not in data:
-            raise RobotFileError("geometry", "missing required table [geometry]")
-        g = _table("geometry", data["geometry"])
-        _known("geometry", g, {"base_radius_mm", "platform_radius_mm", "base_points_mm",
-                               "platform_points_mm", "proximal_mm", "distal_mm"})
-        base = _layout(g, "base")
-        platform = _layout(g, "platform")
-        for key in ("proximal_mm", "distal_mm"):
-            if key not in g:
-                raise RobotFileError(f"geometry.{key}", "missing required key")
-        lim = _table("limits", data.get("limits", {}))
-        _known("limits", lim, {"max_velocity_deg_s", "max_acceleration_deg_s2", "max_jerk_deg_s3",
-                               "joint_min_deg", "joint_max_deg"})
-        d = JointLimits()
-
-        def rad3(key: str, default: Triple) -> Triple:
-            if key not in lim:
-                return default
-            return tuple(math.radians(v) for v in _per_leg(f"limits.{key}", lim[key]))  # type: ignore[return-value]
-
-        def deg3(key: str) -> Triple | None:
-            if key not in lim:
-                return None
-            return tuple(math.radians(v) for v in _per_leg(f"limits.{key}", lim[key], _finite))  # type: ignore[return-value]
-
-        limits = JointLimits(
-            max_velocity_rad_s=rad3("max_velocity_deg_s", d.max_velocity_rad_s),
-            max_acceleration_rad_s2=rad3("max_acceleration_deg_s2", d.max_acceleration_rad_s2),
-            max_jerk_rad_s3=rad3("max_jerk_deg_s3", d.max_jerk_rad_s3),
-            position_min_rad=deg3("joint_min_deg"),
-            position_max_rad=deg3("joint_max_deg"),
-        )
-        pl = _table("planning", data.get("planning", {}))
-        _known("planning", pl, {"reach_margin_mm", "type2_min"})
-        planning = PlanningMargins(
-            reach_margin_mm=pl.get("reach_margin_mm", PlanningMargins.reach_margin_mm),
-            type2_min=pl.get("type2_min", PlanningMargins.type2_min),
-        )
-        nd = _table("needle", data.get("needle", {}))
-        _known("needle", nd, {"tip_mm", "axis_deg", "insertion_speed_mm_s",
-                              "insertion_acceleration_mm_s2", "insertion_jerk_mm_s3"})
-        n0 = Needle()
-        needle = Needle(
-            tip_mm=nd.get("tip_mm", n0.tip_mm),
-            axis_rad=math.radians(_finite("needle.axis_deg", nd["axis_deg"])) if "axis_deg" in nd else n0.axis_rad,
-            insertion_speed_mm_s=nd.get("insertion_speed_mm_s", n0.insertion_speed_mm_s),
-            insertion_acceleration_mm_s2=nd.get("insertion_acceleration_mm_s2", n0.insertion_acceleration_mm_s2),
-            insertion_jerk_mm_s3=nd.get("insertion_jerk_mm_s3", n0.insertion_jerk_mm_s3),
-        )
-        return cls(
-            base_points_mm=base,
-            platform_points_mm=platform,
-            proximal_mm=_per_leg("geometry.proximal_mm", g["proximal_mm"]),
-            distal_mm=_per_leg("geometry.distal_mm", g["distal_mm"]),
-            limits=limits,
-            planning=planning,
-            needle=needle,
-        )
+        """Build a robot from the parsed robot-file tables (mm and degrees); see
+        :func:`needleplan.robot_file.robot_from_tables`."""
+        from .robot_file import robot_from_tables
+        return robot_from_tables(data)
 
     def to_dict(self) -> dict[str, Any]:
         """The robot-file tables (mm and degrees) that :meth:`from_dict` reads back."""
-        lim: dict[str, Any] = {
-            "max_velocity_deg_s": [math.degrees(v) for v in self.limits.max_velocity_rad_s],
-            "max_acceleration_deg_s2": [math.degrees(v) for v in self.limits.max_acceleration_rad_s2],
-            "max_jerk_deg_s3": [math.degrees(v) for v in self.limits.max_jerk_rad_s3],
-        }
-        if self.limits.position_min_rad is not None and self.limits.position_max_rad is not None:
-            lim["joint_min_deg"] = [math.degrees(v) for v in self.limits.position_min_rad]
-            lim["joint_max_deg"] = [math.degrees(v) for v in self.limits.position_max_rad]
-        return {
-            "geometry": {
-                "base_points_mm": [list(p) for p in self.base_points_mm],
-                "platform_points_mm": [list(p) for p in self.platform_points_mm],
-                "proximal_mm": list(self.proximal_mm),
-                "distal_mm": list(self.distal_mm),
-            },
-            "limits": lim,
-            "planning": {"reach_margin_mm": self.planning.reach_margin_mm, "type2_min": self.planning.type2_min},
-            "needle": {
-                "tip_mm": list(self.needle.tip_mm),
-                "axis_deg": math.degrees(self.needle.axis_rad),
-                "insertion_speed_mm_s": self.needle.insertion_speed_mm_s,
-                "insertion_acceleration_mm_s2": self.needle.insertion_acceleration_mm_s2,
-                "insertion_jerk_mm_s3": self.needle.insertion_jerk_mm_s3,
-            },
-        }
+        from .robot_file import robot_tables
+        return robot_tables(self)
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
     a.flags.writeable = False
     return a
-
-
-def _table(key: str, value: Any) -> Mapping[str, Any]:
-    if not isinstance(value, Mapping):
-        raise RobotFileError(key, f"expected a table, got {value!r}")
-    return value
-
-
-def _known(prefix: str, table: Mapping[str, Any], allowed: set[str]) -> None:
-    for k in table:
-        if k not in allowed:
-            name = f"{prefix}.{k}" if prefix else k
-            raise RobotFileError(name, f"unknown key (allowed: {', '.join(sorted(allowed))})")
-
-
-def _layout(g: Mapping[str, Any], which: str) -> tuple[Point, Point, Point]:
-    rkey, pkey = f"{which}_radius_mm", f"{which}_points_mm"
-    if rkey in g and pkey in g:
-        raise RobotFileError(f"geometry.{pkey}", f"give either {rkey} or {pkey}, not both")
-    if rkey in g:
-        return coursework_layout(_positive(f"geometry.{rkey}", g[rkey]))
-    if pkey in g:
-        return _points(f"geometry.{pkey}", g[pkey])
-    raise RobotFileError(f"geometry.{rkey}", f"missing required key ({rkey} or {pkey})")

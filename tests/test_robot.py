@@ -147,7 +147,13 @@ BAD_FILES = [
     ("[geometry]\n" + GOOD.split("[geometry]\n")[1] + "[extras]\na = 1\n", "extras"),
     (GOOD + "[limits]\nmax_speed_deg_s = 30\n", "limits.max_speed_deg_s"),
     (GOOD + "[planning]\nmargin = 5\n", "planning.margin"),
-    (GOOD + "[needle]\nlength_mm = 5\n", "needle.length_mm"),
+    (GOOD + "[needle]\nlength_m = 5\n", "needle.length_m"),
+    (GOOD + "[assembly]\nworking_mode = \"+*+\"\n", "assembly.working_mode"),
+    (GOOD + "[assembly]\ntype2_sign = 0\n", "assembly.type2_sign"),
+    (GOOD + "[collision]\nlink_radius_mm = -1\n", "collision.link_radius_mm"),
+    (GOOD + "[robot]\njoint_names = [\"a\", \"a\", \"b\"]\n", "robot.joint_names"),
+    (GOOD + "[limits]\nmax_velocity_deg_s = 1e300\n", "limits.max_velocity_deg_s"),
+    (GOOD + "[limits]\njoint_min_deg = [inf, 0, 0]\njoint_max_deg = 90\n", "limits.joint_min_deg[0]"),
     # missing keys
     ("[limits]\nmax_velocity_deg_s = 30\n", "geometry"),
     (GOOD.replace("proximal_mm = 170\n", ""), "geometry.proximal_mm"),
@@ -191,7 +197,7 @@ def test_invalid_toml_is_an_input_error(tmp_path: Path) -> None:
 def test_not_utf8_is_an_input_error(tmp_path: Path) -> None:
     p = tmp_path / "robot.toml"
     p.write_bytes(b"\xff\xfe[geometry]\n")
-    with pytest.raises(InputError, match="cannot read"):
+    with pytest.raises(InputError, match="not UTF-8"):
         Robot.from_toml(p)
 
 
