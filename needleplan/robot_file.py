@@ -151,7 +151,7 @@ def robot_from_tables(data: Mapping[str, Any]) -> Robot:
         assembly=AssemblyConfig(**{k: t["assembly"][k] for k in t["assembly"]}),
         collision=CollisionModel(**{k: t["collision"][k] for k in t["collision"]}),
         name=rb.get("name", ""),
-        joint_names=tuple(names),  # type: ignore[arg-type]
+        joint_names=tuple(names),
     )
 
 
