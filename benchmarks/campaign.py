@@ -234,7 +234,7 @@ def _check_plan(robot: Robot, req: dict[str, Any], res: Any) -> list[str]:
         problems.append(f"mode {res.mode} returned for requested mode {req['mode']}")
     smp = res.sample_rate(VERIFY_RATE_HZ)
     rep = verify(robot, smp, mode=req["mode"] if req["mode"] != "auto" else res.mode,
-                 start=_rad(req["start_deg"]), goal=_rad(req["goal_deg"]))
+                 start=_rad(req["start_deg"]), goal=_rad(req["goal_deg"]), recover_start=bool(res.recovered))
     problems += [f"verify: {r}" for r in rep.reasons]
     return problems
 
@@ -265,7 +265,8 @@ def _check_insert(robot: Robot, req: dict[str, Any], res: Any) -> list[str]:
     if abs(turn) > 1e-9:
         problems.append(f"the needle ends {math.degrees(turn):.3g} deg off the insertion direction")
     goal = smp.poses[-1]
-    rep = verify(robot, smp, mode=req["mode"] if req["mode"] != "auto" else res.mode, start=start, goal=goal)
+    rep = verify(robot, smp, mode=req["mode"] if req["mode"] != "auto" else res.mode, start=start, goal=goal,
+                 recover_start=bool(res.approach.recovered))
     problems += [f"verify: {r}" for r in rep.reasons]
     phase = smp.extra["phase"]
     on = phase != "approach"
@@ -291,7 +292,7 @@ def run_request(req: dict[str, Any]) -> dict[str, Any]:
     """Run one request and check its answer; never raises (the outcome says what happened)."""
     robot = robots()[req["geometry"]]
     out: dict[str, Any] = {"id": req["id"], "geometry": req["geometry"], "kind": req["kind"]}
-    mode = None if req["mode"] == "auto" else req["mode"]
+    mode = req["mode"]
     t0 = time.perf_counter()
     try:
         if req["kind"] == "plan":

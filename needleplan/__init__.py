@@ -38,6 +38,7 @@ if TYPE_CHECKING:
         MODES,
         Assembly,
         IKResult,
+        JointState,
         Pose,
         PoseLike,
         fk,
@@ -61,7 +62,7 @@ if TYPE_CHECKING:
         check_path,
         plan,
     )
-    from .robot import JointLimits, Needle, PlanningMargins, Robot
+    from .robot import AssemblyConfig, CollisionModel, JointLimits, Needle, PlanningMargins, Robot
     from .samples import Samples
     from .timing import (
         Candidate,
@@ -72,6 +73,7 @@ if TYPE_CHECKING:
         Proposal,
         Reparam,
         ReversedTrajectory,
+        Scaling,
         TimeLaw,
         Timing,
         Trajectory,
@@ -86,28 +88,28 @@ _EXPORTS = {
                      "NeedlePlanError", "NoFeasibleModeError", "PlanningFailedError", "RobotFileError",
                      "SingularityError", "UnreachableError", "VerificationError", "Violation"), "errors"),
     **dict.fromkeys(("read_trajectory_csv", "write_csv", "write_trajectory_json"), "io"),
-    **dict.fromkeys(("MODES", "Assembly", "IKResult", "Pose", "PoseLike", "fk", "ik", "jacobians", "joint_angles",
+    **dict.fromkeys(("MODES", "Assembly", "IKResult", "JointState", "Pose", "PoseLike", "fk", "ik", "jacobians", "joint_angles",
                      "reach_margins", "type2_index", "velocity_conditioning"), "kinematics"),
     **dict.fromkeys(("EntryCandidate", "EntryChoice", "InsertionResult", "KeepOut", "plan_insertion"), "needle"),
     "Path": "path",
     **dict.fromkeys(("Attempt", "HalfPlaneGuard", "NLPSize", "PathCheck", "Planner", "PlanOptions", "PlanResult",
                      "check_path", "plan"), "planning"),
-    **dict.fromkeys(("JointLimits", "Needle", "PlanningMargins", "Robot"), "robot"),
+    **dict.fromkeys(("AssemblyConfig", "CollisionModel", "JointLimits", "Needle", "PlanningMargins", "Robot"), "robot"),
     "Samples": "samples",
     **dict.fromkeys(("Candidate", "ExtraCoordinate", "Generator", "Limits", "NoProposal", "Proposal", "Reparam",
-                     "ReversedTrajectory", "TimeLaw", "Timing", "Trajectory", "time_parameterize"), "timing"),
+                     "ReversedTrajectory", "Scaling", "TimeLaw", "Timing", "Trajectory", "time_parameterize"), "timing"),
     **dict.fromkeys(("Tolerances", "VerificationReport", "verify"), "verification"),
     **dict.fromkeys(("WorkspaceResult", "orientation_workspace", "workspace"), "workspace_analysis"),
 }
 
 __all__ = [
-    "Assembly", "AssemblyError", "Attempt", "Candidate", "EntryCandidate", "EntryChoice",
+    "Assembly", "AssemblyConfig", "AssemblyError", "Attempt", "Candidate", "CollisionModel", "EntryCandidate", "EntryChoice",
     "ExtraCoordinate", "Generator", "HalfPlaneGuard", "IKResult", "InfeasibleError", "InputError",
-    "InsertionError", "InsertionResult", "JointLimits", "KeepOut", "Limits", "MODES", "MarginError",
+    "InsertionError", "InsertionResult", "JointLimits", "JointState", "KeepOut", "Limits", "MODES", "MarginError",
     "NLPSize", "Needle", "NeedlePlanError", "NoFeasibleModeError", "NoProposal", "Path",
     "PathCheck", "PlanOptions", "PlanResult", "Planner", "PlanningFailedError", "PlanningMargins",
     "Pose", "PoseLike", "Proposal", "Reparam", "ReversedTrajectory", "Robot", "RobotFileError",
-    "Samples", "SingularityError", "TimeLaw", "Timing", "Tolerances", "Trajectory",
+    "Samples", "Scaling", "SingularityError", "TimeLaw", "Timing", "Tolerances", "Trajectory",
     "UnreachableError", "VerificationError", "VerificationReport", "Violation", "WorkspaceResult",
     "check_path", "fk", "ik", "jacobians", "joint_angles", "orientation_workspace", "plan",
     "plan_insertion", "reach_margins", "read_trajectory_csv", "time_parameterize", "type2_index",

@@ -47,6 +47,8 @@ INSERTION_ACCELERATION_RANGE_MM_S2 = (1e-3, 1e5)
 INSERTION_JERK_RANGE_MM_S3 = (1e-2, 1e7)
 CLEARANCE_RANGE_MM = (0.0, 1e3)
 DEFAULT_JOINT_NAMES = ("theta1", "theta2", "theta3")
+#: A range within this of [-pi, pi] (rad) is the full circle: no range (1e-9 deg).
+_CIRCLE_TOL = math.radians(1e-9)
 
 
 def coursework_layout(radius_mm: float) -> tuple[Point, Point, Point]:
@@ -99,7 +101,8 @@ class JointLimits:
     position_min_rad, position_max_rad : tuple of 3 floats or None
         Optional range of each joint's continuous angle (turns included, so a range may
         cross +-pi or span more than a turn); ``-inf`` / ``inf`` leave that side of that
-        joint unlimited. None: no joint has a range.
+        joint unlimited. Exactly [-pi, pi] (the full circle, as older robot files wrote a
+        joint without a range) also means no range. None: no joint has a range.
     """
 
     max_velocity_rad_s: Triple = (math.radians(30.0),) * 3
@@ -136,16 +139,19 @@ class JointLimits:
         return any(self.position_limited(i) for i in range(3))
 
     def position_limited(self, joint: int) -> bool:
-        """True when joint ``joint`` (0-based) has a finite bound."""
-        if self.position_min_rad is None or self.position_max_rad is None:
-            return False
-        return math.isfinite(self.position_min_rad[joint]) or math.isfinite(self.position_max_rad[joint])
+        """True when joint ``joint`` (0-based) has a range (a finite bound, not the full
+        circle [-pi, pi])."""
+        lo, hi = self.position_bounds()
+        return bool(math.isfinite(lo[joint]) or math.isfinite(hi[joint]))
 
     def position_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """(min, max) of the continuous joint angles, shape (3,) each, rad; +-inf where free."""
+        """(min, max) of the continuous joint angles, shape (3,) each, rad; +-inf where a
+        joint has no range."""
         if self.position_min_rad is None or self.position_max_rad is None:
             return np.full(3, -np.inf), np.full(3, np.inf)
-        return np.array(self.position_min_rad, dtype=float), np.array(self.position_max_rad, dtype=float)
+        lo, hi = np.array(self.position_min_rad, dtype=float), np.array(self.position_max_rad, dtype=float)
+        circle = (np.abs(lo + math.pi) <= _CIRCLE_TOL) & (np.abs(hi - math.pi) <= _CIRCLE_TOL)
+        return np.where(circle, -np.inf, lo), np.where(circle, np.inf, hi)
 
 
 @dataclass(frozen=True)

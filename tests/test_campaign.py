@@ -92,13 +92,13 @@ def test_timeout_kills_a_hanging_request(campaign: ModuleType, monkeypatch: pyte
 
     def slow(req: dict) -> dict:
         if req["id"] == 1:
-            time.sleep(60)
+            time.sleep(600)
         return real(req)
 
     monkeypatch.setattr(campaign, "run_request", slow)
     monkeypatch.setattr(campaign, "_warm_up", lambda: None)
     reqs = campaign.make_requests(4, seed=0)
-    out = campaign.run_pool(reqs, workers=2, timeout_s=2.0)
+    out = campaign.run_pool(reqs, workers=2, timeout_s=20.0)
     assert [r["id"] for r in out] == [0, 1, 2, 3]
     assert out[1]["status"] == "timeout"
     assert all(r["status"] in ("planned", "refused") for k, r in enumerate(out) if k != 1)

@@ -54,7 +54,7 @@ def test_summary_has_units_and_agrees_with_json(capsys: pytest.CaptureFixture[st
     d = run_json(capsys, *SEED)
     rc, out, err = run(capsys, *SEED)
     assert rc == 0 and err == ""
-    assert out.startswith(f"planned: mode {d['mode']} (auto")
+    assert out.startswith(f"planned: mode {d['mode']} (the robot's)") and d["mode"] == "+++"
     assert f"duration: {d['duration_s']:.3f} s" in out
     assert f"path length: {d['path_length_mm']:.2f} mm" in out
     margins = ", ".join(f"{m:.2f}" for m in d["min_reach_margin_per_leg_mm"])
@@ -74,7 +74,8 @@ def test_json_document(capsys: pytest.CaptureFixture[str], robot: Robot) -> None
     required = {"status", "mode", "duration_s", "path_length_mm", "min_reach_margin_mm",
                 "min_reach_margin_per_leg_mm", "min_type2_index", "plan_ms", "samples"}
     assert required <= set(d)
-    assert d["status"] == "ok" and d["mode"] in kin.MODES and d["mode_chosen"] == "auto"
+    assert d["status"] == "ok" and d["mode"] == "+++" and d["mode_chosen"] == "robot"
+    assert d["robot_mode"] == "+++" and d["mode_differs"] is False and d["recovered"] == []
     assert 0.5 < d["duration_s"] < 20.0
     # the straight line is 84.85 mm long; the path cannot be shorter
     assert d["path_length_mm"] >= math.hypot(60, 60) - 1e-6
@@ -249,14 +250,20 @@ def test_refusal_json_on_stdout(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert files_in(tmp_path) == []
 
 
-def test_start_inside_margin_exit_3(capsys: pytest.CaptureFixture[str], robot: Robot) -> None:
+def test_start_inside_margin_recovers_or_exit_3_when_strict(capsys: pytest.CaptureFixture[str],
+                                                             robot: Robot) -> None:
     # along +x leg 2 gets too far at about 127 mm: find a start whose leg 2 margin is 2 mm
     xs = np.linspace(100.0, 160.0, 6001)
     m2 = kin.reach_margins(robot, np.column_stack([xs, 0 * xs, 0 * xs]))[:, 1]
     x = float(xs[np.argmin(np.abs(m2 - 2.0))])
-    rc, _, err = run(capsys, "--from", f"{x!r},0,0", "--to", "0,0,0")
+    rc, _, err = run(capsys, "--from", f"{x!r},0,0", "--to", "0,0,0", "--mode", "auto", "--strict-start")
     assert rc == 3
     assert "leg 2 reach margin" in err and "below 5 mm" in err
+    rc, out, err = run(capsys, "--from", f"{x!r},0,0", "--to", "0,0,0", "--mode", "auto")
+    phrase = f"leg 2 reach margin {m2[np.argmin(np.abs(m2 - 2.0))]:.3f} mm -> 5 mm"
+    assert rc == 0 and f"recovered from a start inside its margins: {phrase}" in out
+    d = run_json(capsys, "--from", f"{x!r},0,0", "--to", "0,0,0", "--mode", "auto")
+    assert d["recovered"] == [phrase]
 
 
 def _other_side_goal(robot: Robot, mode: str, start: np.ndarray) -> np.ndarray:

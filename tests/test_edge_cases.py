@@ -20,15 +20,16 @@ from needleplan.errors import (
     SingularityError,
 )
 from needleplan.kinematics import Pose
+from needleplan.planning import PlanOptions
 from needleplan.robot import Robot
-from needleplan.verification import verify
+from needleplan.verification import RECOVERY_SLACK_MM, verify
 
 VERIFY_HZ = 1000.0
 
 
-def verified(robot: Robot, res, start, goal) -> None:
+def verified(robot: Robot, res, start, goal, recover: bool = False) -> None:
     """Re-check a plan with the independent verifier against the requested ends."""
-    rep = verify(robot, res.sample_rate(VERIFY_HZ), mode=res.mode, start=start, goal=goal)
+    rep = verify(robot, res.sample_rate(VERIFY_HZ), mode=res.mode, start=start, goal=goal, recover_start=recover)
     assert rep.ok, rep.reasons
 
 
@@ -123,44 +124,58 @@ def test_pose_exactly_on_the_margin(robot: Robot, angle_deg: float) -> None:
     leg = int(np.argmin(m)) + 1
     assert abs(float(np.min(m)) - need) < 1e-9
     inner = 0.5 * p
-    for a, b in ((p, inner), (inner, p)):
+    # as a start it lies within the slack of its margin: planned out of it (recovery), or
+    # refused naming the leg; as a goal it must be kept exactly
+    for a, b, recover in ((p, inner, True), (inner, p, False)):
         try:
-            res = plan(robot, a, b)
+            res = plan(robot, a, b, "auto")
         except MarginError as exc:                                    # pragma: no cover - not today
             assert f"leg {leg}" in str(exc)
         except PlanningFailedError as exc:
             assert f"leg {leg} reach margin" in str(exc)
         else:
-            verified(robot, res, a, b)
-            assert float(np.min(res.min_reach_margin_mm)) >= need - 1e-9
+            verified(robot, res, a, b, recover)
+            slack = RECOVERY_SLACK_MM if recover else 0.0
+            assert float(np.min(res.min_reach_margin_mm)) >= need - slack - 1e-9
 
 
 def test_just_inside_the_margin_plans(robot: Robot) -> None:
     need = robot.planning.reach_margin_mm
     p = on_margin(robot, 0.0, need + 0.05)
-    res = plan(robot, p, (0.0, 0.0, 0.0))
+    res = plan(robot, p, (0.0, 0.0, 0.0), "auto")
     verified(robot, res, p, (0.0, 0.0, 0.0))
     assert float(np.min(res.min_reach_margin_mm)) >= need - 1e-9
+    assert res.recovered == ()
 
 
 @pytest.mark.parametrize("angle_deg, shortfall", [(0.0, 0.01), (75.0, 0.25), (200.0, 1e-4)])
 def test_just_below_the_margin_is_a_margin_error(robot: Robot, angle_deg: float, shortfall: float) -> None:
-    """Margin below the bound: MarginError naming the leg and the shortfall, as start and as goal."""
+    """Margin below the bound: MarginError naming the leg and the shortfall, as a goal and
+    (with ``strict_start``) as a start; by default a start is planned out of it."""
     need = robot.planning.reach_margin_mm
     p = on_margin(robot, angle_deg, need - shortfall)
     m = kin.reach_margins(robot, p)
     leg = int(np.argmin(m)) + 1
     short = need - float(np.min(m))
     assert abs(short - shortfall) < 1e-9
+    strict = PlanOptions(strict_start=True)
     for what, a, b in (("start", p, (0.0, 0.0, 0.0)), ("goal", (0.0, 0.0, 0.0), p)):
         with pytest.raises(MarginError) as ei:
-            plan(robot, a, b)
+            plan(robot, a, b, "auto", options=strict)
         msg = str(ei.value)
         assert msg.startswith(what)
         assert f"leg {leg} reach margin" in msg and f"(short by {short:.3f} mm)" in msg
         v = [x for x in ei.value.violations if x.constraint == "reach_margin"]
         assert [x.leg for x in v] == [leg]
         assert v[0].amount == pytest.approx(short, abs=1e-9) and v[0].unit == "mm"
+    res = plan(robot, p, (0.0, 0.0, 0.0), "auto")
+    verified(robot, res, p, (0.0, 0.0, 0.0), recover=True)
+    assert len(res.recovered) == 1 and f"leg {leg} reach margin" in res.recovered[0]
+    # the rule: never more than the slack below the start value; the required one once cleared
+    margins = kin.reach_margins(robot, res.sample_rate(VERIFY_HZ).poses)[:, leg - 1]
+    assert np.all(margins >= margins[0] - RECOVERY_SLACK_MM - 1e-9)
+    cleared = int(np.argmax(margins >= need + RECOVERY_SLACK_MM))
+    assert margins[-1] >= need and np.all(margins[cleared:] >= need - 1e-9)
 
 
 # ---------------------------------------------------------------------------------------

@@ -127,16 +127,21 @@ def _opposite_pair(mode: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_auto_mode_lists_only_modes_a_fixed_mode_plan_accepts() -> None:
-    # a start just inside the type-2 slack of mode +++: a plan in +++ refuses it, so the
-    # modes that auto may choose (and the hint of that refusal) must not list +++
+    # a start just inside the type-2 slack of mode +++: with strict_start a plan in +++
+    # refuses it, so the modes that auto may choose (and the hint of that refusal) must not
+    # list +++; by default it is planned out of the slack
     q, g = np.array([-112.334, 10.0, 0.0]), np.zeros(3)
     tmin = SEED.planning.type2_min
     assert tmin < kin.type2_index(SEED, q, "+++") < tmin + 1e-4
     diag = get_planner(SEED).diagnose(q, g)
     ok = diag.modes
     assert "+++" not in ok and "within 0.0001" in diag.why["+++"][0].message
+    assert "+++" in get_planner(SEED).diagnose(q, g, recover=True).modes
+    res = plan(SEED, q, g, mode="+++")
+    assert res.recovered and "type-2" in res.recovered[0]
+    assert verify(SEED, res.sample_rate(1000.0), mode="+++", start=q, goal=g, recover_start=True).ok
     with pytest.raises(MarginError) as exc:
-        plan(SEED, q, g, mode="+++")
+        plan(SEED, q, g, mode="+++", options=PlanOptions(strict_start=True))
     head, sep, listed = str(exc.value).partition("Working modes in which both ends are feasible: ")
     assert sep, str(exc.value)                                   # the hint is there ...
     assert "+++" not in {m.strip(" .") for m in listed.split(",")} and set(ok) == \

@@ -64,7 +64,7 @@ def smooth_trajectory(
         return np.pi - np.remainder(np.pi - a, 2 * np.pi)
 
     h = 1e-3
-    th, thp, thm = theta(t), theta(t + h), theta(t - h)
+    th, thp, thm = np.unwrap(theta(t), axis=0), theta(t + h), theta(t - h)
     v = wrap(thp - thm) / (2 * h)
     a = (wrap(thp - th) - wrap(th - thm)) / h**2
     v[[0, -1]] = 0.0  # exactly at rest (the septic law: v, a, j all vanish at the ends)
@@ -150,14 +150,19 @@ def test_valid_without_some_derivative_columns(derivatives: str) -> None:
 
 
 def test_other_working_mode_across_plus_minus_180_deg_is_valid() -> None:
-    # in mode "---", joint 1 goes from -163.7 deg to 176.2 deg through +-180 deg: the
-    # derivatives must be wrap-aware
+    # in mode "---", joint 1 goes from -163.7 deg down through -180 deg to -183.8 deg: a
+    # continuous angle is valid; the same angles wrapped into (-180, 180] jump by a turn,
+    # which a controller would follow the long way round
     s = smooth_trajectory(mode="---")
-    assert np.ptp(s.theta_rad[:, 0]) > math.pi  # the stored angles do jump
+    assert s.theta_rad[:, 0].min() < -math.pi < s.theta_rad[:, 0].max()
     r = verify(ROBOT, s, mode="---")
     assert r.ok, r.reasons
     assert r.type2_sign == -1
     assert r.peak_velocity_ratio[0] < 1.0
+    wrapped = dataclasses.replace(s, theta_rad=np.pi - np.remainder(np.pi - s.theta_rad, 2 * np.pi))
+    bad = verify(ROBOT, wrapped, mode="---")
+    assert keys(bad) == {("continuity", 1)}
+    assert bad.violations[0].amount == pytest.approx(360.0, abs=1.0)
 
 
 def test_single_sample_at_rest_is_valid() -> None:
@@ -292,12 +297,23 @@ def test_joint_position_limits() -> None:
     assert verify(ok, s).ok
 
 
-def test_joint_position_limits_are_wrap_aware() -> None:
-    # mode "---": joint 1 passes through 180 deg; a range that excludes 180 deg is broken
+def test_joint_ranges_apply_to_the_continuous_angle() -> None:
+    # mode "---": joint 1 passes -180 deg. A range that excludes it is broken; a range that
+    # crosses +-180 deg and holds the motion is kept; turns count.
     s = smooth_trajectory(mode="---")
-    r = verify(with_limits(position_min_rad=(-math.radians(170),) + (-math.pi,) * 2,
-                           position_max_rad=(math.radians(170),) + (math.pi,) * 2), s, mode="---")
+    lo, hi = s.theta_rad.min(axis=0), s.theta_rad.max(axis=0)
+    free = (-math.inf, math.inf)
+    r = verify(with_limits(position_min_rad=(-math.radians(170), free[0], free[0]),
+                           position_max_rad=(math.radians(170), free[1], free[1])), s, mode="---")
     assert keys(r) == {("joint_position", 1)}
+    assert r.violations[0].amount == pytest.approx(math.degrees(-math.radians(170) - lo[0]), rel=1e-6)
+    crossing = with_limits(position_min_rad=(-math.radians(270), free[0], free[0]),
+                           position_max_rad=(math.radians(-90), free[1], free[1]))
+    assert verify(crossing, s, mode="---").ok
+    turned = dataclasses.replace(s, theta_rad=s.theta_rad + [2 * math.pi, 0.0, 0.0])
+    assert keys(verify(crossing, turned, mode="---")) == {("joint_position", 1)}
+    assert verify(with_limits(position_min_rad=(lo[0] + 2 * math.pi - 1e-3, *free[:1] * 2),
+                              position_max_rad=(hi[0] + 2 * math.pi + 1e-3, *free[1:] * 2)), turned, mode="---").ok
 
 
 def test_start_and_goal_must_match_exactly() -> None:

@@ -123,3 +123,74 @@ def output_path(flag: str, value: str, ext: str | None) -> str:
     if os.path.isdir(path):
         raise InputError(f"{flag}: {path!r} is a folder, not a file")
     return path
+
+
+def planning_mode_arg(text: str | None) -> str | None:
+    """``--mode`` of plan and insert: None (the robot's own working mode), ``"auto"`` or a
+    validated mode string."""
+    if text is None:
+        return None
+    t = text.strip()
+    return "auto" if t == "auto" else mode_arg(t, allow_auto=False)
+
+
+def add_start_options(p: argparse.ArgumentParser, *, required: bool = True) -> None:
+    """``--from X,Y,PHI`` or ``--from-joints T1,T2,T3`` (one of them), and ``--near``."""
+    g = p.add_mutually_exclusive_group(required=required)
+    g.add_argument("--from", dest="start", metavar="X,Y,PHI",
+                   help="start pose x_mm,y_mm,phi_deg (e.g. --from -30,0,-10 or --from=-30,0,-10)")
+    g.add_argument("--from-joints", dest="start_joints", metavar="T1,T2,T3",
+                   help="start from the joint encoders' angles, deg, turns included (e.g. 463.72,-16.28,-136.28): "
+                   "the pose is the robot's assembly of them in its working mode; the trajectory starts at "
+                   "exactly these angles")
+    p.add_argument("--near", metavar="X,Y,PHI",
+                   help="with --from-joints: pick the assembly nearest this pose when there are several")
+
+
+def start_arg(args: argparse.Namespace) -> Any:
+    """The start of ``add_start_options``: a Pose or a JointState (InputError for bad text)."""
+    from needleplan.errors import InputError
+    from needleplan.kinematics import JointState
+
+    if args.start_joints is None:
+        if args.near is not None:
+            raise InputError("--near goes with --from-joints")
+        return pose_arg(args.start, "--from X,Y,PHI (mm, mm, deg)")
+    what = "--from-joints T1,T2,T3 (deg)"
+    theta = numbers(args.start_joints, 3, what)
+    if max(abs(t) for t in theta) > 36000.0:
+        raise InputError(f"{what}: {args.start_joints.strip()!r} is out of range (|angle| <= 36000 deg)")
+    near = pose_arg(args.near, "--near X,Y,PHI (mm, mm, deg)") if args.near is not None else None
+    return JointState.from_deg(theta[0], theta[1], theta[2], near=near)
+
+
+#: Speed-scaling options: (flag, attribute).
+SCALING_OPTIONS = (("--velocity-scaling", "velocity_scaling"), ("--acceleration-scaling", "acceleration_scaling"),
+                   ("--jerk-scaling", "jerk_scaling"))
+
+
+def add_scaling_options(p: argparse.ArgumentParser) -> None:
+    """``--velocity-scaling``, ``--acceleration-scaling``, ``--jerk-scaling``, each in (0, 1]."""
+    for flag, attr in SCALING_OPTIONS:
+        what = flag[2:].split("-")[0]
+        p.add_argument(flag, dest=attr, metavar="F", default="1",
+                       help=f"multiply every joint's {what} limit by F in (0, 1] (default 1); 0.5 / 0.25 / "
+                       "0.125 for velocity / acceleration / jerk runs exactly twice as long" if what == "velocity"
+                       else f"multiply every joint's {what} limit by F in (0, 1] (default 1)")
+
+
+def scaling_args(args: argparse.Namespace) -> dict[str, Any]:
+    """The scaling options as PlanOptions keywords (InputError outside (0, 1])."""
+    from needleplan.errors import InputError
+
+    out = {}
+    for flag, attr in SCALING_OPTIONS:
+        t = getattr(args, attr).strip()
+        try:
+            v = float(t)
+        except ValueError:
+            raise InputError(f"{flag}: {t!r} is not a number") from None
+        if not (math.isfinite(v) and 0.0 < v <= 1.0):
+            raise InputError(f"{flag}: must be a number in (0, 1], got {t!r}")
+        out[attr] = v
+    return out

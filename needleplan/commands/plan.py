@@ -1,8 +1,11 @@
 """`needleplan plan --from X,Y,PHI --to X,Y,PHI`: plan, time and verify one platform motion.
 
-Poses in mm, mm, deg. The plan keeps one working mode (``--mode``, default ``auto``: the
-best of the modes feasible at both ends), every leg's reach margin and the type-2 index
-margin, and the joints' velocity, acceleration and jerk limits; it starts and ends at rest.
+Poses in mm, mm, deg. The plan keeps one working mode (``--mode``, default the robot's own,
+``[assembly] working_mode``; ``auto`` chooses the best of the modes feasible at both ends),
+every leg's reach margin and the type-2 index margin, and the joints' ranges and velocity,
+acceleration and jerk limits (scaled by ``--velocity-scaling`` etc.); it starts and ends at
+rest. ``--from-joints`` starts from the encoders' angles; a start inside its margins is
+planned out of them unless ``--strict-start``.
 
 Outputs (each written atomically, only after the plan succeeded):
 
@@ -54,13 +57,16 @@ def register(sub: argparse._SubParsersAction) -> None:
             "Exit 0 planned, 2 malformed input, 3 refused (the reason on stderr; no file written)."
         ),
     )
-    p.add_argument("--from", dest="start", metavar="X,Y,PHI", required=True,
-                   help="start pose x_mm,y_mm,phi_deg (e.g. --from -30,0,-10 or --from=-30,0,-10)")
+    common.add_start_options(p)
     p.add_argument("--to", dest="goal", metavar="X,Y,PHI", required=True,
                    help="goal pose x_mm,y_mm,phi_deg")
-    p.add_argument("--mode", metavar="MODE", default="auto",
-                   help="working mode such as '+-+' (branch of legs 1, 2, 3), or 'auto' (default): "
-                   "the best mode feasible at both ends")
+    p.add_argument("--mode", metavar="MODE", default=None,
+                   help="working mode such as '+-+' (branch of legs 1, 2, 3); default: the robot's own "
+                   "([assembly] working_mode, +++ for the coursework robot); 'auto': the best mode feasible at "
+                   "both ends (a robot cannot change mode by itself: the summary says when it differs)")
+    p.add_argument("--strict-start", action="store_true",
+                   help="refuse a start inside its reach or type-2 margin instead of planning out of it")
+    common.add_scaling_options(p)
     common.add_robot_option(p)
     p.add_argument("--rate", metavar="HZ", default="100",
                    help=f"sampling rate of --out and --trajectory-json, Hz (default 100, at most {common.MAX_RATE_HZ:g})")
@@ -102,16 +108,17 @@ def output_paths(args: argparse.Namespace) -> dict[str, str]:
 
 def run(args: argparse.Namespace) -> int:
     from needleplan.errors import InfeasibleError
-    from needleplan.planning import plan
+    from needleplan.planning import PlanOptions, plan
 
-    start = common.pose_arg(args.start, "--from X,Y,PHI (mm, mm, deg)")
+    start = common.start_arg(args)
     goal = common.pose_arg(args.goal, "--to X,Y,PHI (mm, mm, deg)")
-    mode = common.mode_arg(args.mode)
+    mode = common.planning_mode_arg(args.mode)
+    options = PlanOptions(strict_start=args.strict_start, **common.scaling_args(args))
     rate = common.rate_arg(args.rate)
     paths = output_paths(args)
     robot = common.load_robot(args.robot)
     try:
-        result = plan(robot, start, goal, mode)
+        result = plan(robot, start, goal, mode, options=options)
     except InfeasibleError as exc:
         if args.json:
             common.print_json({"status": "refused", "error": type(exc).__name__,
@@ -122,10 +129,11 @@ def run(args: argparse.Namespace) -> int:
     samples = result.sample_rate(rate)
     figures = _figures(result, paths)                 # render everything before writing
     _write(paths, samples, figures)
+    chosen = "robot" if mode is None else "auto" if mode == "auto" else "given"
     if args.json:
-        common.print_json(report(result, samples, rate, auto=mode is None, files=paths))
+        common.print_json(report(result, samples, rate, chosen=chosen, files=paths))
     else:
-        print(summary(result, samples, rate, auto=mode is None, files=paths))
+        print(summary(result, samples, rate, chosen=chosen, files=paths))
     return 0
 
 
@@ -173,9 +181,10 @@ def _pose_dict(q: Any) -> dict[str, float]:
             "phi_deg": round(math.degrees(float(q[2])), 9)}
 
 
-def report(result: PlanResult, samples: Samples, rate_hz: float, *, auto: bool,
+def report(result: PlanResult, samples: Samples, rate_hz: float, *, chosen: str,
            files: dict[str, str]) -> dict[str, Any]:
-    """The ``--json`` document (mm, degrees, seconds)."""
+    """The ``--json`` document (mm, degrees, seconds); ``chosen``: how the mode was chosen
+    (``"robot"``: the robot's own, ``"given"``, ``"auto"``)."""
     import numpy as np
 
     v = result.verification
@@ -183,7 +192,12 @@ def report(result: PlanResult, samples: Samples, rate_hz: float, *, auto: bool,
     return {
         "status": "ok",
         "mode": result.mode,
-        "mode_chosen": "auto" if auto else "given",
+        "mode_chosen": chosen,
+        "robot_mode": result.robot_mode,
+        "mode_differs": bool(result.mode_differs),
+        "recovered": list(result.recovered),
+        "scaling": {"velocity": result.scaling.velocity, "acceleration": result.scaling.acceleration,
+                    "jerk": result.scaling.jerk},
         "duration_s": float(result.duration_s),
         "path_length_mm": float(result.path_length_mm),
         "min_reach_margin_mm": min(margins),
@@ -215,20 +229,25 @@ def _pose_text(q: Any) -> str:
     return f"x = {q[0]:.2f} mm, y = {q[1]:.2f} mm, phi = {math.degrees(q[2]):.2f} deg"
 
 
-def summary(result: PlanResult, samples: Samples, rate_hz: float, *, auto: bool,
+def summary(result: PlanResult, samples: Samples, rate_hz: float, *, chosen: str,
             files: dict[str, str]) -> str:
-    """The readable summary printed without ``--json``."""
+    """The readable summary printed without ``--json`` (``chosen`` as for :func:`report`)."""
     robot: Robot = result.robot
     v = result.verification
 
-    how = "given"
-    if auto:
+    how = {"robot": "the robot's", "given": "given"}.get(chosen, "auto")
+    if chosen == "auto":
         solved = ", ".join(f"{m} {c:.1f}" for m, c in sorted(result.mode_costs.items(), key=lambda kv: kv[1]))
         how = f"auto; objective (mm^2) of the modes solved: {solved}" if solved else "auto"
     margins = ", ".join(f"{m:.2f}" for m in result.min_reach_margin_mm)
     solves = sum(1 for a in result.attempts if a.status != "skipped")
     lines = [
         f"planned: mode {result.mode} ({how})",
+        *([f"  NOTE: the robot is assembled in mode {result.robot_mode}; this plan is for mode {result.mode}, "
+           f"which the robot cannot reach without being reassembled"] if result.mode_differs else []),
+        *([f"  recovered from a start inside its margins: {'; '.join(result.recovered)}"] if result.recovered else []),
+        *([f"  speed scaling: velocity {result.scaling.velocity:g}, acceleration {result.scaling.acceleration:g}, "
+           f"jerk {result.scaling.jerk:g}"] if not result.scaling.is_identity else []),
         f"  start: {_pose_text(result.start.as_array())}",
         f"  goal:  {_pose_text(result.goal.as_array())}",
         f"  duration: {result.duration_s:.3f} s, path length: {result.path_length_mm:.2f} mm",

@@ -39,7 +39,7 @@ from .formulas import (
     reach_terms,
     type2_determinant,
 )
-from .forward import Assembly, fk
+from .forward import Assembly, closure_gaps, fk
 from .inverse import (
     IKResult,
     elbow_points,
@@ -52,10 +52,10 @@ from .inverse import (
     reach_margins,
     unreachable_legs,
 )
-from .poses import MODES, Pose, PoseLike, as_pose, as_poses, parse_mode
+from .poses import MODES, JointState, Pose, PoseLike, as_pose, as_poses, parse_mode
 
 __all__ = [
-    "MODES", "NUMPY", "Assembly", "IKResult", "Pose", "PoseLike", "as_pose", "as_poses", "cross2", "elbow_cosine",
+    "MODES", "NUMPY", "Assembly", "IKResult", "JointState", "Pose", "PoseLike", "as_pose", "as_poses", "closure_gaps", "cross2", "elbow_cosine",
     "elbow_points", "fk", "ik", "jacobians", "joint_angles", "joint_angles_from_points", "joint_path_derivatives",
     "joint_velocities", "leg_ik", "legs", "parse_mode", "platform_point", "platform_points", "proximal_direction",
     "reach_margin", "reach_margins", "reach_radii", "reach_terms", "type2_determinant", "type2_index",

@@ -136,3 +136,51 @@ def fk(robot: Robot, theta_rad: Any) -> list[Assembly]:
         out.append(Assembly(Pose(float(q[0]), float(q[1]), float(q[2])), mode,
                             float(type2_index_from_points(robot, p, m, q))))
     return out
+
+
+def closure_gaps(robot: Robot, theta_rad: Any, orientations: int = 180) -> tuple[Pose, np.ndarray]:
+    """How far joint angles are from closing every loop: the platform placement that comes
+    closest, and each leg's gap there.
+
+    The gap of leg i is ``|P_i - M_i| - l2_i`` (mm; positive: the platform joint is beyond
+    the distal length from its elbow). The placement minimises the sum of squared gaps:
+    for each of ``orientations`` rotations a few Gauss-Newton steps in (x, y), then the best
+    is polished in (x, y, phi). Used to say which leg fails to close, and by how much, when
+    :func:`fk` finds no assembly.
+
+    Returns
+    -------
+    (Pose, ndarray of shape (3,))
+    """
+    th = np.asarray(theta_rad, dtype=float)
+    if th.shape != (3,) or not np.all(np.isfinite(th)):
+        raise InputError(f"theta must be 3 finite angles (rad), got {theta_rad!r}")
+    m = elbow_points(robot, th)                                          # (3, 2)
+    phi = 2 * np.pi * np.arange(orientations) / orientations
+    c, s = np.cos(phi)[:, None], np.sin(phi)[:, None]
+    bx, by = robot.platform_xy[:, 0], robot.platform_xy[:, 1]
+    rb = np.stack([c * bx - s * by, s * bx + c * by], axis=-1)          # (K, 3, 2)
+    p = np.mean(m[None] - rb, axis=1)                                    # (K, 2)
+    for _ in range(12):
+        d = p[:, None, :] + rb - m[None]                                  # (K, 3, 2)
+        r = np.linalg.norm(d, axis=-1)
+        unit = d / np.maximum(r, 1e-12)[..., None]
+        gap = r - robot.l2
+        jtj = np.einsum("kia,kib->kab", unit, unit) + 1e-12 * np.eye(2)
+        p = p - np.linalg.solve(jtj, np.einsum("kia,ki->ka", unit, gap)[..., None])[..., 0]
+    d = p[:, None, :] + rb - m[None]
+    cost = np.sum((np.linalg.norm(d, axis=-1) - robot.l2) ** 2, axis=1)
+    k = int(np.argmin(cost))
+    q = np.array([p[k, 0], p[k, 1], phi[k]])
+    for _ in range(20):                                                  # Gauss-Newton in (x, y, phi)
+        pts = platform_points(robot, q)
+        d = pts - m
+        r = np.linalg.norm(d, axis=-1)
+        unit = d / np.maximum(r, 1e-12)[:, None]
+        jac = np.concatenate([unit, cross2(pts - q[:2], unit)[:, None]], axis=-1)
+        step = np.linalg.lstsq(jac, r - robot.l2, rcond=None)[0]
+        q = q - step
+        if np.max(np.abs(step)) < 1e-12:
+            break
+    gaps = np.linalg.norm(platform_points(robot, q) - m, axis=-1) - robot.l2
+    return Pose(float(q[0]), float(q[1]), math.remainder(float(q[2]), 2 * math.pi)), gaps

@@ -57,6 +57,50 @@ class Pose:
         return np.array([self.x_mm, self.y_mm, self.phi_rad])
 
 
+@dataclass(frozen=True)
+class JointState:
+    """The robot's active joint angles as its encoders report them: continuous, turns
+    included (463.72 deg is a joint that has turned once past 103.72 deg).
+
+    Attributes
+    ----------
+    theta_rad : tuple of 3 floats
+        Joint angles, rad.
+    near : Pose or None
+        Where the platform is believed to be: picks among several assemblies of these
+        angles in one working mode and type-2 side (forward kinematics has up to six).
+    """
+
+    theta_rad: tuple[float, float, float]
+    near: Pose | None = None
+
+    def __post_init__(self) -> None:
+        try:
+            a = np.asarray(self.theta_rad, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"JointState.theta_rad must be 3 angles (rad), got {self.theta_rad!r}") from None
+        if a.shape != (3,) or not np.all(np.isfinite(a)):
+            raise InputError(f"JointState.theta_rad must be 3 finite angles (rad), got {self.theta_rad!r}")
+        if np.max(np.abs(a)) > MAX_JOINT_TURNS * 2 * math.pi:
+            raise InputError(f"JointState.theta_rad: |angle| must be at most {MAX_JOINT_TURNS} turns, "
+                             f"got {np.degrees(a).tolist()} deg")
+        if self.near is not None and not isinstance(self.near, Pose):
+            raise InputError(f"JointState.near must be a Pose or None, got {self.near!r}")
+        object.__setattr__(self, "theta_rad", (float(a[0]), float(a[1]), float(a[2])))
+
+    @classmethod
+    def from_deg(cls, t1_deg: float, t2_deg: float, t3_deg: float, near: Pose | None = None) -> JointState:
+        """Joint state from degrees."""
+        return cls((math.radians(t1_deg), math.radians(t2_deg), math.radians(t3_deg)), near)
+
+    def as_array(self) -> np.ndarray:
+        """The joint angles, shape (3,), rad."""
+        return np.array(self.theta_rad)
+
+
+#: Largest joint angle accepted, in turns either way (an encoder count beyond it is a fault).
+MAX_JOINT_TURNS = 100
+
 #: A pose as the library takes it: a :class:`Pose` or (x_mm, y_mm, phi_rad).
 PoseLike: TypeAlias = Pose | Sequence[float] | npt.NDArray[np.floating[Any]]
 

@@ -449,7 +449,7 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
     approach: PlanResult | None = None
     failures: list[str] = []
     if mode is None and set(approach_modes) <= set(line_ok):
-        approach = planner.plan(q0, line.pre_pose, None, guard=guard)
+        approach = planner.plan(q0, line.pre_pose, "auto", guard=guard)
     else:
         for m in line_ok:
             try:
@@ -482,7 +482,8 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
         phases.append(("retract", ret))
     smp = concatenate_phases(robot, phases, verify_rate_hz)
     goal = line.pre_pose if ret is not None else line.final_pose
-    report = check_samples(robot, smp, mode=m, start=q0, goal=normalise_ends(q0, goal)[1])
+    report = check_samples(robot, smp, mode=m, start=q0, goal=normalise_ends(q0, goal)[1],
+                           recover_start=bool(approach.recovered))
     on_line = smp.extra["phase"] != "approach"
     on_line[np.searchsorted(smp.t_s, approach.duration_s - 1e-12)] = True      # the pre-insertion sample
     lerr, aerr = line_errors(robot, smp.poses[on_line], line.entry_mm, line.direction)

@@ -32,6 +32,10 @@ from ..robot import Robot
 #: lying exactly on a margin (a motion along the boundary would dip by rounding).
 END_SLACK_MM = 0.01
 END_SLACK_TYPE2 = 1e-4
+#: A start inside its margins is planned out of them only when it is at least this far from
+#: the hard limit (the edge of reach, the singularity): nearer, a motion could not be certified.
+RECOVER_MIN_MM = 2 * END_SLACK_MM
+RECOVER_MIN_TYPE2 = 2 * END_SLACK_TYPE2
 
 
 def fmt_pose(q: np.ndarray) -> str:
@@ -57,9 +61,13 @@ def normalise_ends(start: Any, goal: Any) -> tuple[np.ndarray, np.ndarray]:
     return s, g
 
 
-def pose_violations(robot: Robot, q: np.ndarray, what: str) -> list[Violation]:
+def pose_violations(robot: Robot, q: np.ndarray, what: str, *, recover: bool = False) -> list[Violation]:
     """The mode-independent reasons a pose cannot end a motion: a leg out of reach (then
-    nothing else), or a reach margin below the robot's (or within ``END_SLACK_MM`` of it)."""
+    nothing else), or a reach margin below the robot's (or within ``END_SLACK_MM`` of it).
+
+    ``recover``: the pose is a start that may lie inside its reach margin (it is planned
+    out, see :mod:`.recovery`); only a margin within ``RECOVER_MIN_MM`` of the edge of
+    reach is refused then."""
     out: list[Violation] = []
     for leg, kind, by in kin.unreachable_legs(robot, q):
         out.append(Violation("reach", f"{what} {fmt_pose(q)}: leg {leg} cannot reach, {kind} by {by:.3f} mm",
@@ -69,7 +77,14 @@ def pose_violations(robot: Robot, q: np.ndarray, what: str) -> list[Violation]:
     need = robot.planning.reach_margin_mm
     margins = kin.reach_margins(robot, q)
     for i in range(3):
-        if margins[i] < need:
+        if recover and margins[i] >= min(need + END_SLACK_MM, RECOVER_MIN_MM):
+            continue
+        if recover:
+            out.append(Violation(
+                "reach_margin",
+                f"{what} {fmt_pose(q)}: leg {i + 1} is {margins[i]:.4f} mm from the edge of its reach, too close "
+                f"to plan a way out (at least {RECOVER_MIN_MM:g} mm)", i + 1, float(RECOVER_MIN_MM - margins[i]), "mm"))
+        elif margins[i] < need:
             out.append(Violation(
                 "reach_margin",
                 f"{what} {fmt_pose(q)}: leg {i + 1} reach margin {margins[i]:.3f} mm is below "
@@ -85,14 +100,42 @@ def pose_violations(robot: Robot, q: np.ndarray, what: str) -> list[Violation]:
     return out
 
 
-def mode_violations(robot: Robot, q: np.ndarray, what: str, mode: str, type2_index: float) -> list[Violation]:
+def continuous_angles(robot: Robot, q: np.ndarray, mode: str, theta_ref: np.ndarray | None) -> np.ndarray:
+    """Joint angles of pose ``q`` in ``mode`` as continuous angles, shape (3,): the
+    equivalent nearest ``theta_ref`` (3,) when given (a motion from there that turns no
+    limited joint by half a turn or more), else in (-pi, pi]."""
+    th = kin.joint_angles(robot, q, mode)
+    if theta_ref is None:
+        return th
+    ref = np.asarray(theta_ref, dtype=float)
+    return ref + np.remainder(th - ref + np.pi, 2 * np.pi) - np.pi
+
+
+def mode_violations(robot: Robot, q: np.ndarray, what: str, mode: str, type2_index: float, *,
+                    theta_ref: np.ndarray | None = None, recover: bool = False,
+                    side: float | None = None) -> list[Violation]:
     """The mode-dependent reasons a pose (that passed :func:`pose_violations`) cannot end a
-    motion in ``mode``: the type-2 bound and the joint position ranges. ``type2_index``:
-    the pose's index in ``mode``."""
+    motion in ``mode``: the type-2 bound, the side of the type-2 singularity and the joint
+    ranges.
+
+    ``type2_index``: the pose's index in ``mode``. ``theta_ref``: continuous joint angles the
+    pose's are counted from (:func:`continuous_angles`; the start's own for the start).
+    ``recover``: a start that may lie inside its type-2 margin (refused only within
+    ``RECOVER_MIN_TYPE2`` of the singularity). ``side``: the sign the index must have (the
+    robot's assembly side, in its own working mode)."""
     out: list[Violation] = []
     idx = float(type2_index)
     tmin = robot.planning.type2_min
-    if abs(idx) < tmin + END_SLACK_TYPE2:
+    if side is not None and idx * side <= 0.0:
+        have, want = ("+" if idx > 0 else "-"), ("+" if side > 0 else "-")
+        out.append(Violation(
+            "type2_side",
+            f"{what} {fmt_pose(q)}: type-2 index {idx:+.4f} in working mode {mode} is on the {have} side of the "
+            f"type-2 singularity, but the robot is assembled on the {want} side ([assembly] type2_sign)",
+            None, abs(idx), ""))
+    elif recover and abs(idx) >= min(tmin + END_SLACK_TYPE2, RECOVER_MIN_TYPE2):
+        pass
+    elif abs(idx) < tmin + END_SLACK_TYPE2:
         out.append(Violation(
             "type2",
             f"{what} {fmt_pose(q)}: type-2 index {idx:+.4f} in working mode {mode} is below "
@@ -103,16 +146,15 @@ def mode_violations(robot: Robot, q: np.ndarray, what: str, mode: str, type2_ind
             None, tmin + END_SLACK_TYPE2 - abs(idx), ""))
     lim = robot.limits
     if lim.has_position_limits:
-        assert lim.position_min_rad is not None and lim.position_max_rad is not None
-        th = kin.joint_angles(robot, q, mode)
+        lo, hi = lim.position_bounds()
+        th = continuous_angles(robot, q, mode, theta_ref)
         for i in range(3):
-            lo, hi = lim.position_min_rad[i], lim.position_max_rad[i]
-            over = max(lo - th[i], th[i] - hi)
+            over = max(lo[i] - th[i], th[i] - hi[i])
             if over > 0:
                 out.append(Violation(
                     "joint_position",
                     f"{what} {fmt_pose(q)}: joint {i + 1} at {math.degrees(th[i]):.3f} deg in mode {mode} is "
-                    f"outside [{math.degrees(lo):g}, {math.degrees(hi):g}] deg by {math.degrees(over):.3f} deg",
+                    f"outside [{math.degrees(lo[i]):g}, {math.degrees(hi[i]):g}] deg by {math.degrees(over):.3f} deg",
                     i + 1, math.degrees(over), "deg"))
     return out
 
@@ -180,15 +222,24 @@ class EndsDiagnosis:
 
 
 def diagnose_ends(robot: Robot, start: np.ndarray, goal: np.ndarray, modes: Sequence[str] = MODES,
-                  what: tuple[str, str] = ("start", "goal")) -> EndsDiagnosis:
+                  what: tuple[str, str] = ("start", "goal"), *, start_theta: np.ndarray | None = None,
+                  recover: bool = False, sides: dict[str, float] | None = None) -> EndsDiagnosis:
     """The modes of ``modes`` in which both ends are feasible on the same side of every type-2
-    singularity, for ends that passed :func:`pose_violations` (one IK for all modes)."""
+    singularity, for ends that passed :func:`pose_violations` (one IK for all modes).
+
+    ``start_theta``: the start's continuous joint angles (a joint start), against which the
+    joint ranges are checked (default: the start's angles in (-pi, pi]). ``recover``: the
+    start may lie inside its type-2 margin. ``sides``: the type-2 side required in a mode
+    (the robot's assembly side in its own working mode)."""
     idx = kin.type2_indices(robot, np.stack([start, goal]), list(modes))          # (2, M)
     ok: list[ModeSide] = []
     why: dict[str, tuple[Violation, ...]] = {}
     for k, mode in enumerate(modes):
         i0, i1 = float(idx[0, k]), float(idx[1, k])
-        v = mode_violations(robot, start, what[0], mode, i0) + mode_violations(robot, goal, what[1], mode, i1)
+        th0 = continuous_angles(robot, start, mode, start_theta)
+        want = None if sides is None else sides.get(mode)
+        v = (mode_violations(robot, start, what[0], mode, i0, theta_ref=th0, recover=recover, side=want)
+             + mode_violations(robot, goal, what[1], mode, i1, theta_ref=th0))
         if v:
             why[mode] = tuple(v)
         elif i0 * i1 < 0:

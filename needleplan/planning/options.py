@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 
 from ..errors import InputError
+from ..timing import Scaling
 from .path_nlp import NLPSize
 
 
@@ -30,6 +31,12 @@ class PlanOptions:
     minimum_time : bool or None
         Refine the time law by the minimum-time NLP on every move (True), never (False),
         or on short moves only (None; see :func:`needleplan.timing.time_parameterize`).
+    velocity_scaling, acceleration_scaling, jerk_scaling : float
+        Each joint limit multiplied by its factor, in (0, 1] (as MoveIt's scaling factors);
+        0.5 / 0.25 / 0.125 runs the full-speed motion exactly twice as long.
+    strict_start : bool
+        Refuse a start inside its reach or type-2 margin (MarginError) instead of planning
+        out of it (see :mod:`needleplan.planning.recovery`).
 
     Raises
     ------
@@ -45,6 +52,15 @@ class PlanOptions:
     verify_rate_hz: float = 1000.0
     step_factor: float = 3.0
     minimum_time: bool | None = None
+    velocity_scaling: float = 1.0
+    acceleration_scaling: float = 1.0
+    jerk_scaling: float = 1.0
+    strict_start: bool = False
+
+    @property
+    def scaling(self) -> Scaling:
+        """The three scaling factors."""
+        return Scaling(self.velocity_scaling, self.acceleration_scaling, self.jerk_scaling)
 
     def __post_init__(self) -> None:
         if not isinstance(self.size, NLPSize):
@@ -60,3 +76,6 @@ class PlanOptions:
             raise InputError(f"verify_rate_hz must be a number in [1000, 100000] Hz, got {r!r}")
         if not (self.minimum_time is None or isinstance(self.minimum_time, bool)):
             raise InputError(f"minimum_time must be True, False or None, got {self.minimum_time!r}")
+        if not isinstance(self.strict_start, bool):
+            raise InputError(f"strict_start must be True or False, got {self.strict_start!r}")
+        _ = self.scaling        # validates the factors

@@ -7,7 +7,7 @@ moves at most ``|dp| + r_i |dphi|``. A leg's reach margin changes at most as fas
 platform point moves (it is a distance), so on an interval between samples k and k+1 it is
 at least ``(m_k + m_k+1 - travel) / 2``; that is what is checked. The type-2 index and the
 joint angles get the same treatment with their rates of change estimated from the samples
-(doubled); a guarded point (:mod:`~needleplan.planning.guards`) moves at most as its own
+(doubled, the index's over the neighbouring intervals); a guarded point (:mod:`~needleplan.planning.guards`) moves at most as its own
 radius allows. A leg that keeps a positive margin cannot change branch.
 
 Units: millimetres and radians (messages in degrees).
@@ -24,10 +24,13 @@ from .. import kinematics as kin
 from ..errors import Violation
 from ..path import Path
 from ..robot import Robot
+from ..verification import RECOVERY_SLACK_MM, RECOVERY_SLACK_TYPE2, required_floor
 from .guards import HalfPlaneGuard
 
 #: Fewest and most samples of a check.
 MIN_SAMPLES, MAX_SAMPLES = 64, 200_000
+#: Intervals either side whose changes bound an interval's change of the type-2 index.
+LOCAL_RATE = 4
 
 
 @dataclass(frozen=True)
@@ -56,9 +59,16 @@ class PathCheck:
 
 
 def check_path(robot: Robot, path: Path, mode: str, type2_sign: float,
-               travel_per_sample_mm: float = 0.05, guard: HalfPlaneGuard | None = None) -> PathCheck:
+               travel_per_sample_mm: float = 0.05, guard: HalfPlaneGuard | None = None, *,
+               start_theta_rad: np.ndarray | None = None, recover: bool = False) -> PathCheck:
     """Check every point of ``path`` in ``mode`` on the ``type2_sign`` side (see the module
-    docstring)."""
+    docstring).
+
+    ``start_theta_rad``: the start's continuous joint angles, from which the joint ranges
+    are checked (default: in (-pi, pi]). ``recover``: the path starts inside a margin and
+    must keep the recovery rule (:func:`needleplan.verification.required_floor`) instead."""
+    if recover:     # the rule allows the start's value less a slack: samples that fine
+        travel_per_sample_mm = min(travel_per_sample_mm, RECOVERY_SLACK_MM)
     vxy, vrot = path.derivative_bounds(robot.platform_rho_mm)
     r_max = float(np.max(np.linalg.norm(robot.platform_xy, axis=1)))
     speed = vxy + vrot * r_max / robot.platform_rho_mm               # mm per unit u, bound
@@ -70,35 +80,46 @@ def check_path(robot: Robot, path: Path, mode: str, type2_sign: float,
     margins = kin.reach_margins(robot, q)                             # (G, 3)
     need = robot.planning.reach_margin_mm
     interval = 0.5 * (margins[1:] + margins[:-1] - step)
+    # what each interval must keep: the smaller requirement of its two ends
+    req = required_floor(margins, need, RECOVERY_SLACK_MM) if recover else np.full_like(margins, need)
+    req_i = np.minimum(req[1:], req[:-1])
     bad: list[tuple[Violation, float]] = []
     for i in range(3):
-        k = int(np.argmin(interval[:, i]))
+        short = req_i[:, i] - interval[:, i]
+        k = int(np.argmax(short))
         worst = float(interval[k, i])
-        if worst < need - 1e-9:
+        if short[k] > 1e-9:
             bad.append((Violation("reach_margin", f"path: leg {i + 1} reach margin can drop to {worst:.3f} mm "
-                                  f"(below {need:g} mm by {need - worst:.3f} mm)", i + 1, need - worst, "mm"),
+                                  f"(below {req_i[k, i]:.4g} mm by {short[k]:.3f} mm)", i + 1, float(short[k]), "mm"),
                         float(u_mid[k])))
     idx = kin.type2_index(robot, q, mode) * type2_sign
-    rate = 2.0 * float(np.max(np.abs(np.diff(idx)), initial=0.0))
+    # its change over an interval, bounded by twice the largest change over the intervals
+    # within LOCAL_RATE of it (the index is smooth away from the singularity)
+    step_t2 = np.abs(np.diff(idx))
+    rate = 2.0 * _sliding_max(step_t2, LOCAL_RATE) if step_t2.size else step_t2
     t2_interval = 0.5 * (idx[1:] + idx[:-1] - rate)
     tmin = robot.planning.type2_min
     if not np.all(np.isfinite(idx)):
         k = int(np.argmax(~np.isfinite(idx)))
         bad.append((Violation("type2", "path: a leg cannot reach, the type-2 index is undefined", None, math.inf, ""),
                     float(u[k])))
-    else:
-        k = int(np.argmin(t2_interval)) if t2_interval.size else 0
-        worst_t2 = float(t2_interval[k]) if t2_interval.size else float(idx[0])
-        if worst_t2 < tmin - 1e-12:
-            bad.append((Violation("type2", f"path: type-2 index can drop to {worst_t2:.4f} (below {tmin:g})",
-                                  None, tmin - worst_t2, ""), float(u_mid[k]) if t2_interval.size else 0.0))
+    elif t2_interval.size:
+        t2_req = required_floor(idx, tmin, RECOVERY_SLACK_TYPE2) if recover else np.full_like(idx, tmin)
+        need_t2 = np.minimum(t2_req[1:], t2_req[:-1])
+        short_t2 = need_t2 - t2_interval
+        k = int(np.argmax(short_t2))
+        if short_t2[k] > 1e-12:
+            bad.append((Violation("type2", f"path: type-2 index can drop to {t2_interval[k]:.4f} (below "
+                                  f"{need_t2[k]:.4g})", None, float(short_t2[k]), ""), float(u_mid[k])))
     lim = robot.limits
     if lim.has_position_limits:
-        assert lim.position_min_rad is not None and lim.position_max_rad is not None
         th = np.unwrap(kin.joint_angles(robot, q, mode), axis=0)
+        if start_theta_rad is not None:
+            th = th + (np.asarray(start_theta_rad, dtype=float) - th[0])
         d = 2.0 * np.max(np.abs(np.diff(th, axis=0)), axis=0, initial=0.0)
+        lo_all, hi_all = lim.position_bounds()
         for i in range(3):
-            lo, hi = lim.position_min_rad[i], lim.position_max_rad[i]
+            lo, hi = lo_all[i], hi_all[i]
             over_at = np.maximum(lo - th[:, i], th[:, i] - hi)
             k = int(np.argmax(over_at))
             over = float(over_at[k] + d[i] / 2)
@@ -118,3 +139,10 @@ def check_path(robot: Robot, path: Path, mode: str, type2_sign: float,
     worst_u = bad[0][1] if bad else math.nan
     return PathCheck(not bad, np.min(margins, axis=0), float(np.min(np.abs(idx))), tuple(v for v, _ in bad),
                      n + 1, worst_u)
+
+
+def _sliding_max(x: np.ndarray, half: int) -> np.ndarray:
+    """Largest value of ``x`` (G,) within ``half`` places of each, shape (G,) (NaN-safe)."""
+    pad = np.concatenate([np.full(half, -np.inf), x, np.full(half, -np.inf)])
+    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1)
+    return np.max(win, axis=1)

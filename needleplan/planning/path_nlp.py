@@ -12,8 +12,10 @@ knot span (the end points excluded: they are checked before any optimisation):
   fixes the elbow branch, and with the reach margin > 0 no leg can reach psi = 0 or 180 deg,
   so the mode cannot change;
 * type-2: ``s * index >= type2_min + buffer`` with s the start's sign (a parameter);
-* joint position limits (only when the robot has them): the angle from the middle of each
-  range, ``atan2(c x u, c . u)``, lies within the half range (continuous inside the range);
+* joint ranges (only when the robot has them): the angle from the start's joint angle (a
+  parameter), ``atan2(c x u, c . u)``, lies within the range less the start's angle (numbers
+  at solve time; continuous while a limited joint turns less than half a turn from its
+  start, which the bounds enforce);
 * a guard (optional, :mod:`~needleplan.planning.guards`, e.g. the needle tip outside the
   skin during an approach): ``n . P >= c`` for a platform point P, with the point (platform
   frame), n and c parameters, switched off by an infinite bound;
@@ -61,7 +63,9 @@ W_TYPE2 = 2000.0
 TYPE2_SOFT = 0.3
 
 EPS_SQRT = 1e-9
-N_PARAMS = 15
+N_PARAMS = 18
+#: A limited joint stays this far inside half a turn from its start (the atan2 row wraps there).
+HALF_TURN_GUARD_RAD = 0.05
 
 
 @dataclass(frozen=True)
@@ -150,10 +154,12 @@ class PathNLP:
         self._rho = rho
 
         z = ca.SX.sym("z", (n - 2) * 3)
-        # start(3), goal(3), sigma(3), type-2 sign(1), guard normal(2), offset(1), point(2)
+        # start(3), goal(3), sigma(3), type-2 sign(1), guard normal(2), offset(1), point(2),
+        # start joint angles(3)
         par = ca.SX.sym("p", N_PARAMS)
         start, goal, sigma, t2sign = par[0:3], par[3:6], par[6:9], par[9]
         plane_n, plane_c, guard_pt = par[10:12], par[12], par[13:15]
+        ref_c, ref_s = ca.cos(par[15:18]), ca.sin(par[15:18])
         rows = [start.T] + [z[3 * j: 3 * j + 3].T for j in range(n - 2)] + [goal.T]
         q = ca.vertcat(*rows)             # (n, 3)
 
@@ -169,10 +175,7 @@ class PathNLP:
         cost_joint: Any = 0
         cost_clear: Any = 0
         l1, l2 = robot.l1, robot.l2
-        lim = robot.limits
-        joint_mid = None
-        if lim.has_position_limits:
-            joint_mid = (np.asarray(lim.position_min_rad) + np.asarray(lim.position_max_rad)) / 2.0
+        limited = [robot.limits.position_limited(i) for i in range(3)]
         m_soft = robot.planning.reach_margin_mm + REACH_SOFT_MM
         t_soft = robot.planning.type2_min + TYPE2_SOFT
         # start, collocation points, goal: the joint-motion term runs over all of them,
@@ -201,8 +204,8 @@ class PathNLP:
                 d = ops.sqrt(d_sq + EPS_SQRT)
                 outer, inner = kin.reach_terms(d, l1[i], l2[i], ops)
                 cost_clear += _soft_hinge_sq(m_soft - outer, 1.0, ops) + _soft_hinge_sq(m_soft - inner, 1.0, ops)
-                if joint_mid is not None:
-                    cm, sm = float(np.cos(joint_mid[i])), float(np.sin(joint_mid[i]))
+                if limited[i]:
+                    cm, sm = ref_c[i], ref_s[i]
                     g_joint.append(ops.atan2(cm * uy - sm * ux, cm * ux + sm * uy))
             if constrained:
                 gx, gy = kin.platform_point(x, y, cphi, sphi, guard_pt[0], guard_pt[1])
@@ -232,6 +235,7 @@ class PathNLP:
         g_step_rot = dq[:, 2] ** 2
         g = ca.vertcat(*g_reach, *g_t2, *g_joint, g_step_xy, g_step_rot, *g_guard)
         self._n_joint = len(g_joint)
+        self._limited = np.array(limited)
         self._n_guard = len(g_guard)
         self._n_step = n - 1
         opts: dict[str, Any] = {
@@ -251,24 +255,44 @@ class PathNLP:
     # -----------------------------------------------------------------------------------
     def bounds(self, reach_margin_mm: float, reach_buffer_mm: float, type2_min: float,
                type2_buffer: float, joint_buffer_rad: float, step_xy_mm: float,
-               step_rot_mm: float, guard: bool = False) -> tuple[np.ndarray, np.ndarray]:
+               step_rot_mm: float, guard: bool = False, *, start_theta_rad: np.ndarray | None = None,
+               reach_floor_mm: np.ndarray | None = None, type2_floor: float | None = None,
+               ramp_spans: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
         """Constraint bounds (lbg, ubg) for given margins; buffers taper to 0 at the ends
-        (the end points themselves are fixed and checked separately)."""
+        (the end points themselves are fixed and checked separately).
+
+        ``start_theta_rad`` (3,): the start's continuous joint angles (the joint ranges are
+        relative to them; needed when the robot has ranges). ``reach_floor_mm`` (3,) and
+        ``type2_floor``: a start inside its margins (:mod:`.recovery`): the bounds ramp from
+        these to the required ones over the first ``ramp_spans`` knot spans."""
         r = self.robot
         u_c = self.size.collocation_u()
         taper = np.minimum(1.0, np.minimum(u_c, self.size.spans - u_c))    # 0 at ends, 1 a span in
-        m = reach_margin_mm + reach_buffer_mm * taper                        # (C,)
-        inner, outer = kin.reach_radii(r.l1[None, :], r.l2[None, :], m[:, None])   # (C, 3)
+        ramp = np.minimum(1.0, u_c / ramp_spans)[:, None]                    # (C, 1): 0 at the start
+        m = np.broadcast_to((reach_margin_mm + reach_buffer_mm * taper)[:, None], (u_c.size, 3))
+        if reach_floor_mm is not None:
+            floor = np.minimum(np.asarray(reach_floor_mm, dtype=float)[None, :], m)
+            m = floor + (m - floor) * ramp
+        inner, outer = kin.reach_radii(r.l1[None, :], r.l2[None, :], m)   # (C, 3)
         lo, hi = inner ** 2, np.maximum(outer, 0.0) ** 2
         t2 = type2_min + type2_buffer * taper
+        if type2_floor is not None:
+            t2f = min(type2_floor, type2_min)
+            t2 = t2f + (t2 - t2f) * ramp[:, 0]
         lbg = [lo.ravel(), t2]
         ubg = [hi.ravel(), np.full(t2.shape, np.inf)]
         if self._n_joint:
-            lim = r.limits
-            half = (np.asarray(lim.position_max_rad) - np.asarray(lim.position_min_rad)) / 2.0
-            hw = np.maximum(half[None, :] - joint_buffer_rad * taper[:, None], 0.0)
-            lbg.append(-hw.ravel())
-            ubg.append(hw.ravel())
+            if start_theta_rad is None:
+                raise ValueError("the robot has joint ranges: give start_theta_rad")
+            jlo, jhi = r.limits.position_bounds()
+            ref = np.asarray(start_theta_rad, dtype=float)
+            half = np.pi - HALF_TURN_GUARD_RAD
+            rel_lo = np.maximum(jlo - ref, -half)[self._limited]
+            rel_hi = np.minimum(jhi - ref, half)[self._limited]
+            buf = joint_buffer_rad * taper[:, None]
+            mid = (rel_lo + rel_hi)[None, :] / 2.0          # a range narrower than twice the buffer
+            lbg.append(np.minimum(rel_lo[None, :] + buf, mid).ravel())
+            ubg.append(np.maximum(rel_hi[None, :] - buf, mid).ravel())
         lbg += [np.full(self._n_step, -np.inf), np.full(self._n_step, -np.inf)]   # one-sided: 0 is degenerate
         ubg += [np.full(self._n_step, step_xy_mm ** 2), np.full(self._n_step, step_rot_mm ** 2)]
         # guard n . P >= c: off (-inf) unless a guard is given
@@ -278,12 +302,14 @@ class PathNLP:
 
     def solve(self, start: np.ndarray, goal: np.ndarray, sigma: np.ndarray, type2_sign: float,
               initial_control_points: np.ndarray, bounds: tuple[np.ndarray, np.ndarray],
-              guard: HalfPlaneGuard | None = None) -> NLPSolution:
+              guard: HalfPlaneGuard | None = None, start_theta_rad: np.ndarray | None = None) -> NLPSolution:
         """Solve from an initial guess (shape (n_ctrl, 3); its end rows are ignored).
 
         ``guard`` is kept when the bounds were made with ``guard=True`` (ignored otherwise).
+        ``start_theta_rad``: the start's continuous joint angles, the reference of the
+        joint-range rows (the same as given to :meth:`bounds`).
         """
-        par = self._parameters(start, goal, sigma, type2_sign, guard)
+        par = self._parameters(start, goal, sigma, type2_sign, guard, start_theta_rad)
         x0 = np.asarray(initial_control_points, dtype=float)[1:-1].ravel()
         lbg, ubg = bounds
         t0 = time.perf_counter()
@@ -320,17 +346,17 @@ class PathNLP:
         joint = W_JOINT * float(np.sum(self.robot.l1 ** 2 * chord_sq)) / (self.size.collocation_u().size + 1)
         return length + joint
 
-    @staticmethod
-    def _parameters(start: np.ndarray, goal: np.ndarray, sigma: np.ndarray, type2_sign: float,
-                    guard: HalfPlaneGuard | None) -> np.ndarray:
+    def _parameters(self, start: np.ndarray, goal: np.ndarray, sigma: np.ndarray, type2_sign: float,
+                    guard: HalfPlaneGuard | None, start_theta_rad: np.ndarray | None = None) -> np.ndarray:
         g = (0.0, 0.0, 0.0, 0.0, 0.0) if guard is None else (*guard.normal, guard.offset_mm, *guard.point_mm)
-        return np.concatenate([start, goal, sigma, [type2_sign], g])
+        ref = np.zeros(3) if start_theta_rad is None else np.asarray(start_theta_rad, dtype=float)
+        return np.concatenate([start, goal, sigma, [type2_sign], g, ref])
 
     def evaluate(self, control_points: np.ndarray, start: np.ndarray, goal: np.ndarray,
-                 sigma: np.ndarray, type2_sign: float,
-                 guard: HalfPlaneGuard | None = None) -> tuple[np.ndarray, float]:
+                 sigma: np.ndarray, type2_sign: float, guard: HalfPlaneGuard | None = None,
+                 start_theta_rad: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         """Constraint values and cost at given control points (for tests and diagnosis)."""
-        par = self._parameters(start, goal, sigma, type2_sign, guard)
+        par = self._parameters(start, goal, sigma, type2_sign, guard, start_theta_rad)
         g, f = self._g_fun(np.asarray(control_points, dtype=float)[1:-1].ravel(), par)
         return np.asarray(g).ravel(), float(f)
 

@@ -27,7 +27,7 @@ import numpy as np
 from .. import kinematics as kin
 from ..cache import BuildOnce
 from ..errors import InputError, MarginError, PlanningFailedError, Violation
-from ..kinematics import Pose, PoseLike
+from ..kinematics import JointState, Pose, PoseLike
 from ..path import Path
 from ..robot import Robot
 from ..timing import time_parameterize
@@ -47,7 +47,9 @@ from .guesses import hubs, initial_guesses
 from .options import PlanOptions
 from .path_check import PathCheck, check_path
 from .path_nlp import NLPSolution, PathNLP, get_nlp
+from .recovery import RAMP_SPANS, Floors, floors_at
 from .result import Attempt, PlanResult
+from .start import Start, resolve_start
 
 #: Buffer growth factors of the re-solves after a dense check fails.
 RESOLVE_GROWTH = (3.0, 10.0)
@@ -77,26 +79,39 @@ class Planner:
         """The cached path NLP (built on first use)."""
         return get_nlp(self.robot, self.options.size)
 
-    def diagnose(self, start: np.ndarray, goal: np.ndarray) -> EndsDiagnosis:
+    def diagnose(self, start: np.ndarray, goal: np.ndarray, *, start_theta: np.ndarray | None = None,
+                 recover: bool = False) -> EndsDiagnosis:
         """The modes in which both ends are feasible, and why the others are not (raises
-        for an end that no mode can serve: out of reach or inside a reach margin)."""
-        for q, what in ((start, "start"), (goal, "goal")):
-            v = pose_violations(self.robot, q, what)
+        for an end that no mode can serve: out of reach or inside a reach margin).
+
+        ``start_theta``: the start's continuous joint angles (a joint start); ``recover``:
+        the start may lie inside its margins (see :mod:`.recovery`). In the robot's own
+        working mode the start must be on its type-2 side (``robot.assembly``)."""
+        for q, what, rec in ((start, "start", recover), (goal, "goal", False)):
+            v = pose_violations(self.robot, q, what, recover=rec)
             if v:
                 raise pose_refusal(v)
-        return diagnose_ends(self.robot, start, goal)
+        a = self.robot.assembly
+        return diagnose_ends(self.robot, start, goal, start_theta=start_theta, recover=recover,
+                             sides={a.working_mode: a.type2_sign})
 
     # -----------------------------------------------------------------------------------
-    def plan(self, start: PoseLike, goal: PoseLike, mode: str | None = None, *,
+    def plan(self, start: PoseLike | JointState, goal: PoseLike, mode: str | None = None, *,
              initial_path: Path | None = None, guard: HalfPlaneGuard | None = None) -> PlanResult:
         """Plan, time and verify a motion from ``start`` to ``goal``.
 
         Parameters
         ----------
-        start, goal : Pose or array_like (x_mm, y_mm, phi_rad)
+        start : Pose, array_like (x_mm, y_mm, phi_rad) or JointState
+            A joint state (the encoders' angles, turns included) starts the trajectory at
+            exactly those angles, from the pose forward kinematics gives in the working mode
+            on the robot's type-2 side (:mod:`.start`).
+        goal : Pose or array_like (x_mm, y_mm, phi_rad)
         mode : str or None
-            Working mode such as ``"+-+"``; None or ``"auto"`` chooses, among the modes in
-            which both ends are feasible, the one whose plan has the best objective.
+            Working mode such as ``"+-+"``; None: the robot's own
+            (``robot.assembly.working_mode``); ``"auto"``: among the modes in which both
+            ends are feasible, the one whose plan has the best objective (the result's
+            ``mode_differs`` says when that is not the robot's).
         initial_path : Path, optional
             A previous solution to warm start from (same NLP size), tried first.
         guard : HalfPlaneGuard, optional
@@ -111,26 +126,33 @@ class Planner:
         Raises
         ------
         InputError
-            Malformed poses or mode.
+            Malformed poses, joint state or mode.
+        AssemblyError
+            A joint start that no assembly closes, or none or several in the mode.
         UnreachableError, MarginError
-            An end pose is unreachable or inside a margin (which leg, by how much).
+            An end pose is unreachable or inside a margin (a start inside its margins is
+            planned out of them unless ``options.strict_start``), or a joint starts outside
+            its range (which leg, by how much).
         SingularityError
-            Start and goal lie on opposite sides of a type-2 singularity in ``mode``.
+            Start and goal lie on opposite sides of a type-2 singularity in ``mode``, or the
+            start is not on the robot's type-2 side.
         NoFeasibleModeError
             ``mode`` is auto and no working mode is feasible at both ends.
         PlanningFailedError
             The optimiser found no feasible path (the message lists what was tried).
         """
         t0 = time.perf_counter()
-        s, g = normalise_ends(start, goal)
-        if mode == "auto":
-            mode = None
-        if mode is not None:
+        if mode is not None and mode != "auto":
             kin.parse_mode(mode)
-        diag = self.diagnose(s, g)
+        first = resolve_start(self.robot, start, mode)
+        if mode is None:
+            mode = self.robot.assembly.working_mode if first.mode is None else first.mode
+        s, g = normalise_ends(first.pose, goal)
+        recover = not self.options.strict_start
+        diag = self.diagnose(s, g, start_theta=first.theta_rad, recover=recover)
         if guard is not None:
             _check_guard_ends(guard, s, g)
-        if mode is not None:
+        if mode != "auto":
             side = diag.side(mode)
             if side is None:
                 raise mode_refusal(diag, mode, diag.modes)
@@ -139,9 +161,11 @@ class Planner:
             if not diag.feasible:
                 raise mode_refusal(diag, None, [])
             candidates = list(diag.feasible)
+        req = _Request(s, g, first, {c.mode: floors_at(self.robot, s, c.mode, recover) for c in candidates},
+                       {c.mode: _continuous(self.robot, s, c.mode, first) for c in candidates}, guard)
         if float(np.max(np.abs(g - s))) < 1e-12:
             still = max(candidates, key=lambda c: abs(c.index))
-            return self._finish(s, g, still, np.tile(s, (self.options.size.n_ctrl, 1)), 0.0, {}, [], None, t0)
+            return self._finish(req, still, np.tile(s, (self.options.size.n_ctrl, 1)), 0.0, {}, [], None, t0)
         nlp = self.nlp
         order = sorted(((nlp.cost_lower_bound(s, g, c.mode), c) for c in candidates), key=lambda x: x[0])
         attempts: list[Attempt] = []
@@ -152,13 +176,13 @@ class Planner:
                 attempts.append(Attempt(side.mode, "-", False, "skipped", lb, 0, 0.0,
                                         f"lower bound {lb:.1f} >= best objective {best[0].cost:.1f}"))
                 continue
-            sol = self._solve_mode(s, g, side, initial_path, attempts, guard)
+            sol = self._solve_mode(req, side, initial_path, attempts)
             if sol is None:
                 continue
             mode_costs[side.mode] = sol.cost
             if best is not None and sol.cost >= best[0].cost:
                 continue
-            checked = self._checked(s, g, side, sol, attempts, guard)
+            checked = self._checked(req, side, sol, attempts)
             if checked is not None:
                 best = (checked[0], side, checked[1])
                 mode_costs[side.mode] = checked[0].cost
@@ -168,14 +192,16 @@ class Planner:
             raise PlanningFailedError(f"no feasible path found in working mode(s) "
                                       f"{', '.join(c.mode for c in candidates)}; tried: {tried}")
         sol, side, chk = best
-        return self._finish(s, g, side, sol.control_points, sol.cost, mode_costs, attempts, chk, t0)
+        return self._finish(req, side, sol.control_points, sol.cost, mode_costs, attempts, chk, t0)
 
     # -----------------------------------------------------------------------------------
-    def _bounds(self, start: np.ndarray, goal: np.ndarray, grow: float, guess: np.ndarray | None,
-                guard: HalfPlaneGuard | None) -> tuple[np.ndarray, np.ndarray]:
-        """NLP constraint bounds: margins plus buffers, and a step bound per knot span
-        (``step_factor`` times the straight line's, or the guess's, whichever is larger)."""
+    def _bounds(self, req: _Request, mode: str, grow: float, guess: np.ndarray | None,
+                ramp_spans: float = RAMP_SPANS) -> tuple[np.ndarray, np.ndarray]:
+        """NLP constraint bounds: margins plus buffers (from the start's floors when it
+        recovers), and a step bound per knot span (``step_factor`` times the straight
+        line's, or the guess's, whichever is larger)."""
         opt = self.options
+        start, goal = req.start, req.goal
         w = np.array([1.0, 1.0, self.robot.platform_rho_mm])
         straight = np.abs(goal - start) * w
         spans = opt.size.spans
@@ -184,69 +210,110 @@ class Planner:
         if guess is not None:
             gxy, grot = Path(guess).derivative_bounds(self.robot.platform_rho_mm)
             step_xy, step_rot = max(step_xy, opt.step_factor * gxy), max(step_rot, opt.step_factor * grot)
+        f = req.floors[mode]
         return self.nlp.bounds(self.robot.planning.reach_margin_mm, opt.reach_buffer_mm * grow,
                                self.robot.planning.type2_min, opt.type2_buffer * grow,
                                math.radians(opt.joint_buffer_deg) * grow, step_xy, step_rot,
-                               guard=guard is not None)
+                               guard=req.guard is not None, start_theta_rad=req.theta0[mode],
+                               reach_floor_mm=f.reach_mm if req.recovering(mode) else None,
+                               type2_floor=f.type2 if req.recovering(mode) else None, ramp_spans=ramp_spans)
 
-    def _solve_mode(self, start: np.ndarray, goal: np.ndarray, side: ModeSide, initial: Path | None,
-                    attempts: list[Attempt], guard: HalfPlaneGuard | None) -> NLPSolution | None:
+    def _solve_mode(self, req: _Request, side: ModeSide, initial: Path | None,
+                    attempts: list[Attempt]) -> NLPSolution | None:
         """The first converged NLP solution over the initial guesses (not yet densely checked)."""
         sigma = kin.parse_mode(side.mode)
         opt = self.options
-        guesses = initial_guesses(self.robot, start, goal, side.mode, side.sign, opt.size.n_ctrl,
+        guesses = initial_guesses(self.robot, req.start, req.goal, side.mode, side.sign, opt.size.n_ctrl,
                                   self._hubs.get((side.mode, side.sign)), opt.max_hubs, initial)
         for name, guess in guesses:
-            sol = self.nlp.solve(start, goal, sigma, side.sign, guess, self._bounds(start, goal, 1.0, guess, guard),
-                                 guard)
+            sol = self.nlp.solve(req.start, req.goal, sigma, side.sign, guess,
+                                 self._bounds(req, side.mode, 1.0, guess), req.guard, req.theta0[side.mode])
             attempts.append(Attempt(side.mode, name, sol.success, sol.status, sol.cost, sol.iterations,
                                     sol.solve_ms, "" if sol.success else f"constraint violation {sol.max_violation:.3g}"))
             if sol.success:
                 return sol
         return None
 
-    def _checked(self, start: np.ndarray, goal: np.ndarray, side: ModeSide, sol: NLPSolution,
-                 attempts: list[Attempt], guard: HalfPlaneGuard | None) -> tuple[NLPSolution, PathCheck] | None:
-        """Dense check of a solution; on failure re-solve from it with larger buffers."""
+    def _check(self, req: _Request, side: ModeSide, control_points: np.ndarray) -> PathCheck:
+        return check_path(self.robot, Path(control_points), side.mode, side.sign, guard=req.guard,
+                          start_theta_rad=req.theta0[side.mode], recover=req.recovering(side.mode))
+
+    def _checked(self, req: _Request, side: ModeSide, sol: NLPSolution,
+                 attempts: list[Attempt]) -> tuple[NLPSolution, PathCheck] | None:
+        """Dense check of a solution; on failure re-solve from it with larger buffers (and,
+        recovering from a start inside a margin, a shorter ramp up to the required ones)."""
         sigma = kin.parse_mode(side.mode)
+        ramp = RAMP_SPANS
         for grow in (*RESOLVE_GROWTH, None):
-            chk = check_path(self.robot, Path(sol.control_points), side.mode, side.sign, guard=guard)
+            chk = self._check(req, side, sol.control_points)
             if chk.ok:
                 return sol, chk
             if grow is None:
                 return None
             attempts.append(Attempt(side.mode, "dense check", False, "rejected", sol.cost, 0, 0.0,
                                     chk.violations[0].message))
-            sol = self.nlp.solve(start, goal, sigma, side.sign, sol.control_points,
-                                 self._bounds(start, goal, grow, None, guard), guard)
+            if req.recovering(side.mode) and math.isfinite(chk.worst_u):
+                ramp = max(min(ramp, chk.worst_u) / 2.0, 0.25)
+            sol = self.nlp.solve(req.start, req.goal, sigma, side.sign, sol.control_points,
+                                 self._bounds(req, side.mode, grow, None, ramp), req.guard, req.theta0[side.mode])
             attempts.append(Attempt(side.mode, f"previous with {grow:g}x buffers", sol.success, sol.status,
                                     sol.cost, sol.iterations, sol.solve_ms, ""))
             if not sol.success:
                 return None
         return None
 
-    def _finish(self, s: np.ndarray, g: np.ndarray, side: ModeSide, control_points: np.ndarray, cost: float,
+    def _finish(self, req: _Request, side: ModeSide, control_points: np.ndarray, cost: float,
                 mode_costs: dict[str, float], attempts: list[Attempt], chk: PathCheck | None,
                 t0: float) -> PlanResult:
         """Time, verify and package a checked path."""
         robot = self.robot
         path = Path(control_points)
         if chk is None:
-            chk = check_path(robot, path, side.mode, side.sign)
+            chk = self._check(req, side, control_points)
             if not chk.ok:  # pragma: no cover - a still path at a feasible pose always passes
                 raise PlanningFailedError("; ".join(v.message for v in chk.violations))
-        timing = time_parameterize(robot, path, side.mode, check_rate_hz=self.options.verify_rate_hz,
-                                   minimum_time=self.options.minimum_time)
-        report = check_samples(robot, timing.samples, mode=side.mode, start=s, goal=g)
+        opt = self.options
+        timing = time_parameterize(robot, path, side.mode, check_rate_hz=opt.verify_rate_hz,
+                                   minimum_time=opt.minimum_time, start_theta_rad=req.first.theta_rad,
+                                   scaling=opt.scaling)
+        own = side.mode == robot.assembly.working_mode
+        report = check_samples(robot, timing.samples, mode=side.mode, start=req.start, goal=req.goal,
+                               limits_scaling=opt.scaling, recover_start=req.recovering(side.mode),
+                               type2_side=robot.assembly.type2_sign if own else None,
+                               start_theta_rad=req.first.theta_rad)
         return PlanResult(
-            robot=robot, start=Pose(*s), goal=Pose(*g), mode=side.mode, path=path, trajectory=timing.trajectory,
-            cost=cost, mode_costs=mode_costs,
+            robot=robot, start=Pose(*req.start), goal=Pose(*req.goal), mode=side.mode, path=path,
+            trajectory=timing.trajectory, cost=cost, mode_costs=mode_costs,
             min_reach_margin_mm=np.minimum(chk.min_reach_margin_mm, report.min_reach_margin_mm),
             min_type2_index=min(chk.min_abs_type2, report.min_abs_type2_index),
             path_length_mm=path.translation_length_mm(),
             plan_ms=(time.perf_counter() - t0) * 1e3, nlp_ms=sum(a.solve_ms for a in attempts),
             attempts=tuple(attempts), timing=timing.candidates, verification=report,
+            robot_mode=robot.assembly.working_mode,
+            recovered=tuple(req.floors[side.mode].recovering(robot)), scaling=opt.scaling,
         )
+
+
+class _Request:
+    """One plan request, resolved: the ends, the start's continuous joint angles and floors
+    per candidate mode, the guard."""
+
+    def __init__(self, start: np.ndarray, goal: np.ndarray, first: Start, floors: dict[str, Floors],
+                 theta0: dict[str, np.ndarray], guard: HalfPlaneGuard | None) -> None:
+        self.start, self.goal, self.first = start, goal, first
+        self.floors, self.theta0, self.guard = floors, theta0, guard
+
+    def recovering(self, mode: str) -> bool:
+        """True when the start lies inside a margin in ``mode`` (the recovery rule applies)."""
+        return self.floors[mode].active
+
+
+def _continuous(robot: Robot, start: np.ndarray, mode: str, first: Start) -> np.ndarray:
+    """The start's continuous joint angles in ``mode``: the encoders' for a joint start, else
+    the IK's in (-pi, pi]."""
+    if first.theta_rad is not None and first.mode == mode:
+        return first.theta_rad
+    return kin.joint_angles(robot, start, mode)
 
 
 def _check_guard_ends(guard: HalfPlaneGuard, s: np.ndarray, g: np.ndarray) -> None:

@@ -11,7 +11,7 @@ from ..kinematics import Pose
 from ..path import Path
 from ..robot import Robot
 from ..samples import Samples
-from ..timing import Candidate, Trajectory
+from ..timing import Candidate, Scaling, Trajectory
 from ..verification import VerificationReport
 
 
@@ -76,6 +76,13 @@ class PlanResult:
         Every time-law generator's outcome (:func:`needleplan.timing.time_parameterize`).
     verification : VerificationReport
         The independent check of the trajectory sampled at the verification rate.
+    robot_mode : str
+        The working mode the robot is assembled in (``robot.assembly.working_mode``);
+        ``mode_differs`` says when the plan's is another.
+    recovered : tuple of str
+        The margins the start lay inside and the motion recovered (empty: none).
+    scaling : Scaling
+        The speed scaling the limits were met with (and verified at).
     """
 
     robot: Robot
@@ -94,6 +101,24 @@ class PlanResult:
     attempts: tuple[Attempt, ...]
     timing: tuple[Candidate, ...]
     verification: VerificationReport
+    robot_mode: str = "+++"
+    recovered: tuple[str, ...] = ()
+    scaling: Scaling = Scaling()
+
+    @property
+    def mode_differs(self) -> bool:
+        """True when the plan's working mode is not the one the robot is assembled in."""
+        return self.mode != self.robot_mode
+
+    @property
+    def start_theta_rad(self) -> np.ndarray:
+        """Continuous joint angles at t = 0, shape (3,), rad (turns included)."""
+        return self.trajectory.theta0_rad
+
+    @property
+    def end_theta_rad(self) -> np.ndarray:
+        """Continuous joint angles at the end, shape (3,), rad (the next plan's start)."""
+        return self.trajectory.end_theta_rad
 
     @property
     def duration_s(self) -> float:

@@ -19,7 +19,8 @@ The platform follows the path exactly; only the speed along it is chosen. The fl
    where it exceeds a limit (velocity, acceleration and jerk fall by c, c**2, c**3), so a
    proposal is never refused.
 4. :mod:`.parameterize`: the fastest certified law wins (:func:`time_parameterize`), as a
-   :class:`Trajectory` (:mod:`.trajectory`) with the samples it was certified on.
+   :class:`Trajectory` (:mod:`.trajectory`) with the samples it was certified on; a speed
+   :class:`Scaling` runs it slower.
 
 Units: radians and seconds.
 """
@@ -30,10 +31,10 @@ from .certification import Certified, certify
 from .derivatives import ExtraCoordinate, Limits, TimingProblem, path_joint_derivatives
 from .generator import Generator, NoProposal, Proposal
 from .law import TimeLaw
-from .parameterize import Candidate, Timing, time_parameterize
+from .parameterize import Candidate, Scaling, Timing, time_parameterize
 from .reparam import Reparam
 from .trajectory import ReversedTrajectory, Trajectory
 
 __all__ = ["Candidate", "Certified", "ExtraCoordinate", "Generator", "Limits", "NoProposal", "Proposal",
-           "Reparam", "ReversedTrajectory", "TimeLaw", "Timing", "TimingProblem", "Trajectory", "certify",
+           "Reparam", "ReversedTrajectory", "Scaling", "TimeLaw", "Timing", "TimingProblem", "Trajectory", "certify",
            "path_joint_derivatives", "time_parameterize"]

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from ..path import Path
 from ..robot import Robot
 from ..samples import Samples
@@ -39,6 +40,56 @@ SHORT_MOVE_S = 1.0
 #: A proposal estimated within this share of the fastest certified law is certified too
 #: (the estimate reads the derivatives between grid points by interpolation).
 ESTIMATE_MARGIN = 0.01
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """Speed scaling, as MoveIt's: each limit multiplied by its factor, each in (0, 1].
+
+    Scalings (1/c, 1/c**2, 1/c**3) run the full-speed motion exactly c times slower.
+
+    Attributes
+    ----------
+    velocity, acceleration, jerk : float
+
+    Raises
+    ------
+    InputError
+        A factor outside (0, 1] or not a number.
+    """
+
+    velocity: float = 1.0
+    acceleration: float = 1.0
+    jerk: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("velocity", "acceleration", "jerk"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (0.0 < float(v) <= 1.0):
+                raise InputError(f"{name} scaling must be a number in (0, 1], got {v!r}")
+            object.__setattr__(self, name, float(v))
+
+    @property
+    def is_identity(self) -> bool:
+        """True when no limit is scaled."""
+        return self.velocity == self.acceleration == self.jerk == 1.0
+
+    @property
+    def slowdown(self) -> float:
+        """The time scale that meets the scaled limits with the full-speed motion:
+        ``max(1/velocity, acceleration**-1/2, jerk**-1/3)``."""
+        return max(1.0 / self.velocity, self.acceleration ** -0.5, self.jerk ** (-1.0 / 3.0))
+
+    @property
+    def is_uniform(self) -> bool:
+        """True when the scaling is a pure time scaling (1/c, 1/c**2, 1/c**3)."""
+        c = self.slowdown
+        return all(abs(x * c ** k - 1.0) <= 1e-9 for x, k in ((self.velocity, 1), (self.acceleration, 2),
+                                                                (self.jerk, 3)))
+
+    def apply(self, limits: Limits) -> Limits:
+        """``limits`` with every bound scaled."""
+        return limits.scaled(self.velocity, self.acceleration, self.jerk)
 
 
 @dataclass(frozen=True)
@@ -109,7 +160,7 @@ def base_generators() -> tuple[Generator, ...]:
 def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[ExtraCoordinate] = (),
                       check_rate_hz: float = 1000.0, minimum_time: bool | None = None,
                       limits: Limits | None = None, start_theta_rad: np.ndarray | None = None,
-                      generators: Sequence[Generator] | None = None) -> Timing:
+                      generators: Sequence[Generator] | None = None, scaling: Scaling | None = None) -> Timing:
     """Time ``path`` (followed exactly in ``mode``) under velocity, acceleration and jerk limits.
 
     Parameters
@@ -131,6 +182,10 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
         Continuous joint angles at the start (turns included) for the trajectory.
     generators : sequence of Generator, optional
         Base generators instead of :func:`base_generators` (for measurements).
+    scaling : Scaling, optional
+        Speed scaling of every limit. A uniform one (1/c, 1/c**2, 1/c**3) gives the
+        full-speed law run exactly c times slower; any other is timed under the scaled
+        limits too and the faster of the two kept.
 
     Returns
     -------
@@ -142,6 +197,10 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
     PlanningFailedError
         The path passes a singular configuration (infinite joint rates).
     """
+    if scaling is not None and not scaling.is_identity:
+        return _scaled(robot, path, mode, scaling, extra=extra, check_rate_hz=check_rate_hz,
+                       minimum_time=minimum_time, limits=limits, start_theta_rad=start_theta_rad,
+                       generators=generators)
     problem = TimingProblem.create(robot, path, mode, extra=extra, limits=limits, check_rate_hz=check_rate_hz)
     if float(np.max(np.ptp(path.control_points, axis=0))) < 1e-12:
         traj = Trajectory(robot, path, mode, Reparam.identity(float(path.spans)), TimeLaw.still(float(path.spans)),
@@ -167,6 +226,34 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
         reasons = "; ".join(f"{r.name}: {r.reason}" for r in runs)
         raise CertificationError(f"no time law could be certified ({reasons})")
     return Timing(best.trajectory, best.samples, best.proposal.generator, tuple(r.report() for r in runs))
+
+
+def _scaled(robot: Robot, path: Path, mode: str, scaling: Scaling, *, extra: Sequence[ExtraCoordinate],
+            check_rate_hz: float, minimum_time: bool | None, limits: Limits | None,
+            start_theta_rad: np.ndarray | None, generators: Sequence[Generator] | None) -> Timing:
+    """:func:`time_parameterize` under scaled limits: the full-speed law slowed by
+    ``scaling.slowdown`` (exact for a uniform scaling), or a law timed under the scaled
+    limits when that is faster."""
+    kw = {"extra": extra, "check_rate_hz": check_rate_hz, "minimum_time": minimum_time,
+          "start_theta_rad": start_theta_rad, "generators": generators}
+    full = time_parameterize(robot, path, mode, limits=limits, **kw)  # type: ignore[arg-type]
+    c = scaling.slowdown
+    slow = full.trajectory.slowed(c)
+    nan = float("nan")
+    cand = Candidate(f"{full.generator}, slowed {c:.6g} times", "certified", full.duration_s, slow.duration_s,
+                     slow.duration_s, c, 0.0)
+    best = Timing(slow, slow.sample_rate(check_rate_hz), cand.generator, full.candidates + (cand,))
+    if scaling.is_uniform or full.generator == "still":
+        return best
+    base = limits if limits is not None else TimingProblem.create(robot, path, mode, extra=extra).limits
+    try:
+        own = time_parameterize(robot, path, mode, limits=scaling.apply(base), **kw)  # type: ignore[arg-type]
+    except CertificationError as exc:
+        cands = best.candidates + (Candidate("scaled limits", "not certified", nan, nan, nan, nan, 0.0, str(exc)),)
+        return Timing(best.trajectory, best.samples, best.generator, cands)
+    if own.duration_s < best.duration_s:
+        return Timing(own.trajectory, own.samples, own.generator, best.candidates + own.candidates)
+    return Timing(best.trajectory, best.samples, best.generator, best.candidates + own.candidates)
 
 
 class _Run:

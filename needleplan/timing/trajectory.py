@@ -14,6 +14,7 @@ from functools import cached_property
 import numpy as np
 
 from .. import kinematics as kin
+from ..errors import InputError
 from ..path import Path
 from ..robot import Robot
 from ..samples import Samples, sample_times
@@ -21,14 +22,9 @@ from .law import TimeLaw
 from .pieces import chain3
 from .reparam import Reparam
 
-
-def anchor_turns(theta_rad: np.ndarray, start_rad: np.ndarray) -> np.ndarray:
-    """Joint angles (K, 3) made continuous along time and shifted by whole turns so that the
-    first row is the equivalent of itself nearest to ``start_rad`` (3,)."""
-    if theta_rad.shape[0] == 0:
-        return theta_rad
-    first = start_rad + np.remainder(theta_rad[0] - start_rad + np.pi, 2 * np.pi) - np.pi
-    return np.unwrap(np.vstack([first, theta_rad]), axis=0)[1:]
+#: Samples per knot span that count the joints' turns up to the end (no joint turns half a
+#: turn within one: the path keeps its margins).
+END_SAMPLES_PER_SPAN = 64
 
 
 @dataclass(frozen=True)
@@ -46,8 +42,8 @@ class Trajectory:
     law : TimeLaw
         w(t).
     start_theta_rad : ndarray, shape (3,), or None
-        Continuous joint angles at t = 0, turns included; None: the start's angles in
-        (-pi, pi].
+        Continuous joint angles at t = 0, turns included (e.g. the encoders'); the samples
+        at t = 0 carry exactly these. None: the start's angles in (-pi, pi].
     """
 
     robot: Robot
@@ -63,12 +59,30 @@ class Trajectory:
         return self.law.duration_s
 
     @cached_property
+    def _start_angles(self) -> tuple[np.ndarray, np.ndarray]:
+        """(joint angles of the pose at t = 0 from IK, in (-pi, pi]; the continuous angles
+        at t = 0), each (3,)."""
+        u0 = self.parameter(np.zeros(1))[0]
+        base = kin.joint_angles(self.robot, self.path.evaluate(u0)[0], self.mode)
+        if self.start_theta_rad is None:
+            return base, base
+        start = np.asarray(self.start_theta_rad, dtype=float).copy()
+        off = np.remainder(start - base + np.pi, 2 * np.pi) - np.pi
+        if start.shape != (3,) or not np.all(np.isfinite(start)) or float(np.max(np.abs(off))) > 1e-6:
+            raise InputError(f"start_theta_rad {np.degrees(start).tolist()} deg are not the joint angles of the "
+                             f"trajectory's start in mode {self.mode} ({np.degrees(base).tolist()} deg, up to turns)")
+        return base, start
+
+    @property
     def theta0_rad(self) -> np.ndarray:
         """Joint angles at t = 0, shape (3,), rad (continuous, turns included)."""
-        base = kin.joint_angles(self.robot, self.path.start, self.mode)
-        if self.start_theta_rad is None:
-            return base
-        return anchor_turns(base[None, :], np.asarray(self.start_theta_rad, dtype=float))[0]
+        return self._start_angles[1].copy()
+
+    @cached_property
+    def end_theta_rad(self) -> np.ndarray:
+        """Joint angles at the end, shape (3,), rad (continuous: counted along the motion)."""
+        n = END_SAMPLES_PER_SPAN * max(self.path.spans, 1)
+        return self.sample(np.linspace(0.0, self.duration_s, n + 1)).theta_rad[-1]
 
     def with_start_theta(self, theta_rad: np.ndarray) -> Trajectory:
         """The same motion with its joint angles counted from ``theta_rad`` (3,) (only
@@ -102,7 +116,19 @@ class Trajectory:
         q, q1, q2, q3 = self.path.evaluate_all(u)
         theta, d1, d2, d3 = kin.joint_path_derivatives(self.robot, q, q1, q2, q3, self.mode)
         vel, acc, jerk = chain3(d1, d2, d3, ud, udd, uddd)
-        return Samples(t, q, anchor_turns(theta, self.theta0_rad), vel, acc, jerk)
+        return Samples(t, q, self.continuous(theta, t), vel, acc, jerk)
+
+    def continuous(self, theta_rad: np.ndarray, t_s: np.ndarray) -> np.ndarray:
+        """IK joint angles (K, 3) at increasing times ``t_s`` (K,) as continuous angles:
+        unwrapped from the angles at t = 0, offset to :attr:`theta0_rad` (whole turns, and
+        for given start angles their difference from the IK's, below 1e-6 rad), and exactly
+        :attr:`theta0_rad` at t = 0."""
+        if theta_rad.shape[0] == 0:
+            return theta_rad
+        base, start = self._start_angles
+        out = np.unwrap(np.vstack([base, theta_rad]), axis=0)[1:] + (start - base)
+        out[np.asarray(t_s) <= 0.0] = start
+        return out
 
     def sample_rate(self, rate_hz: float) -> Samples:
         """Samples at ``rate_hz`` from t = 0, the last sample exactly at the end time."""

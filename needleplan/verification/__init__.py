@@ -6,7 +6,9 @@
 
 from __future__ import annotations
 
+from .checks import RECOVERY_SLACK_MM, RECOVERY_SLACK_TYPE2, required_floor
 from .report import Tolerances, VerificationReport
 from .verifier import check_samples, verify
 
-__all__ = ["Tolerances", "VerificationReport", "check_samples", "verify"]
+__all__ = ["RECOVERY_SLACK_MM", "RECOVERY_SLACK_TYPE2", "Tolerances", "VerificationReport", "check_samples",
+           "required_floor", "verify"]

@@ -82,6 +82,31 @@ def unwrap(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(out.T)
 
 
+#: The recovery rule's slacks (:func:`required_floor`): how far below its start value a margin
+#: that starts inside the required one may fall, and how far past the required value it must
+#: get before it keeps it (mm, and scale-free for the type-2 index).
+RECOVERY_SLACK_MM = 0.01
+RECOVERY_SLACK_TYPE2 = 1e-4
+
+
+def required_floor(values: np.ndarray, required: float, slack: float) -> np.ndarray:
+    """What each sample of a margin must keep under the recovery rule, shape of ``values``
+    (K,) or (K, n) (one column per margin): a margin whose first value is below
+    ``required + slack`` may fall to its first value less ``slack`` until it first clears
+    ``required + slack``, and keeps ``required`` from then on; any other keeps ``required``."""
+    v = np.asarray(values, dtype=float)
+    col = v.reshape(v.shape[0], -1)
+    floor = np.full(col.shape, float(required))
+    for j in range(col.shape[1]):
+        start = col[0, j]
+        if start >= required + slack:
+            continue
+        cleared = np.flatnonzero(col[:, j] >= required + slack)
+        k = int(cleared[0]) if cleared.size else col.shape[0]
+        floor[:k, j] = start - slack
+    return floor.reshape(v.shape)
+
+
 @dataclass(frozen=True, eq=False)
 class Trace:
     """A trajectory's samples as arrays, and what several checks share (computed once).
@@ -159,51 +184,90 @@ def check_working_mode(tr: Trace, want_sign: np.ndarray, mode_txt: str) -> list[
         f"on the wrong side)."))
 
 
-def check_reach(tr: Trace, tol: Tolerances) -> list[Violation]:
-    """Every leg keeps the robot's reach margin."""
+def check_reach(tr: Trace, tol: Tolerances, recover: bool = False) -> list[Violation]:
+    """Every leg keeps the robot's reach margin (or, ``recover``, the recovery rule of
+    :func:`required_floor` from its first sample)."""
     t, margins = tr.t, tr.margins
     need = tr.robot.planning.reach_margin_mm
-    return per_leg("reach_margin", margins < need - tol.bound_atol, need - margins, "mm", lambda leg, f, w, a: (
+    floor = required_floor(margins, need, RECOVERY_SLACK_MM) if recover else np.full_like(margins, need)
+    return per_leg("reach_margin", margins < floor - tol.bound_atol, floor - margins, "mm", lambda leg, f, w, a: (
         f"reach margin: leg {leg} comes within {margins[w, leg - 1]:.4g} mm of the edge of its reach, "
-        f"{a:.3g} mm inside the {need:g} mm margin, first at {when(t[f])}, worst at {when(t[w])}."))
+        f"{a:.3g} mm below the {floor[w, leg - 1]:.4g} mm it must keep there "
+        f"(margin {need:g} mm{', recovering from the start' if recover else ''}), first at {when(t[f])}, "
+        f"worst at {when(t[w])}."))
 
 
-def check_type2(tr: Trace, tol: Tolerances) -> list[Violation]:
-    """The type-2 index keeps the first sample's sign and its size stays >= type2_min."""
+def check_type2(tr: Trace, tol: Tolerances, recover: bool = False, side: float | None = None) -> list[Violation]:
+    """The type-2 index keeps the first sample's sign (``side`` when given) and its size
+    stays >= type2_min (or, ``recover``, the recovery rule of :func:`required_floor`)."""
     t, idx = tr.t, tr.type2
     out = []
     sign0 = int(np.sign(idx[0]))
+    if side is not None and sign0 != int(np.sign(side)):
+        out.append(Violation("type2_side", f"type-2 side: the first sample's type-2 index {idx[0]:+.4g} is not on "
+                             f"the {'+' if side > 0 else '-'} side the robot is assembled on.", None,
+                             abs(float(idx[0])), ""))
     flipped = np.sign(idx) != sign0
     if flipped.any():
         k = int(np.argmax(flipped))
-        side = "+" if sign0 > 0 else "-" if sign0 < 0 else "0"
-        out.append(Violation("type2_side", f"type-2 singularity: the type-2 index changes sign (from {side} at "
+        s0 = "+" if sign0 > 0 else "-" if sign0 < 0 else "0"
+        out.append(Violation("type2_side", f"type-2 singularity: the type-2 index changes sign (from {s0} at "
                              f"t = 0) at {when(t[k])}, index {idx[k]:.3g}: the motion crosses a parallel singularity.",
                              None, float(np.max(np.abs(idx[flipped]))), ""))
     absidx = np.abs(idx)
     t2min = tr.robot.planning.type2_min
-    low = absidx < t2min - tol.bound_atol
+    floor = required_floor(absidx, t2min, RECOVERY_SLACK_TYPE2) if recover else np.full_like(absidx, t2min)
+    low = absidx < floor - tol.bound_atol
     if low.any():
-        k, w = int(np.argmax(low)), int(np.argmin(absidx))
+        k = int(np.argmax(low))
+        w = int(np.argmax(np.where(low, floor - absidx, -np.inf)))
         out.append(Violation("type2", f"type-2 margin: |type-2 index| drops to {absidx[w]:.4g}, "
-                             f"{t2min - absidx[w]:.3g} below the minimum {t2min:g} (near a parallel singularity), "
-                             f"first at {when(t[k])}, worst at {when(t[w])}.", None, float(t2min - absidx[w]), ""))
+                             f"{floor[w] - absidx[w]:.3g} below the {floor[w]:.4g} it must keep there (minimum "
+                             f"{t2min:g}{', recovering from the start' if recover else ''}; near a parallel "
+                             f"singularity), first at {when(t[k])}, worst at {when(t[w])}.", None,
+                             float(floor[w] - absidx[w]), ""))
     return out
 
 
 def check_joint_positions(tr: Trace, tol: Tolerances) -> list[Violation]:
-    """Every joint with a position range stays inside it (angles taken in (-180, 180] deg)."""
+    """Every joint with a range keeps its continuous angle inside it (the first sample's
+    angle as given, turns included; the others unwrapped from it)."""
     lim = tr.robot.limits
-    if not lim.has_position_limits or lim.position_min_rad is None or lim.position_max_rad is None:
+    if not lim.has_position_limits:
         return []
     t = tr.t
-    lo, hi = np.array(lim.position_min_rad), np.array(lim.position_max_rad)
-    wrapped = np.pi - np.remainder(np.pi - tr.theta, 2 * np.pi)
-    over = np.maximum(lo - wrapped, wrapped - hi)
+    lo, hi = lim.position_bounds()
+    th = tr.theta_unwrapped
+    over = np.maximum(lo - th, th - hi)
     return per_leg("joint_position", over > tol.bound_atol, np.degrees(over), "deg", lambda leg, f, w, a: (
-        f"joint position: joint {leg} reaches {math.degrees(wrapped[w, leg - 1]):.4g} deg, {a:.3g} deg outside "
+        f"joint position: joint {leg} reaches {math.degrees(th[w, leg - 1]):.4g} deg, {a:.3g} deg outside "
         f"its range [{math.degrees(lo[leg - 1]):g}, {math.degrees(hi[leg - 1]):g}] deg, first at {when(t[f])}, "
         f"worst at {when(t[w])}."))
+
+
+def check_continuity(tr: Trace) -> list[Violation]:
+    """Joint angles are continuous as given: no step of half a turn or more between
+    samples (a wrapped angle, e.g. 179 deg then -179 deg, is a controller fault)."""
+    if tr.n < 2:
+        return []
+    step = np.abs(np.diff(tr.theta, axis=0))
+    bad = np.vstack([np.zeros((1, 3), dtype=bool), step >= np.pi])
+    amount = np.vstack([np.zeros((1, 3)), np.degrees(step)])
+    t = tr.t
+    return per_leg("continuity", bad, amount, "deg", lambda leg, f, w, a: (
+        f"continuity: joint {leg} jumps by {a:.4g} deg between samples at {when(t[w - 1])} and {when(t[w])} "
+        f"(angles must be continuous, turns included, never wrapped), first at {when(t[f])}."))
+
+
+def check_start_joints(tr: Trace, tol: Tolerances, want: np.ndarray) -> list[Violation]:
+    """The first sample's joint angles are ``want`` (3,), turns included (a joint start)."""
+    off = np.abs(tr.theta[0] - want)
+    if float(np.max(off)) <= tol.pose_rad:
+        return []
+    j = int(np.argmax(off))
+    return [Violation("start_joints", f"start joints: joint {j + 1} starts at {math.degrees(tr.theta[0, j]):.6g} deg, "
+                      f"not at the encoders' {math.degrees(want[j]):.6g} deg (off by {math.degrees(off[j]):.3g} deg).",
+                      j + 1, math.degrees(float(off[j])), "deg")]
 
 
 @dataclass(frozen=True, eq=False)
@@ -258,12 +322,14 @@ def check_limit(name: str, x: np.ndarray, tx: np.ndarray, bound: np.ndarray, uni
         f"limit, first at {when(tx[f])}, worst at {when(tx[w])}."))
 
 
-def check_limits(tr: Trace, tol: Tolerances) -> list[Violation]:
-    """Joint velocity, acceleration and jerk within the robot's limits."""
+def check_limits(tr: Trace, tol: Tolerances, factors: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> list[Violation]:
+    """Joint velocity, acceleration and jerk within the robot's limits, each multiplied by
+    its factor of ``factors`` (a speed scaling)."""
     lim, d = tr.robot.limits, tr.derivatives
-    return (check_limit("velocity", d.vel, d.t_vel, np.array(lim.max_velocity_rad_s), "deg/s", tol)
-            + check_limit("acceleration", d.acc, d.t_acc, np.array(lim.max_acceleration_rad_s2), "deg/s^2", tol)
-            + check_limit("jerk", d.jerk, d.t_jerk, np.array(lim.max_jerk_rad_s3), "deg/s^3", tol))
+    fv, fa, fj = factors
+    return (check_limit("velocity", d.vel, d.t_vel, np.array(lim.max_velocity_rad_s) * fv, "deg/s", tol)
+            + check_limit("acceleration", d.acc, d.t_acc, np.array(lim.max_acceleration_rad_s2) * fa, "deg/s^2", tol)
+            + check_limit("jerk", d.jerk, d.t_jerk, np.array(lim.max_jerk_rad_s3) * fj, "deg/s^3", tol))
 
 
 def check_consistency(tr: Trace, tol: Tolerances) -> list[Violation]:
@@ -318,8 +384,8 @@ def check_end(tr: Trace, tol: Tolerances, what: str, want: np.ndarray, k: int) -
                       f"{math.degrees(dphi):.3g} deg.", None, max(dxy, dphi * tr.robot.platform_rho_mm), "mm")]
 
 
-def check_rest(tr: Trace, tol: Tolerances) -> list[Violation]:
-    """Velocity and acceleration zero at both ends (one record per quantity and joint).
+def check_rest(tr: Trace, tol: Tolerances, ends: tuple[str, ...] = ("start", "end")) -> list[Violation]:
+    """Velocity and acceleration zero at ``ends`` (one record per quantity and joint).
 
     Given values must be within the rest tolerances; values estimated by differences may
     also carry what a jerk-limited start from rest produces within the first interval.
@@ -332,6 +398,8 @@ def check_rest(tr: Trace, tol: Tolerances) -> list[Violation]:
     # quantity -> list of (end name, sample index, estimate (3,), allowance (3,))
     found: dict[str, list[tuple[str, int, np.ndarray, np.ndarray]]] = {"velocity": [], "acceleration": []}
     for name, k, sl in (("start", 0, slice(0, 3)), ("end", n - 1, slice(-3, None))):
+        if name not in ends:
+            continue
         h0 = float(dt[0] if k == 0 else dt[-1])
         h1 = float(dt[1] if k == 0 else dt[-2]) if n > 2 else h0
         th3, t3 = thu[sl], t[sl]
