@@ -49,8 +49,10 @@ if TYPE_CHECKING:
         type2_index,
         velocity_conditioning,
     )
+    from .motion import Motion, retime, stop
     from .needle import EntryCandidate, EntryChoice, InsertionResult, KeepOut, plan_insertion
     from .path import Path
+    from .plan_file import load_plan, save_plan
     from .planning import (
         Attempt,
         HalfPlaneGuard,
@@ -92,6 +94,8 @@ _EXPORTS = {
                      "reach_margins", "type2_index", "velocity_conditioning"), "kinematics"),
     **dict.fromkeys(("EntryCandidate", "EntryChoice", "InsertionResult", "KeepOut", "plan_insertion"), "needle"),
     "Path": "path",
+    **dict.fromkeys(("Motion", "retime", "stop"), "motion"),
+    **dict.fromkeys(("load_plan", "save_plan"), "plan_file"),
     **dict.fromkeys(("Attempt", "HalfPlaneGuard", "NLPSize", "PathCheck", "Planner", "PlanOptions", "PlanResult",
                      "check_path", "plan"), "planning"),
     **dict.fromkeys(("AssemblyConfig", "CollisionModel", "JointLimits", "Needle", "PlanningMargins", "Robot"), "robot"),
@@ -105,14 +109,15 @@ _EXPORTS = {
 __all__ = [
     "Assembly", "AssemblyConfig", "AssemblyError", "Attempt", "Candidate", "CollisionModel", "EntryCandidate", "EntryChoice",
     "ExtraCoordinate", "Generator", "HalfPlaneGuard", "IKResult", "InfeasibleError", "InputError",
-    "InsertionError", "InsertionResult", "JointLimits", "JointState", "KeepOut", "Limits", "MODES", "MarginError",
+    "InsertionError", "InsertionResult", "JointLimits", "JointState", "KeepOut", "Limits", "MODES", "MarginError", "Motion",
     "NLPSize", "Needle", "NeedlePlanError", "NoFeasibleModeError", "NoProposal", "Path",
     "PathCheck", "PlanOptions", "PlanResult", "Planner", "PlanningFailedError", "PlanningMargins",
     "Pose", "PoseLike", "Proposal", "Reparam", "ReversedTrajectory", "Robot", "RobotFileError",
     "Samples", "Scaling", "SingularityError", "TimeLaw", "Timing", "Tolerances", "Trajectory",
     "UnreachableError", "VerificationError", "VerificationReport", "Violation", "WorkspaceResult",
-    "check_path", "fk", "ik", "jacobians", "joint_angles", "orientation_workspace", "plan",
-    "plan_insertion", "reach_margins", "read_trajectory_csv", "time_parameterize", "type2_index",
+    "check_path", "fk", "ik", "jacobians", "joint_angles", "load_plan", "orientation_workspace", "plan",
+    "plan_insertion", "reach_margins", "read_trajectory_csv", "retime", "save_plan", "stop", "time_parameterize",
+    "type2_index",
     "velocity_conditioning", "verify", "workspace", "write_csv", "write_trajectory_json",
 ]
 

@@ -30,5 +30,7 @@ def reverify(robot: Robot, result: object, rate_hz: float = 1500.0) -> list[str]
     from needleplan import verify
 
     smp = result.sample_rate(rate_hz)  # type: ignore[attr-defined]
-    rep = verify(robot, smp, mode=result.mode, start=result.start, goal=result.goal)  # type: ignore[attr-defined]
+    source = getattr(result, "approach", result)            # an insertion recovers in its approach
+    rep = verify(robot, smp, mode=result.mode, start=result.start, goal=result.goal,  # type: ignore[attr-defined]
+                 recover_start=bool(getattr(source, "recovered", ())))
     return rep.reasons

@@ -24,25 +24,14 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 from typing import TYPE_CHECKING, Any
 
-from needleplan.commands import common
+from needleplan.commands import common, outputs
 
 if TYPE_CHECKING:
     from needleplan.planning import PlanResult
     from needleplan.robot import Robot
     from needleplan.samples import Samples
-
-
-#: option -> (attribute, required extension)
-_OUTPUTS = (
-    ("--out", "out", ".csv"),
-    ("--trajectory-json", "trajectory_json", ".json"),
-    ("--plot-joints", "plot_joints", ".png"),
-    ("--plot-margins", "plot_margins", ".png"),
-    ("--plot-path", "plot_path", ".png"),
-)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -68,42 +57,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="refuse a start inside its reach or type-2 margin instead of planning out of it")
     common.add_scaling_options(p)
     common.add_robot_option(p)
-    p.add_argument("--rate", metavar="HZ", default="100",
-                   help=f"sampling rate of --out and --trajectory-json, Hz (default 100, at most {common.MAX_RATE_HZ:g})")
-    p.add_argument("--out", metavar="FILE.csv", help="write the trajectory CSV (mm, deg, s) sampled at --rate")
-    p.add_argument("--trajectory-json", metavar="FILE.json",
-                   help="write a JointTrajectory-like JSON (rad, s) sampled at --rate")
-    common.add_json_option(p)
-    p.add_argument("--plot-joints", metavar="FILE.png",
-                   help="figure: joint angle, velocity, acceleration and jerk over time with the limits")
-    p.add_argument("--plot-margins", metavar="FILE.png",
-                   help="figure: reach margins, type-2 index and joint-limit usage over time")
-    p.add_argument("--plot-path", metavar="FILE.png",
-                   help="figure: the platform path over the workspace, the robot at start and goal")
+    outputs.add_output_options(p)
     p.set_defaults(run=run)
-
-
-def output_paths(args: argparse.Namespace) -> dict[str, str]:
-    """Validated output paths by attribute name, before anything is planned.
-
-    Each must end in its extension, its folder must exist and be writable, it must not be a
-    folder itself, and no two outputs may share a file.
-    """
-    from needleplan.errors import InputError
-
-    out: dict[str, str] = {}
-    seen: dict[str, str] = {}
-    for flag, attr, ext in _OUTPUTS:
-        value = getattr(args, attr)
-        if value is None:
-            continue
-        path = common.output_path(flag, value, ext)
-        key = os.path.realpath(path)
-        if key in seen:
-            raise InputError(f"{flag}: {path!r} is also the file of {seen[key]}")
-        seen[key] = flag
-        out[attr] = path
-    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -115,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     mode = common.planning_mode_arg(args.mode)
     options = PlanOptions(strict_start=args.strict_start, **common.scaling_args(args))
     rate = common.rate_arg(args.rate)
-    paths = output_paths(args)
+    paths = outputs.output_paths(args)
     robot = common.load_robot(args.robot)
     try:
         result = plan(robot, start, goal, mode, options=options)
@@ -123,56 +78,18 @@ def run(args: argparse.Namespace) -> int:
         if args.json:
             common.print_json({"status": "refused", "error": type(exc).__name__,
                                "reason": " ".join(str(exc).split()),
-                               "violations": [_violation(v) for v in exc.violations]})
+                               "violations": [outputs.violation_json(v) for v in exc.violations]})
         raise
 
     samples = result.sample_rate(rate)
-    figures = _figures(result, paths)                 # render everything before writing
-    _write(paths, samples, figures)
+    figures = outputs.render_figures(result, paths)   # render everything before writing
+    outputs.write_outputs(paths, samples, figures, result)
     chosen = "robot" if mode is None else "auto" if mode == "auto" else "given"
     if args.json:
         common.print_json(report(result, samples, rate, chosen=chosen, files=paths))
     else:
         print(summary(result, samples, rate, chosen=chosen, files=paths))
     return 0
-
-
-def _violation(v: Any) -> dict[str, Any]:
-    amount = float(v.amount)
-    return {"constraint": v.constraint, "leg": v.leg, "amount": amount if math.isfinite(amount) else None,
-            "unit": v.unit, "message": v.message}
-
-
-def _figures(result: PlanResult, paths: dict[str, str]) -> dict[str, Any]:
-    if not any(k.startswith("plot_") for k in paths):
-        return {}
-    from needleplan.plots import trajectory as tp
-
-    figs: dict[str, Any] = {}
-    if "plot_path" in paths:
-        figs["plot_path"] = tp.plot_path(result)
-    if "plot_joints" in paths or "plot_margins" in paths:
-        smooth = result.sample_rate(tp.PLOT_RATE_HZ)        # one sampling for both figures
-        if "plot_joints" in paths:
-            figs["plot_joints"] = tp.plot_joints(smooth, result.robot, mode=result.mode)
-        if "plot_margins" in paths:
-            figs["plot_margins"] = tp.plot_margins(smooth, result.robot, mode=result.mode)
-    return figs
-
-
-def _write(paths: dict[str, str], samples: Samples, figures: dict[str, Any]) -> None:
-    """Render the figures to PNG bytes, then write every file (each atomically): a failure
-    while drawing leaves every output untouched."""
-    from needleplan.io import write_csv, write_trajectory_json
-    from needleplan.plots.figures import png_bytes, write_png
-
-    pngs = {attr: png_bytes(fig) for attr, fig in figures.items()}
-    if "out" in paths:
-        write_csv(paths["out"], samples)
-    if "trajectory_json" in paths:
-        write_trajectory_json(paths["trajectory_json"], samples)
-    for attr, data in pngs.items():
-        write_png(data, paths[attr])
 
 
 def _pose_dict(q: Any) -> dict[str, float]:
@@ -263,7 +180,7 @@ def summary(result: PlanResult, samples: Samples, rate_hz: float, *, chosen: str
     names = {"out": f"trajectory CSV, {len(samples)} rows at {rate_hz:g} Hz",
              "trajectory_json": f"JointTrajectory JSON, {len(samples)} points at {rate_hz:g} Hz",
              "plot_joints": "joint profiles figure", "plot_margins": "margins figure",
-             "plot_path": "path figure"}
+             "plot_path": "path figure", "save_plan": "plan file: retime and stop read it"}
     for attr, path in files.items():
         lines.append(f"  wrote {path} ({names[attr]})")
     return "\n".join(lines)

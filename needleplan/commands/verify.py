@@ -39,6 +39,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_robot_option(p)
     p.add_argument("--mode", metavar="MODE", default="auto",
                    help="expected working mode, e.g. '+-+' (default auto: the mode of the first sample)")
+    p.add_argument("--moving-start", action="store_true",
+                   help="the trajectory starts in motion (a stop): require rest at its end only")
+    p.add_argument("--recovering-start", action="store_true",
+                   help="the trajectory starts inside a margin: check the recovery rule (never more than 0.01 mm "
+                   "or 1e-4 below the start's value, the required value once cleared) instead of the margins")
     add_json_option(p)
     p.set_defaults(run=run)
 
@@ -50,7 +55,8 @@ def run(args: argparse.Namespace) -> int:
     mode = mode_arg(args.mode)
     robot = load_robot(args.robot)
     samples = read_trajectory_csv(args.file.strip())
-    report = verify(robot, samples, mode=mode)
+    report = verify(robot, samples, mode=mode, require_rest="end" if args.moving_start else True,
+                    recover_start=args.recovering_start)
     if args.json:
         print_json(report.to_dict())
     if report.ok:

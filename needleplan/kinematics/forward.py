@@ -139,14 +139,14 @@ def fk(robot: Robot, theta_rad: Any) -> list[Assembly]:
 
 
 def closure_gaps(robot: Robot, theta_rad: Any, orientations: int = 180) -> tuple[Pose, np.ndarray]:
-    """How far joint angles are from closing every loop: the platform placement that comes
-    closest, and each leg's gap there.
+    """How far joint angles are from closing every loop: the platform placement whose worst
+    leg comes closest to closing, and each leg's gap there.
 
     The gap of leg i is ``|P_i - M_i| - l2_i`` (mm; positive: the platform joint is beyond
-    the distal length from its elbow). The placement minimises the sum of squared gaps:
-    for each of ``orientations`` rotations a few Gauss-Newton steps in (x, y), then the best
-    is polished in (x, y, phi). Used to say which leg fails to close, and by how much, when
-    :func:`fk` finds no assembly.
+    the distal length from its elbow). The placement (locally) minimises the largest |gap| (through
+    the sum of gap**8, by reweighted Gauss-Newton steps in (x, y) for each of
+    ``orientations`` rotations, then around the best rotation more finely). Used to say
+    which leg fails to close, and by how much, when :func:`fk` finds no assembly.
 
     Returns
     -------
@@ -157,30 +157,37 @@ def closure_gaps(robot: Robot, theta_rad: Any, orientations: int = 180) -> tuple
         raise InputError(f"theta must be 3 finite angles (rad), got {theta_rad!r}")
     m = elbow_points(robot, th)                                          # (3, 2)
     phi = 2 * np.pi * np.arange(orientations) / orientations
+    p, worst = _minimax_centres(robot, m, phi)
+    k = int(np.argmin(worst))
+    step = 2 * np.pi / orientations
+    for _ in range(2):                                                   # finer around the best
+        phi = phi[k] + np.linspace(-step, step, 41)
+        p, worst = _minimax_centres(robot, m, phi)
+        k = int(np.argmin(worst))
+        step = 2 * step / 40
+    q = np.array([p[k, 0], p[k, 1], phi[k]])
+    gaps = np.linalg.norm(platform_points(robot, q) - m, axis=-1) - robot.l2
+    return Pose(float(q[0]), float(q[1]), math.remainder(float(q[2]), 2 * math.pi)), gaps
+
+
+def _minimax_centres(robot: Robot, m: np.ndarray, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each rotation (K,), the platform centre (K, 2) that minimises the largest leg gap
+    (approximately: reweighted least squares of the gaps), and that largest |gap| (K,)."""
     c, s = np.cos(phi)[:, None], np.sin(phi)[:, None]
     bx, by = robot.platform_xy[:, 0], robot.platform_xy[:, 1]
     rb = np.stack([c * bx - s * by, s * bx + c * by], axis=-1)          # (K, 3, 2)
     p = np.mean(m[None] - rb, axis=1)                                    # (K, 2)
-    for _ in range(12):
+    weight = np.ones((phi.size, 3))
+    for it in range(40):
         d = p[:, None, :] + rb - m[None]                                  # (K, 3, 2)
         r = np.linalg.norm(d, axis=-1)
         unit = d / np.maximum(r, 1e-12)[..., None]
         gap = r - robot.l2
-        jtj = np.einsum("kia,kib->kab", unit, unit) + 1e-12 * np.eye(2)
-        p = p - np.linalg.solve(jtj, np.einsum("kia,ki->ka", unit, gap)[..., None])[..., 0]
+        if it >= 8:       # after plain least squares, weight towards the worst leg (gap**8)
+            scale = np.max(np.abs(gap), axis=1, keepdims=True) + 1e-12
+            weight = (np.abs(gap) / scale) ** 6 + 1e-9
+        wu = unit * weight[..., None]
+        jtj = np.einsum("kia,kib->kab", wu, unit) + 1e-12 * np.eye(2)
+        p = p - np.linalg.solve(jtj, np.einsum("kia,ki->ka", wu, gap)[..., None])[..., 0]
     d = p[:, None, :] + rb - m[None]
-    cost = np.sum((np.linalg.norm(d, axis=-1) - robot.l2) ** 2, axis=1)
-    k = int(np.argmin(cost))
-    q = np.array([p[k, 0], p[k, 1], phi[k]])
-    for _ in range(20):                                                  # Gauss-Newton in (x, y, phi)
-        pts = platform_points(robot, q)
-        d = pts - m
-        r = np.linalg.norm(d, axis=-1)
-        unit = d / np.maximum(r, 1e-12)[:, None]
-        jac = np.concatenate([unit, cross2(pts - q[:2], unit)[:, None]], axis=-1)
-        step = np.linalg.lstsq(jac, r - robot.l2, rcond=None)[0]
-        q = q - step
-        if np.max(np.abs(step)) < 1e-12:
-            break
-    gaps = np.linalg.norm(platform_points(robot, q) - m, axis=-1) - robot.l2
-    return Pose(float(q[0]), float(q[1]), math.remainder(float(q[2]), 2 * math.pi)), gaps
+    return p, np.max(np.abs(np.linalg.norm(d, axis=-1) - robot.l2), axis=1)

@@ -155,19 +155,37 @@ def check(problem: TimingProblem, reparam: Reparam, law: TimeLaw,
 ESTIMATE_RATE_HZ = 250.0
 
 
-def estimated_ratios(problem: TimingProblem, reparam: Reparam, law: TimeLaw, t_s: np.ndarray) -> np.ndarray:
-    """The law's velocity, acceleration and jerk ratios (value / limit, the largest over the
-    coordinates) at times ``t_s`` (K,), estimated from the problem's grid derivatives (in w,
-    interpolated linearly, never across a knot) instead of the exact ones, shape (3, K)."""
+def grid_in_w(problem: TimingProblem, reparam: Reparam) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """The problem's sided grid in the timing parameter: w at its points (G,) and every
+    coordinate's first three derivatives in w there, each (G, m)."""
     g = problem.sided_grid
+    return reparam.w(g.u), chain3(g.d1, g.d2, g.d3, *reparam.inverse_derivatives(g.u))
+
+
+def ratios_on_grid(w: np.ndarray, e: tuple[np.ndarray, ...], bound: np.ndarray, law: TimeLaw,
+                   t_s: np.ndarray) -> np.ndarray:
+    """The law's velocity, acceleration and jerk ratios (value / limit, the largest over the
+    coordinates) at times ``t_s`` (K,), from derivatives in w on a grid (:func:`grid_in_w`,
+    interpolated linearly, never across a knot: the sided grid has both sides), shape (3, K)."""
     w_t, wd, wdd, wddd = law.evaluate(t_s)
-    w = reparam.w(g.u)
-    e = chain3(g.d1, g.d2, g.d3, *reparam.inverse_derivatives(g.u))
     k = np.clip(np.searchsorted(w, w_t), 1, w.size - 1)
     f = ((w_t - w[k - 1]) / np.maximum(w[k] - w[k - 1], 1e-300))[:, None]
     d = [(1.0 - f) * x[k - 1] + f * x[k] for x in e]
     derivs = chain3(d[0], d[1], d[2], wd, wdd, wddd)
-    return np.stack([np.max(np.abs(x) / b, axis=1) for x, b in zip(derivs, problem.bound, strict=True)])
+    return np.stack([np.max(np.abs(x) / b, axis=1) for x, b in zip(derivs, bound, strict=True)])
+
+
+def estimated_ratios(problem: TimingProblem, reparam: Reparam, law: TimeLaw, t_s: np.ndarray) -> np.ndarray:
+    """The law's velocity, acceleration and jerk ratios at times ``t_s`` (K,), estimated from
+    the problem's grid derivatives (:func:`ratios_on_grid`) instead of the exact ones,
+    shape (3, K)."""
+    w, e = grid_in_w(problem, reparam)
+    return ratios_on_grid(w, e, problem.bound, law, t_s)
+
+
+def estimate_times(law: TimeLaw) -> np.ndarray:
+    """Where an estimate looks: ``ESTIMATE_RATE_HZ`` samples and every piece's start."""
+    return np.concatenate([sample_times(law.duration_s, ESTIMATE_RATE_HZ), law.t0_s + 1e-9 * law.duration_s])
 
 
 def estimate(problem: TimingProblem, proposal: Proposal) -> float:
@@ -175,8 +193,7 @@ def estimate(problem: TimingProblem, proposal: Proposal) -> float:
     ``ESTIMATE_RATE_HZ`` and at every piece's start by :func:`estimated_ratios`. Used to
     certify the most promising proposal first; never to accept one."""
     law = proposal.law
-    t = np.concatenate([sample_times(law.duration_s, ESTIMATE_RATE_HZ), law.t0_s + 1e-9 * law.duration_s])
-    ratio = np.max(estimated_ratios(problem, proposal.reparam, law, t), axis=1)
+    ratio = np.max(estimated_ratios(problem, proposal.reparam, law, estimate_times(law)), axis=1)
     return law.duration_s * slowdown_factor(ratio)
 
 

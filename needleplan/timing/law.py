@@ -66,19 +66,22 @@ class TimeLaw:
         return np.clip(np.searchsorted(self.t0_s, t_s, side="right") - 1, 0, self.t0_s.size - 1)
 
     def evaluate(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """w and its first three time derivatives at times ``t_s`` (clamped to [0, duration];
-        at rest outside the open interval)."""
+        """w and its first three time derivatives at times ``t_s`` (clamped to [0, duration]):
+        the first piece's start state at or before 0 (rest at w = 0 for a law from rest),
+        rest at ``w_end`` at or after the end; the jerk is 0 at both instants."""
         t = np.clip(np.asarray(t_s, dtype=float), 0.0, self.duration_s)
         k = self.piece_index(t)
         j = self.jerk[k]
         w, wd, wdd = piece_state(self.w0[k], self.v0[k], self.a0[k], j, t - self.t0_s[k])
-        w = np.clip(w, 0.0, self.w_end)
-        ends = (t >= self.duration_s) | (t <= 0.0)
-        w = np.where(t >= self.duration_s, self.w_end, np.where(t <= 0.0, 0.0, w))
-        return w, np.where(ends, 0.0, wd), np.where(ends, 0.0, wdd), np.where(ends, 0.0, j).astype(float)
+        first, after = t <= 0.0, t >= self.duration_s
+        w = np.clip(w, self.w0[0], self.w_end)
+        w = np.where(after, self.w_end, np.where(first, self.w0[0], w))
+        wd = np.where(after, 0.0, np.where(first, self.v0[0], wd))
+        wdd = np.where(after, 0.0, np.where(first, self.a0[0], wdd))
+        return w, wd, wdd, np.where(after | first, 0.0, j).astype(float)
 
     def slowed(self, factor: float) -> TimeLaw:
-        """The same motion run ``factor`` (>= 1) times slower.
+        """The same motion run ``factor`` (> 0; below 1: faster) times slower.
 
         Every time derivative of w of order n is divided by factor**n, so each joint's
         velocity, acceleration and jerk at a point of the path are too (the chain rule is
@@ -100,17 +103,19 @@ class TimeLaw:
         v_end = piece_state(self.w0, v, a, j, dt)[1]
         return float(min(np.min(v), np.min(v_end), np.min(v_min)))
 
-    def joins_up(self, rtol: float = 1e-9) -> bool:
+    def joins_up(self, rtol: float = 1e-9, from_rest: bool = True) -> bool:
         """Whether the pieces join up (position, speed, acceleration) to ``rtol`` of their
-        scale and the motion runs from rest at w = 0 to rest at ``w_end``."""
+        scale and the motion runs from rest at w = 0 (``from_rest``; else from its first
+        piece's state) to rest at ``w_end``."""
         a, v, w = self.a0, self.v0, self.w0
         w_e, v_e, a_e = piece_state(w, v, a, self.jerk, self.piece_durations)
-        sw = max(self.w_end, 1e-12)
+        sw = max(self.w_end - float(w[0]), 1e-12)
         sv = max(float(np.max(np.abs(v))), 1e-12)
         sa = max(float(np.max(np.abs(a))), 1e-12)
         finite = all(np.all(np.isfinite(x)) for x in (self.t0_s, w, v, a, self.jerk))
-        ok = (finite and abs(w[0]) <= rtol * sw + 1e-12 and abs(v[0]) <= rtol * sv + 1e-12
-              and abs(a[0]) <= rtol * sa + 1e-12
+        start_ok = not from_rest or (abs(w[0]) <= rtol * sw + 1e-12 and abs(v[0]) <= rtol * sv + 1e-12
+                                     and abs(a[0]) <= rtol * sa + 1e-12)
+        ok = (finite and start_ok
               and np.all(np.abs(w_e[:-1] - w[1:]) <= rtol * sw + 1e-12)
               and np.all(np.abs(v_e[:-1] - v[1:]) <= rtol * sv + 1e-12)
               and np.all(np.abs(a_e[:-1] - a[1:]) <= rtol * sa + 1e-12)

@@ -13,6 +13,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 
@@ -268,6 +269,26 @@ def check_start_joints(tr: Trace, tol: Tolerances, want: np.ndarray) -> list[Vio
     return [Violation("start_joints", f"start joints: joint {j + 1} starts at {math.degrees(tr.theta[0, j]):.6g} deg, "
                       f"not at the encoders' {math.degrees(want[j]):.6g} deg (off by {math.degrees(off[j]):.3g} deg).",
                       j + 1, math.degrees(float(off[j])), "deg")]
+
+
+def check_start_state(tr: Trace, tol: Tolerances, other: Any) -> list[Violation]:
+    """The first sample's velocities and accelerations are ``other``'s first sample's (a
+    motion that takes over a moving state, such as a stop)."""
+    out = []
+    for name, mine, theirs, atol, unit in (
+            ("velocity", tr.velocity, other.dtheta_rad_s, tol.rest_velocity_rad_s, "deg/s"),
+            ("acceleration", tr.acceleration, other.ddtheta_rad_s2, tol.rest_acceleration_rad_s2, "deg/s^2")):
+        if mine is None or theirs is None:
+            out.append(Violation(f"start_{name}", f"start state: the {name} columns are missing", None, math.inf, unit))
+            continue
+        off = np.abs(mine[0] - np.asarray(theirs, dtype=float)[0])
+        scale = np.maximum(np.abs(np.asarray(theirs, dtype=float)[0]), 1.0)
+        j = int(np.argmax(off / scale))
+        if off[j] > atol * scale[j]:
+            out.append(Violation(f"start_{name}", f"start state: joint {j + 1} starts with {name} "
+                                 f"{math.degrees(mine[0, j]):.6g} {unit}, not the {math.degrees(theirs[0, j]):.6g} "
+                                 f"{unit} of the motion it takes over.", j + 1, math.degrees(float(off[j])), unit))
+    return out
 
 
 @dataclass(frozen=True, eq=False)

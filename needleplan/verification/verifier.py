@@ -46,6 +46,7 @@ from .checks import (
     check_reach,
     check_rest,
     check_start_joints,
+    check_start_state,
     check_type2,
     check_working_mode,
     column_max,
@@ -68,6 +69,7 @@ def verify(
     type2_side: float | None = None,
     start_theta_rad: Any | None = None,
     limits_scaling: Any | None = None,
+    start_state: Samples | None = None,
 ) -> VerificationReport:
     """Check a sampled trajectory against the robot's kinematics, margins and limits.
 
@@ -101,6 +103,9 @@ def verify(
     limits_scaling : Scaling, optional
         Check the velocity, acceleration and jerk limits multiplied by these factors (a
         plan made with speed scaling).
+    start_state : Samples, optional
+        A motion that starts moving (a stop): the first sample's joint velocities and
+        accelerations must equal this one's first sample's (the state it takes over).
 
     Returns
     -------
@@ -158,6 +163,8 @@ def verify(
                   *check_consistency(tr, tol)]
     if start_th is not None:
         violations += check_start_joints(tr, tol, start_th)
+    if start_state is not None:
+        violations += check_start_state(tr, tol, start_state)
     for what, want, k in (("start", start_q, 0), ("goal", goal_q, n - 1)):
         if want is not None:
             violations += check_end(tr, tol, what, want, k)
