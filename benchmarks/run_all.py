@@ -49,6 +49,7 @@ from typing import Any  # noqa: E402
 
 import bench_ik  # noqa: E402
 import bench_insertion  # noqa: E402
+import bench_motion  # noqa: E402
 import bench_plan  # noqa: E402
 import bench_timing  # noqa: E402
 import bench_workspace  # noqa: E402
@@ -82,6 +83,9 @@ ROWS = (
     "CLI wall time",
     "Insertion plan, single entry, warm median",
     "Insertion plan, entry segment + keep-out, warm median",
+    "Stop from a loaded plan, warm median",
+    "Retime, pure time scaling, warm median",
+    "Plan from the joint encoders, added time",
     "Peak memory, CLI plan process",
     "Peak memory, benchmark process",
 )
@@ -91,7 +95,7 @@ COUNTS = {
     "ik_poses": (1_000_000, 100_000), "ik_repeat": (7, 3), "ik_baseline": (100_000, 10_000),
     "ws_repeat": (20, 3), "ws_port_step": (6, 15), "ws_port_repeat": (3, 1),
     "plan_repeats": (30, 5), "pairs": (60, 4), "topp_pairs": (20, 4), "short_moves": (30, 3), "cli_repeats": (5, 3),
-    "ins_repeats": (15, 3), "monotonicity": (200, 6), "branch_limit_sets": (4, 0),
+    "ins_repeats": (15, 3), "motion_repeats": (30, 4), "monotonicity": (200, 6), "branch_limit_sets": (4, 0),
 }
 
 
@@ -330,6 +334,22 @@ def insertion_rows(f: dict[str, Any]) -> list[Row]:
     ]
 
 
+def motion_rows(f: dict[str, Any]) -> list[Row]:
+    n = f["repeats"]
+    return [
+        Row(f"{label('Stop from a loaded plan, warm median')}: reference move saved and loaded, stop(plan, T) at {n} "
+            f"instants (max {f['stop_max_ms']:.1f} ms)", f"{f['stop_median_ms']:.2f} ms", "≤ 5 ms",
+            f"loading the plan file (verified again): {f['load_ms']:.1f} ms", status(f["stop_median_ms"], 5.0)),
+        Row(f"{label('Retime, pure time scaling, warm median')}: Scaling(0.5, 0.25, 0.125), exactly twice as long "
+            f"(velocity-only 0.5, timed afresh too: {f['retime_velocity_median_ms']:.1f} ms)",
+            f"{f['retime_uniform_median_ms']:.2f} ms", "≤ 10 ms", "—", status(f["retime_uniform_median_ms"], 10.0)),
+        Row(f"{label('Plan from the joint encoders, added time')}: plan() of the reference move from JointState "
+            f"({f['plan_from_joints_median_ms']:.1f} ms) against from the pose ({f['plan_from_pose_median_ms']:.1f} ms), "
+            "warm medians, alternated", f"{f['from_joints_adds_ms']:+.2f} ms", "≤ 1 ms",
+            f"plan() from the pose: {f['plan_from_pose_median_ms']:.1f} ms", status(f["from_joints_adds_ms"], 1.0)),
+    ]
+
+
 def time_law_rows(mono: dict[str, Any], jerk: dict[str, Any] | None, br: dict[str, Any]) -> list[Row]:
     """Monotonicity in the limits, the jerk-to-infinity ratio and one row per branch."""
     w = mono["worst"]
@@ -488,6 +508,9 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
     def ins() -> list[Row]:
         return insertion_rows(figures.setdefault("insertion", bench_insertion.measure(k["ins_repeats"])))
 
+    def motion() -> list[Row]:
+        return motion_rows(figures.setdefault("motion", bench_motion.measure(k["motion_repeats"])))
+
     def timing() -> list[Row]:
         mono = bench_timing.monotonicity(k["monotonicity"])
         jerk = bench_timing.jerk_to_infinity(plans, bench_plan.topp_duration)
@@ -513,6 +536,9 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
     section("minimum-time option", labels("Option minimum_time=True"), option)
     section("insertion", labels("Insertion plan, single entry, warm median",
                                 "Insertion plan, entry segment + keep-out, warm median"), ins)
+    section("stop, retime, joint start", labels("Stop from a loaded plan, warm median",
+                                                "Retime, pure time scaling, warm median",
+                                                "Plan from the joint encoders, added time"), motion)
     # after every timing of plan(): its many plans would disturb them
     section("time law", labels("Time law, one limit raised", "Time law, jerk limit 100 times", "Time law branch"),
             timing)

@@ -130,8 +130,14 @@ class JointLimits:
             if not mins[i] < maxs[i]:
                 raise RobotFileError(f"limits.joint_min_deg[{i}]",
                                      f"need min < max, got [{math.degrees(mins[i]):g}, {math.degrees(maxs[i]):g}] deg")
-        object.__setattr__(self, "position_min_rad", mins)
-        object.__setattr__(self, "position_max_rad", maxs)
+        # the full circle is no range: stored as such, so equal robots compare (and hash) equal
+        circle = [abs(lo + math.pi) <= _CIRCLE_TOL and abs(hi - math.pi) <= _CIRCLE_TOL
+                  for lo, hi in zip(mins, maxs, strict=True)]
+        mins = tuple(-math.inf if c else v for c, v in zip(circle, mins, strict=True))  # type: ignore[assignment]
+        maxs = tuple(math.inf if c else v for c, v in zip(circle, maxs, strict=True))  # type: ignore[assignment]
+        free = all(math.isinf(v) for v in (*mins, *maxs))
+        object.__setattr__(self, "position_min_rad", None if free else mins)
+        object.__setattr__(self, "position_max_rad", None if free else maxs)
 
     @property
     def has_position_limits(self) -> bool:
@@ -149,9 +155,7 @@ class JointLimits:
         joint has no range."""
         if self.position_min_rad is None or self.position_max_rad is None:
             return np.full(3, -np.inf), np.full(3, np.inf)
-        lo, hi = np.array(self.position_min_rad, dtype=float), np.array(self.position_max_rad, dtype=float)
-        circle = (np.abs(lo + math.pi) <= _CIRCLE_TOL) & (np.abs(hi - math.pi) <= _CIRCLE_TOL)
-        return np.where(circle, -np.inf, lo), np.where(circle, np.inf, hi)
+        return np.array(self.position_min_rad, dtype=float), np.array(self.position_max_rad, dtype=float)
 
 
 @dataclass(frozen=True)

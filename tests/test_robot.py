@@ -220,3 +220,13 @@ def test_joint_limits_validate() -> None:
     with pytest.raises(RobotFileError):
         JointLimits(max_velocity_rad_s=(1.0, 0.0, 1.0))
     assert not JointLimits().has_position_limits
+
+
+def test_the_documented_complete_robot_file_is_the_default_robot() -> None:
+    import tomllib
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "conventions.md").read_text()
+    block = doc.split("**Complete example.**")[1].split("```toml")[1].split("```")[0]
+    robot = Robot.from_dict(tomllib.loads(block))
+    assert robot == Robot.default() and robot.fingerprint == Robot.default().fingerprint
+    assert robot.assembly.working_mode == "+++" and robot.joint_names == ("theta1", "theta2", "theta3")

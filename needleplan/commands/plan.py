@@ -143,7 +143,8 @@ def _deg3(a: Any) -> str:
 
 
 def _pose_text(q: Any) -> str:
-    return f"x = {q[0]:.2f} mm, y = {q[1]:.2f} mm, phi = {math.degrees(q[2]):.2f} deg"
+    x, y, phi = (round(float(v), 9) + 0.0 for v in (q[0], q[1], math.degrees(q[2])))    # no "-0.00"
+    return f"x = {x:.2f} mm, y = {y:.2f} mm, phi = {phi:.2f} deg"
 
 
 def summary(result: PlanResult, samples: Samples, rate_hz: float, *, chosen: str,
