@@ -2,11 +2,11 @@
 
     python examples/04_sequence.py [OUTPUT_FOLDER]
 
-Each move is planned from the previous goal. The first move chooses the working mode; the
-others keep it (a parallel robot cannot change its working mode at rest without passing a
-type-1 singularity). The moves start and end at rest, so they join smoothly: the combined
-trajectory is sampled on one 100 Hz clock, checked with the independent verifier and
-written as CSV and JointTrajectory JSON. OUTPUT_FOLDER defaults to $NEEDLEPLAN_OUT, else a
+Every move is planned in the robot's own working mode, from the joint angles the previous
+one ended at (``npl.JointState``, as a controller reports them): the joint angles count
+turns across the whole sequence, never wrapped. The moves start and end at rest, so they
+join smoothly: the combined trajectory is sampled on one 100 Hz clock, checked with the
+independent verifier and written as CSV and JointTrajectory JSON. OUTPUT_FOLDER defaults to $NEEDLEPLAN_OUT, else a
 new temporary folder.
 """
 
@@ -37,22 +37,12 @@ def output_folder() -> Path:
 
 
 def join(results: list[npl.PlanResult], rate_hz: float) -> Samples:
-    """One trajectory: the moves back to back, sampled at ``rate_hz`` on one clock."""
+    """One trajectory: the moves back to back, sampled at ``rate_hz`` on one clock (each
+    move starts at the joint angles the previous one ended at, so no turn is added here)."""
     ends = np.cumsum([r.duration_s for r in results])
     t = sample_times(float(ends[-1]), rate_hz)
     which = np.minimum(np.searchsorted(ends, t, side="left"), len(results) - 1)
-    parts = []
-    offset = np.zeros(3)                 # whole turns that keep the joint angles continuous
-    prev_end: np.ndarray | None = None
-    for k, r in enumerate(results):
-        if prev_end is not None:
-            first = r.sample([0.0]).theta_rad[0]
-            offset = 2 * np.pi * np.round((prev_end - first) / (2 * np.pi))
-        prev_end = r.sample([r.duration_s]).theta_rad[0] + offset
-        here = which == k
-        s = r.sample(t[here] - (ends[k - 1] if k else 0.0))
-        parts.append(Samples(t[here], s.poses, s.theta_rad + offset, s.dtheta_rad_s, s.ddtheta_rad_s2,
-                             s.jerk_rad_s3))
+    parts = [r.sample(t[which == k] - (ends[k - 1] if k else 0.0)) for k, r in enumerate(results)]
 
     def cat(name: str) -> np.ndarray:
         return np.concatenate([getattr(p, name) for p in parts])
@@ -66,16 +56,17 @@ def main(out: Path) -> None:
     planner = npl.Planner(robot)                     # the NLP is built once, reused by every move
     poses = [npl.Pose.from_deg(*w) for w in WAYPOINTS_DEG]
     results: list[npl.PlanResult] = []
-    mode = None                                      # chosen by the first move, kept after it
+    start: npl.Pose | npl.JointState = poses[0]
     for k, (a, b) in enumerate(zip(poses[:-1], poses[1:], strict=True)):
-        r = planner.plan(a, b, mode)
-        mode = r.mode
+        r = planner.plan(start, b)                   # the robot's own working mode
+        start = npl.JointState(tuple(r.end_theta_rad))   # where the encoders will read next
         results.append(r)
         print(f"move {k + 1}: ({a.x_mm:g}, {a.y_mm:g} mm, {a.phi_deg:g} deg) -> "
               f"({b.x_mm:g}, {b.y_mm:g} mm, {b.phi_deg:g} deg): {r.duration_s:.3f} s, "
               f"{r.path_length_mm:.1f} mm, mode {r.mode}, smallest margin {min(r.min_reach_margin_mm):.1f} mm, "
               f"planned in {r.plan_ms:.0f} ms")
     total = sum(r.duration_s for r in results)
+    mode = robot.assembly.working_mode
     print(f"{len(results)} moves in working mode {mode}: {total:.3f} s in total")
 
     samples = join(results, RATE_HZ)
