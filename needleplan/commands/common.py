@@ -194,3 +194,21 @@ def scaling_args(args: argparse.Namespace) -> dict[str, Any]:
             raise InputError(f"{flag}: must be a number in (0, 1], got {t!r}")
         out[attr] = v
     return out
+
+
+#: The command line's deadline for one plan, s (the library has none by default).
+DEFAULT_DEADLINE_S = 60.0
+
+
+def deadline_arg(text: str) -> float:
+    """'--deadline' text to seconds in (0, 1e6] (InputError otherwise)."""
+    from needleplan.errors import InputError
+
+    t = text.strip()
+    try:
+        v = float(t)
+    except ValueError:
+        raise InputError(f"--deadline: {t!r} is not a number of seconds") from None
+    if not (math.isfinite(v) and 0.0 < v <= 1e6):
+        raise InputError(f"--deadline: must be a number of seconds in (0, 1e6], got {t!r}")
+    return v

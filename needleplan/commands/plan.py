@@ -53,6 +53,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="working mode such as '+-+' (branch of legs 1, 2, 3); default: the robot's own "
                    "([assembly] working_mode, +++ for the coursework robot); 'auto': the best mode feasible at "
                    "both ends (a robot cannot change mode by itself: the summary says when it differs)")
+    p.add_argument("--deadline", metavar="S", default=str(common.DEFAULT_DEADLINE_S),
+                   help=f"give up with exit 3 (\"no plan within S s\", with what was tried) after S seconds "
+                   f"of planning (default {common.DEFAULT_DEADLINE_S:g})")
     p.add_argument("--strict-start", action="store_true",
                    help="refuse a start inside its reach or type-2 margin instead of planning out of it")
     common.add_scaling_options(p)
@@ -68,7 +71,8 @@ def run(args: argparse.Namespace) -> int:
     start = common.start_arg(args)
     goal = common.pose_arg(args.goal, "--to X,Y,PHI (mm, mm, deg)")
     mode = common.planning_mode_arg(args.mode)
-    options = PlanOptions(strict_start=args.strict_start, **common.scaling_args(args))
+    options = PlanOptions(strict_start=args.strict_start, deadline_s=common.deadline_arg(args.deadline),
+                          **common.scaling_args(args))
     rate = common.rate_arg(args.rate)
     paths = outputs.output_paths(args)
     robot = common.load_robot(args.robot)

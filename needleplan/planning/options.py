@@ -37,6 +37,10 @@ class PlanOptions:
     strict_start : bool
         Refuse a start inside its reach or type-2 margin (MarginError) instead of planning
         out of it (see :mod:`needleplan.planning.recovery`).
+    deadline_s : float or None
+        End the search with a PlanningFailedError "no plan within S s" (with what was tried)
+        once it has run this long; checked between the planner's steps, so a plan may
+        overrun it by one NLP solve. None: no deadline.
 
     Raises
     ------
@@ -56,6 +60,7 @@ class PlanOptions:
     acceleration_scaling: float = 1.0
     jerk_scaling: float = 1.0
     strict_start: bool = False
+    deadline_s: float | None = None
 
     @property
     def scaling(self) -> Scaling:
@@ -79,3 +84,7 @@ class PlanOptions:
         if not isinstance(self.strict_start, bool):
             raise InputError(f"strict_start must be True or False, got {self.strict_start!r}")
         _ = self.scaling        # validates the factors
+        d = self.deadline_s
+        if d is not None and (isinstance(d, bool) or not isinstance(d, int | float) or not (0.0 < d <= 1e6)
+                              or not math.isfinite(d)):
+            raise InputError(f"deadline_s must be None or a number of seconds in (0, 1e6], got {d!r}")

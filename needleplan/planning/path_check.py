@@ -48,6 +48,8 @@ class PathCheck:
     samples : int
     worst_u : float
         Path parameter where the first violation is worst (NaN when ok).
+    where_u : tuple of float
+        Path parameter where each violation is worst, in the order of ``violations``.
     """
 
     ok: bool
@@ -56,6 +58,7 @@ class PathCheck:
     violations: tuple[Violation, ...]
     samples: int
     worst_u: float = math.nan
+    where_u: tuple[float, ...] = ()
 
 
 def check_path(robot: Robot, path: Path, mode: str, type2_sign: float,
@@ -138,7 +141,7 @@ def check_path(robot: Robot, path: Path, mode: str, type2_sign: float,
                                   None, -worst, "mm"), float(u_mid[k]) if worst_side.size else 0.0))
     worst_u = bad[0][1] if bad else math.nan
     return PathCheck(not bad, np.min(margins, axis=0), float(np.min(np.abs(idx))), tuple(v for v, _ in bad),
-                     n + 1, worst_u)
+                     n + 1, worst_u, tuple(u for _, u in bad))
 
 
 def _sliding_max(x: np.ndarray, half: int) -> np.ndarray:

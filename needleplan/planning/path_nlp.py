@@ -257,25 +257,30 @@ class PathNLP:
                type2_buffer: float, joint_buffer_rad: float, step_xy_mm: float,
                step_rot_mm: float, guard: bool = False, *, start_theta_rad: np.ndarray | None = None,
                reach_floor_mm: np.ndarray | None = None, type2_floor: float | None = None,
-               ramp_spans: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+               ramp_spans: float = 1.0, extra_reach_mm: np.ndarray | None = None,
+               extra_type2: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Constraint bounds (lbg, ubg) for given margins; buffers taper to 0 at the ends
         (the end points themselves are fixed and checked separately).
 
         ``start_theta_rad`` (3,): the start's continuous joint angles (the joint ranges are
         relative to them; needed when the robot has ranges). ``reach_floor_mm`` (3,) and
         ``type2_floor``: a start inside its margins (:mod:`.recovery`): the bounds ramp from
-        these to the required ones over the first ``ramp_spans`` knot spans."""
+        these to the required ones over the first ``ramp_spans`` knot spans.
+        ``extra_reach_mm``, ``extra_type2`` (C,): more buffer at each collocation point (a
+        local tightening where the dense check failed), tapered like the buffers."""
         r = self.robot
         u_c = self.size.collocation_u()
         taper = np.minimum(1.0, np.minimum(u_c, self.size.spans - u_c))    # 0 at ends, 1 a span in
         ramp = np.minimum(1.0, u_c / ramp_spans)[:, None]                    # (C, 1): 0 at the start
-        m = np.broadcast_to((reach_margin_mm + reach_buffer_mm * taper)[:, None], (u_c.size, 3))
+        more_r = np.zeros(u_c.size) if extra_reach_mm is None else np.asarray(extra_reach_mm, dtype=float)
+        more_t = np.zeros(u_c.size) if extra_type2 is None else np.asarray(extra_type2, dtype=float)
+        m = np.broadcast_to((reach_margin_mm + (reach_buffer_mm + more_r) * taper)[:, None], (u_c.size, 3))
         if reach_floor_mm is not None:
             floor = np.minimum(np.asarray(reach_floor_mm, dtype=float)[None, :], m)
             m = floor + (m - floor) * ramp
         inner, outer = kin.reach_radii(r.l1[None, :], r.l2[None, :], m)   # (C, 3)
         lo, hi = inner ** 2, np.maximum(outer, 0.0) ** 2
-        t2 = type2_min + type2_buffer * taper
+        t2 = type2_min + (type2_buffer + more_t) * taper
         if type2_floor is not None:
             t2f = min(type2_floor, type2_min)
             t2 = t2f + (t2 - t2f) * ramp[:, 0]

@@ -51,7 +51,10 @@ from .recovery import RAMP_SPANS, Floors, floors_at
 from .result import Attempt, PlanResult
 from .start import Start, resolve_start
 
-#: Buffer growth factors of the re-solves after a dense check fails.
+#: After a dense check fails: re-solves with a local buffer around each failure (how many,
+#: and the buffer's width in knot spans), then with every buffer grown by these factors.
+LOCAL_TIGHTENINGS = 3
+LOCAL_WIDTH_SPANS = 0.6
 RESOLVE_GROWTH = (3.0, 10.0)
 
 
@@ -162,7 +165,8 @@ class Planner:
                 raise mode_refusal(diag, None, [])
             candidates = list(diag.feasible)
         req = _Request(s, g, first, {c.mode: floors_at(self.robot, s, c.mode, recover) for c in candidates},
-                       {c.mode: _continuous(self.robot, s, c.mode, first) for c in candidates}, guard)
+                       {c.mode: _continuous(self.robot, s, c.mode, first) for c in candidates}, guard,
+                       Deadline(self.options.deadline_s, t0))
         if float(np.max(np.abs(g - s))) < 1e-12:
             still = max(candidates, key=lambda c: abs(c.index))
             return self._finish(req, still, np.tile(s, (self.options.size.n_ctrl, 1)), 0.0, {}, [], None, t0)
@@ -196,7 +200,8 @@ class Planner:
 
     # -----------------------------------------------------------------------------------
     def _bounds(self, req: _Request, mode: str, grow: float, guess: np.ndarray | None,
-                ramp_spans: float = RAMP_SPANS) -> tuple[np.ndarray, np.ndarray]:
+                ramp_spans: float = RAMP_SPANS, local: tuple[np.ndarray, np.ndarray] | None = None,
+                ) -> tuple[np.ndarray, np.ndarray]:
         """NLP constraint bounds: margins plus buffers (from the start's floors when it
         recovers), and a step bound per knot span (``step_factor`` times the straight
         line's, or the guess's, whichever is larger)."""
@@ -216,7 +221,9 @@ class Planner:
                                math.radians(opt.joint_buffer_deg) * grow, step_xy, step_rot,
                                guard=req.guard is not None, start_theta_rad=req.theta0[mode],
                                reach_floor_mm=f.reach_mm if req.recovering(mode) else None,
-                               type2_floor=f.type2 if req.recovering(mode) else None, ramp_spans=ramp_spans)
+                               type2_floor=f.type2 if req.recovering(mode) else None, ramp_spans=ramp_spans,
+                               extra_reach_mm=None if local is None else local[0],
+                               extra_type2=None if local is None else local[1])
 
     def _solve_mode(self, req: _Request, side: ModeSide, initial: Path | None,
                     attempts: list[Attempt]) -> NLPSolution | None:
@@ -226,6 +233,7 @@ class Planner:
         guesses = initial_guesses(self.robot, req.start, req.goal, side.mode, side.sign, opt.size.n_ctrl,
                                   self._hubs.get((side.mode, side.sign)), opt.max_hubs, initial)
         for name, guess in guesses:
+            req.deadline.check(f"the NLP in {side.mode} from {name}", attempts)
             sol = self.nlp.solve(req.start, req.goal, sigma, side.sign, guess,
                                  self._bounds(req, side.mode, 1.0, guess), req.guard, req.theta0[side.mode])
             attempts.append(Attempt(side.mode, name, sol.success, sol.status, sol.cost, sol.iterations,
@@ -240,24 +248,44 @@ class Planner:
 
     def _checked(self, req: _Request, side: ModeSide, sol: NLPSolution,
                  attempts: list[Attempt]) -> tuple[NLPSolution, PathCheck] | None:
-        """Dense check of a solution; on failure re-solve from it with larger buffers (and,
-        recovering from a start inside a margin, a shorter ramp up to the required ones)."""
+        """Dense check of a solution; where it fails, tighten the NLP there (a local buffer
+        around each failure) and solve again from it, a few times; then with larger buffers
+        everywhere (and, recovering from a start inside a margin, a shorter ramp)."""
         sigma = kin.parse_mode(side.mode)
+        opt = self.options
+        u_c = opt.size.collocation_u()
+        local = (np.zeros(u_c.size), np.zeros(u_c.size))
         ramp = RAMP_SPANS
-        for grow in (*RESOLVE_GROWTH, None):
+        steps: list[tuple[str, float]] = [("local", 1.0)] * LOCAL_TIGHTENINGS + [("global", g) for g in RESOLVE_GROWTH]
+        for kind, grow in (*steps, ("last", 0.0)):
+            req.deadline.check(f"the dense check in {side.mode}", attempts)
             chk = self._check(req, side, sol.control_points)
             if chk.ok:
                 return sol, chk
-            if grow is None:
+            if kind == "last":
                 return None
             attempts.append(Attempt(side.mode, "dense check", False, "rejected", sol.cost, 0, 0.0,
-                                    chk.violations[0].message))
+                                    f"{chk.violations[0].message} at u = {chk.worst_u:.2f}"))
             if req.recovering(side.mode) and math.isfinite(chk.worst_u):
                 ramp = max(min(ramp, chk.worst_u) / 2.0, 0.25)
+            if kind == "local":
+                for v, u in zip(chk.violations, chk.where_u, strict=True):
+                    bump = np.exp(-(((u_c - u) / LOCAL_WIDTH_SPANS) ** 2))
+                    if v.constraint == "reach_margin":
+                        local[0][:] += max(2.0 * v.amount, opt.reach_buffer_mm) * bump
+                    elif v.constraint == "type2":
+                        local[1][:] += max(2.0 * v.amount, opt.type2_buffer) * bump
+                    else:         # a joint range or a guard: larger buffers everywhere
+                        local[0][:] += opt.reach_buffer_mm
+                        local[1][:] += opt.type2_buffer
+                name = f"previous, tightened at u = {chk.worst_u:.2f}"
+            else:
+                name = f"previous with {grow:g}x buffers"
             sol = self.nlp.solve(req.start, req.goal, sigma, side.sign, sol.control_points,
-                                 self._bounds(req, side.mode, grow, None, ramp), req.guard, req.theta0[side.mode])
-            attempts.append(Attempt(side.mode, f"previous with {grow:g}x buffers", sol.success, sol.status,
-                                    sol.cost, sol.iterations, sol.solve_ms, ""))
+                                 self._bounds(req, side.mode, grow, None, ramp, local), req.guard,
+                                 req.theta0[side.mode])
+            attempts.append(Attempt(side.mode, name, sol.success, sol.status, sol.cost, sol.iterations,
+                                    sol.solve_ms, ""))
             if not sol.success:
                 return None
         return None
@@ -273,6 +301,7 @@ class Planner:
             if not chk.ok:  # pragma: no cover - a still path at a feasible pose always passes
                 raise PlanningFailedError("; ".join(v.message for v in chk.violations))
         opt = self.options
+        req.deadline.check("timing the path", attempts)
         timing = time_parameterize(robot, path, side.mode, check_rate_hz=opt.verify_rate_hz,
                                    minimum_time=opt.minimum_time, start_theta_rad=req.first.theta_rad,
                                    scaling=opt.scaling)
@@ -294,14 +323,31 @@ class Planner:
         )
 
 
+class Deadline:
+    """The time a plan may take (``PlanOptions.deadline_s``), checked between its steps."""
+
+    def __init__(self, limit_s: float | None, t0: float) -> None:
+        self.limit_s, self.t0 = limit_s, t0
+
+    def check(self, doing: str, attempts: list[Attempt]) -> None:
+        """Raise PlanningFailedError when the deadline has passed, saying what was about to
+        run and how the attempts so far went."""
+        if self.limit_s is None or time.perf_counter() - self.t0 <= self.limit_s:
+            return
+        tried = "; ".join(f"{a.mode} from {a.guess}: {a.status}{' (' + a.note + ')' if a.note else ''}"
+                          for a in attempts) or "nothing finished"
+        raise PlanningFailedError(f"no plan within {self.limit_s:g} s (stopped before {doing}); tried: {tried}")
+
+
 class _Request:
     """One plan request, resolved: the ends, the start's continuous joint angles and floors
     per candidate mode, the guard."""
 
     def __init__(self, start: np.ndarray, goal: np.ndarray, first: Start, floors: dict[str, Floors],
-                 theta0: dict[str, np.ndarray], guard: HalfPlaneGuard | None) -> None:
+                 theta0: dict[str, np.ndarray], guard: HalfPlaneGuard | None, deadline: Deadline) -> None:
         self.start, self.goal, self.first = start, goal, first
         self.floors, self.theta0, self.guard = floors, theta0, guard
+        self.deadline = deadline
 
     def recovering(self, mode: str) -> bool:
         """True when the start lies inside a margin in ``mode`` (the recovery rule applies)."""
