@@ -275,9 +275,9 @@ def test_the_minimum_time_nlp_gains_on_a_short_move_and_runs_there_by_default() 
     path, mode = PATHS["short move with bending joints"]
     base = npl.time_parameterize(SEED, path, mode, minimum_time=False)
     default = npl.time_parameterize(SEED, path, mode)
-    assert default.generator == "minimum-time NLP" and default.duration_s < 0.95 * base.duration_s
+    assert default.generator.startswith("minimum-time NLP") and default.duration_s < 0.95 * base.duration_s
     long_path, long_mode = PATHS["reference move"]
-    assert "minimum-time NLP" not in [c.generator for c in npl.time_parameterize(SEED, long_path, long_mode).candidates]
+    assert not any(c.generator.startswith("minimum-time NLP") for c in npl.time_parameterize(SEED, long_path, long_mode).candidates)
 
 
 def test_an_extra_coordinate_keeps_its_own_limits() -> None:
@@ -338,7 +338,7 @@ def test_plan_and_insertion_pass_the_minimum_time_option_on() -> None:
     again = npl.verify(SEED, fast.sample_rate(1500.0), mode=fast.mode, start=start, goal=goal)
     assert again.ok, again.reasons
     assert fast.duration_s <= default.duration_s
-    assert "minimum-time NLP" in [c.generator for c in fast.timing]
+    assert any(c.generator.startswith("minimum-time NLP") for c in fast.timing)
     ins = npl.plan_insertion(SEED, (10.0, 40.0), entry=(0.0, 0.0), retract=True,
                              options=npl.PlanOptions(minimum_time=True))
     assert npl.verify(SEED, ins.sample_rate(1000.0), mode=ins.mode).ok

@@ -6,8 +6,8 @@ The nodes are fixed in the incumbent's timing parameter w: every interior knot o
 third derivative) when there are at most ``PIECES // 2`` of them, the others evenly spaced
 in the incumbent's time, which puts them close together where the motion is slow or
 changes fast. The NLP keeps the limits at its nodes only (at ``NODE_SHARE`` of them); the
-generator tightens nodes where its estimate finds an excess between them, and the certify
-step checks the result exactly.
+generator adds nodes, then lowers the limits at nodes, where its estimate finds an excess
+between them, and the certify step checks the result exactly.
 """
 
 from __future__ import annotations
@@ -32,8 +32,11 @@ if TYPE_CHECKING:
 PIECES = 30
 #: Share of each limit the NLP plans for at its nodes.
 NODE_SHARE = 0.995
-#: Largest number of solves, and the estimated excess above which a piece gets a node.
-SOLVES = 3
+#: Solves that move nodes to where the law exceeds a limit, then solves that tighten the limits
+#: at the nodes of the pieces that still do (on the same nodes); and the estimated excess
+#: above which a piece counts.
+MOVE_SOLVES = 2
+TIGHTEN_SOLVES = 2
 TIGHTEN_ABOVE = 1.01
 #: Points per piece of the excess estimate.
 POINTS_PER_PIECE = 9
@@ -106,6 +109,21 @@ def adapt_nodes(w: np.ndarray, knot_u: np.ndarray, law: TimeLaw,
     return w_new, knot_new
 
 
+def tighten_limits(limits: np.ndarray, per_piece: np.ndarray) -> bool:
+    """Lower the limits (3, K + 1, m) at both nodes of every piece whose estimated peak
+    ratio of a derivative (``per_piece``, (3, K)) is over ``TIGHTEN_ABOVE``, by that ratio
+    (in place); False when none is."""
+    over = per_piece > TIGHTEN_ABOVE
+    if not over.any():
+        return False
+    factor = np.where(over, 1.0 / per_piece, 1.0)                    # (3, K)
+    at_node = np.ones(limits.shape[:2])
+    at_node[:, :-1] = np.minimum(at_node[:, :-1], factor)
+    at_node[:, 1:] = np.minimum(at_node[:, 1:], factor)
+    limits *= at_node[:, :, None]
+    return True
+
+
 def motion_at(law: TimeLaw, w_nodes: np.ndarray) -> MotionAtNodes:
     """The motion of ``law`` through the nodes: times by interpolation of w(t) (increasing)."""
     t_dense = np.linspace(0.0, law.duration_s, 2049)
@@ -121,10 +139,12 @@ class MinimumTime(Generator):
 
     The NLP keeps the limits at its nodes and the pieces' middles; between them a piece may
     still exceed them. Each solve's excess per piece is estimated
-    (:func:`~.certification.estimated_ratios`); every piece over ``TIGHTEN_ABOVE`` gets a
-    node in its middle, nodes leave where the law is far from its limits
-    (:func:`adapt_nodes`), and the NLP is solved again from the last law (at most ``SOLVES``
-    times). The solve estimated fastest once slowed to the limits is proposed.
+    (:func:`~.certification.estimated_ratios`); after the first solve every piece over
+    ``TIGHTEN_ABOVE`` gets a node in its middle and nodes leave where the law is far from
+    its limits (:func:`adapt_nodes`); after the later ones the limits at the nodes of such
+    pieces are lowered by their excess (:func:`tighten_limits`). The NLP is solved again
+    from the last law each time, and the solve estimated fastest once slowed to the limits
+    is proposed.
     """
 
     name = "minimum-time NLP"
@@ -142,8 +162,9 @@ class MinimumTime(Generator):
         guess_law = start
         best: tuple[float, TimeLaw] | None = None
         reason = ""
-        for _ in range(SOLVES):
-            nodes = node_derivatives(problem, reparam, w_nodes, knot_u)
+        nodes = node_derivatives(problem, reparam, w_nodes, knot_u)
+        moving = True
+        for solve in range(MOVE_SOLVES + TIGHTEN_SOLVES):
             try:
                 sol = nlp.solve(nodes, limits, motion_at(guess_law, nodes.w))
             except NoProposal as exc:
@@ -160,11 +181,16 @@ class MinimumTime(Generator):
             slowed = law.duration_s * slowdown_factor(np.max(per_piece, axis=1))
             if best is None or slowed < best[0]:
                 best = (slowed, law)
-            moved = adapt_nodes(w_nodes, knot_u, law, per_piece)
-            if moved is None:
-                break
-            w_nodes, knot_u = moved
             guess_law = law
+            if moving and solve < MOVE_SOLVES - 1:
+                moved = adapt_nodes(w_nodes, knot_u, law, per_piece)
+                if moved is not None:
+                    w_nodes, knot_u = moved
+                    nodes = node_derivatives(problem, reparam, w_nodes, knot_u)
+                    continue
+            moving = False
+            if not tighten_limits(limits, per_piece):
+                break
         if best is None:
             raise NoProposal(reason or "minimum-time NLP: no solve")
         if best[0] >= start.duration_s:

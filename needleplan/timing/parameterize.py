@@ -2,8 +2,8 @@
 
 :func:`time_parameterize` runs the base generators (:class:`~.phase_plane.PhasePlane`,
 :class:`~.sections.RuckigSections`), certifies each proposal
-(:func:`~.certification.certify`), then, for short moves or on request, refines the fastest by
-the minimum-time NLP (:class:`~.minimum_time.MinimumTime`) and certifies that too. When
+(:func:`~.certification.certify`), then, for short moves or on request, refines each certified
+base law by the minimum-time NLP (:class:`~.minimum_time.MinimumTime`) and certifies those too. When
 no generator proposes, one ruckig motion over the whole path
 (:class:`~.sections.SingleSection`) does. The result carries every candidate's outcome.
 
@@ -213,9 +213,15 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
         runs[-1].propose(gen, problem, None)
     best = _certify_best(problem, runs, start_theta_rad)
     if best is not None and (minimum_time or (minimum_time is None and cruise_time_s(problem) <= SHORT_MOVE_S)):
-        run = _Run(MinimumTime.name)
-        runs.append(run)
-        run.propose(MinimumTime(), problem, best)
+        # refined from each base law: the nodes sit in its timing parameter, and which
+        # start refines best differs from path to path
+        for r in runs[:]:
+            if r.status == "proposed":
+                r.certify(problem, start_theta_rad)
+        for r in sorted((r for r in runs if r.certified is not None), key=lambda r: r.certified.duration_s):
+            run = _Run(f"{MinimumTime.name} from {r.name}")
+            runs.append(run)
+            run.propose(MinimumTime(), problem, r.certified)
         best = _certify_best(problem, runs, start_theta_rad)
     if best is None:
         run = _Run(SingleSection.name)
@@ -225,7 +231,8 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
     if best is None:
         reasons = "; ".join(f"{r.name}: {r.reason}" for r in runs)
         raise CertificationError(f"no time law could be certified ({reasons})")
-    return Timing(best.trajectory, best.samples, best.proposal.generator, tuple(r.report() for r in runs))
+    name = next(r.name for r in runs if r.certified is best)
+    return Timing(best.trajectory, best.samples, name, tuple(r.report() for r in runs))
 
 
 def _scaled(robot: Robot, path: Path, mode: str, scaling: Scaling, *, extra: Sequence[ExtraCoordinate],
