@@ -200,6 +200,13 @@ def _rate(rate_hz: Any) -> float:
     return r
 
 
+#: Largest trajectory CSV read: bytes, columns, and values (rows x columns). The CLI writes
+#: at most ``samples.MAX_SAMPLES`` rows (plus one per insertion phase) of at most 24 columns.
+MAX_CSV_BYTES = 64 << 20
+MAX_CSV_COLUMNS = 64
+MAX_CSV_VALUES = 4_000_000
+
+
 def read_trajectory_csv(path: str | os.PathLike[str]) -> Samples:
     """Read a trajectory CSV written by :func:`write_csv` or by another tool.
 
@@ -217,23 +224,20 @@ def read_trajectory_csv(path: str | os.PathLike[str]) -> Samples:
     Raises
     ------
     InputError
-        One line naming the file and the line/column: missing or unreadable file, empty
+        One line naming the file and the line/column: missing, unreadable, not a regular
+        file, or too large (``MAX_CSV_BYTES``, ``MAX_CSV_COLUMNS``, ``MAX_CSV_VALUES``), empty
         file, no header, missing or duplicate column, partial derivative group, ragged row,
         non-numeric, NaN or infinite value in a numeric column.
     """
-    p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"trajectory file not found: {p}") from None
-    except OSError as exc:
-        raise InputError(f"cannot read trajectory file {p}: {exc.strerror or exc}") from None
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise InputError(f"{p}: not UTF-8 text (byte {exc.start})") from None
+    from needleplan.robot_file import read_text_file
 
+    p = Path(path)
+    text = read_text_file(p, "trajectory file", MAX_CSV_BYTES, encoding="utf-8-sig")
+    too_large = f"too large: at most {MAX_CSV_COLUMNS} columns and {MAX_CSV_VALUES} values (rows x columns) are read"
+    if text.count(",") + text.count("\n") > MAX_CSV_VALUES:   # before parsing: one line of
+        raise InputError(f"{p}: {too_large}")                 # millions of fields
     rows: list[tuple[int, list[str]]] = []
+    values = 0
     try:
         reader = csv.reader(io.StringIO(text, newline=""))
         for fields in reader:
@@ -241,6 +245,9 @@ def read_trajectory_csv(path: str | os.PathLike[str]) -> Samples:
                 continue
             if fields[0].lstrip().startswith("#"):
                 continue
+            values += len(fields)
+            if len(fields) > MAX_CSV_COLUMNS or values > MAX_CSV_VALUES:
+                raise InputError(f"{p}: line {reader.line_num}: {too_large}")
             rows.append((reader.line_num, [f.strip() for f in fields]))
     except csv.Error as exc:
         raise InputError(f"{p}: line {reader.line_num}: malformed CSV: {exc}") from None

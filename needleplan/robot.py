@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError, RobotFileError
-from .validate import finite, in_range, per_leg, points3
+from .validate import in_range, per_leg, points3
 
 Point = tuple[float, float]
 Triple = tuple[float, float, float]
@@ -40,8 +40,9 @@ VELOCITY_RANGE_DEG_S = (1e-2, 1e5)
 ACCELERATION_RANGE_DEG_S2 = (1e-2, 1e6)
 JERK_RANGE_DEG_S3 = (1e-1, 1e7)
 JOINT_RANGE_DEG = (-1e5, 1e5)
+NEEDLE_AXIS_RANGE_DEG = (-720.0, 720.0)
 REACH_MARGIN_RANGE_MM = (0.0, 1e3)
-TYPE2_MIN_RANGE = (1e-3, 10.0)
+TYPE2_MIN_RANGE = (1e-3, 5.0)
 INSERTION_SPEED_RANGE_MM_S = (1e-3, 1e4)
 INSERTION_ACCELERATION_RANGE_MM_S2 = (1e-3, 1e5)
 INSERTION_JERK_RANGE_MM_S3 = (1e-2, 1e7)
@@ -191,7 +192,7 @@ class AssemblyConfig:
         if not isinstance(m, str) or len(m) != 3 or set(m) - {"+", "-"}:
             raise RobotFileError("assembly.working_mode", f"expected three signs such as \"+-+\", got {m!r}")
         s = self.type2_sign
-        if isinstance(s, bool) or not isinstance(s, int | float) or float(s) not in (1.0, -1.0):
+        if isinstance(s, bool) or not isinstance(s, int | float) or s not in (1, -1):   # no float(): 400 digits
             raise RobotFileError("assembly.type2_sign", f"expected +1 or -1, got {s!r}")
         object.__setattr__(self, "type2_sign", float(s))
 
@@ -244,7 +245,9 @@ class Needle:
     def __post_init__(self) -> None:
         tip = points3("needle.tip_mm", [self.tip_mm], COORDINATE_RANGE_MM, count=1)[0]
         object.__setattr__(self, "tip_mm", tip)
-        object.__setattr__(self, "axis_rad", finite("needle.axis_deg", self.axis_rad))
+        lo, hi = (math.radians(a) for a in NEEDLE_AXIS_RANGE_DEG)
+        object.__setattr__(self, "axis_rad", in_range("needle.axis_deg", self.axis_rad, lo, hi,
+                                                      unit_scale=180.0 / math.pi))
         for name, (lo, hi) in (("insertion_speed_mm_s", INSERTION_SPEED_RANGE_MM_S),
                                ("insertion_acceleration_mm_s2", INSERTION_ACCELERATION_RANGE_MM_S2),
                                ("insertion_jerk_mm_s3", INSERTION_JERK_RANGE_MM_S3)):

@@ -33,6 +33,7 @@ from .robot import (
     JERK_RANGE_DEG_S3,
     JOINT_RANGE_DEG,
     LENGTH_RANGE_MM,
+    NEEDLE_AXIS_RANGE_DEG,
     VELOCITY_RANGE_DEG_S,
     AssemblyConfig,
     CollisionModel,
@@ -43,7 +44,7 @@ from .robot import (
     Triple,
     coursework_layout,
 )
-from .validate import finite, in_range, per_leg
+from .validate import in_range, per_leg
 
 #: Largest robot file read, bytes (a robot file is a few hundred).
 MAX_FILE_BYTES = 1 << 20
@@ -61,11 +62,14 @@ TABLES: dict[str, set[str]] = {
 }
 
 
-def read_text_file(path: str | Path, what: str, max_bytes: int = MAX_FILE_BYTES) -> str:
-    """The UTF-8 text of a regular file of at most ``max_bytes``.
+def read_text_file(path: str | Path, what: str, max_bytes: int = MAX_FILE_BYTES, encoding: str = "utf-8") -> str:
+    """The text of a regular file of at most ``max_bytes`` (``encoding``: ``"utf-8"``, or
+    ``"utf-8-sig"`` to drop a byte-order mark). Every file the library and the CLI read goes
+    through here.
 
-    Devices, FIFOs and directories are refused without reading them (``/dev/zero`` never
-    ends, a FIFO blocks).
+    Devices, FIFOs and directories are refused without opening them (``/dev/zero`` never
+    ends, a FIFO blocks); the size is checked before reading and while reading (a file that
+    grows meanwhile).
 
     Raises
     ------
@@ -91,7 +95,7 @@ def read_text_file(path: str | Path, what: str, max_bytes: int = MAX_FILE_BYTES)
     if len(data) > max_bytes:
         raise InputError(f"{what} {p} is too large (more than {max_bytes} bytes)")
     try:
-        return data.decode("utf-8")
+        return data.decode(encoding)
     except UnicodeDecodeError as exc:
         raise InputError(f"{what} {p} is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
 
@@ -111,6 +115,8 @@ def read_robot_file(path: str | Path) -> Robot:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"robot file {path} is not valid TOML: {exc}") from None
+    except ValueError as exc:                   # an integer of more than 4300 digits
+        raise InputError(f"robot file {path}: {exc}") from None
     except RecursionError:
         raise InputError(f"robot file {path} nests too deeply") from None
     return robot_from_tables(data)
@@ -224,7 +230,7 @@ def _limits(lim: Mapping[str, Any]) -> JointLimits:
 def _needle(nd: Mapping[str, Any]) -> Needle:
     kw = {k: nd[k] for k in nd if k != "axis_deg"}
     if "axis_deg" in nd:
-        kw["axis_rad"] = math.radians(finite("needle.axis_deg", nd["axis_deg"]))
+        kw["axis_rad"] = math.radians(in_range("needle.axis_deg", nd["axis_deg"], *NEEDLE_AXIS_RANGE_DEG))
     return Needle(**kw)
 
 

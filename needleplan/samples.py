@@ -63,15 +63,32 @@ class Samples:
         return float(self.t_s[-1])
 
 
-def sample_times(duration_s: float, rate_hz: float) -> np.ndarray:
-    """Times from 0 at ``rate_hz``, the last exactly at ``duration_s``, shape (K,), s.
+#: Most samples :func:`sample_times` gives, so that a long, slow motion cannot fill memory:
+#: a motion longer than ``(MAX_SAMPLES - 1) / rate_hz`` is sampled at the lower rate that
+#: :func:`capped_rate` returns (docs/conventions.md, "Supported ranges").
+MAX_SAMPLES = 100_000
 
-    A last step shorter than 1/rate_hz is kept (the end time is always a sample); one
-    within 1e-9 of a whole step moves the last regular sample onto the end.
+
+def capped_rate(duration_s: float, rate_hz: float, max_samples: int = MAX_SAMPLES) -> float:
+    """``rate_hz``, or the lower rate at which :func:`sample_times` gives at most
+    ``max_samples`` samples over ``duration_s`` (one interval is kept for a shorter last
+    step), Hz."""
+    if duration_s * rate_hz <= max_samples - 2:
+        return rate_hz
+    return (max_samples - 2) / duration_s
+
+
+def sample_times(duration_s: float, rate_hz: float) -> np.ndarray:
+    """Times from 0 at ``rate_hz`` (at most :data:`MAX_SAMPLES` of them: see
+    :func:`capped_rate`), the last exactly at ``duration_s``, shape (K,), s.
+
+    A last step shorter than the sampling interval is kept (the end time is always a
+    sample); one within 1e-9 of a whole step moves the last regular sample onto the end.
     """
+    rate_hz = capped_rate(duration_s, rate_hz)
     n = int(np.floor(duration_s * rate_hz + 1e-9))
     t = np.arange(n + 1) / rate_hz
-    if t[-1] < duration_s - 1e-12:
+    if t[-1] < duration_s - 1e-12 or (t.size == 1 and duration_s > 0.0):
         return np.append(t, duration_s)
     t[-1] = duration_s
     return t

@@ -17,17 +17,15 @@ from .errors import RobotFileError
 Check = Callable[[str, Any], float]
 
 
-def finite(key: str, value: Any) -> float:
-    """``value`` as a finite float; RobotFileError naming ``key`` otherwise."""
+def number(key: str, value: Any) -> float:
+    """``value`` as a float (NaN and infinities included; an integer too large for a float
+    becomes an infinity of its sign); RobotFileError naming ``key`` for a non-number."""
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
         raise RobotFileError(key, f"expected a number, got {_show(value)}")
     try:
-        v = float(value)
-    except OverflowError:
-        raise RobotFileError(key, f"number out of range: {_show(value)}") from None
-    if not math.isfinite(v):
-        raise RobotFileError(key, f"expected a finite number, got {_show(value)}")
-    return v
+        return float(value)
+    except OverflowError:                       # a TOML integer of hundreds of digits
+        return math.inf if value > 0 else -math.inf
 
 
 def in_range(key: str, value: Any, lo: float, hi: float, *, unit_scale: float = 1.0,
@@ -35,13 +33,15 @@ def in_range(key: str, value: Any, lo: float, hi: float, *, unit_scale: float = 
     """``value`` as a float in ``[lo, hi]`` (or one of ``allow``, e.g. an infinity).
 
     ``unit_scale`` converts the stored unit to the file's unit in the message (e.g. 180/pi
-    for radians stored, degrees written).
+    for radians stored, degrees written). The message names ``key`` and the range.
     """
-    if allow and isinstance(value, float | np.floating) and float(value) in allow:
-        return float(value)
-    v = finite(key, value)
-    if not lo <= v <= hi:
-        raise RobotFileError(key, f"must be in [{lo * unit_scale:g}, {hi * unit_scale:g}], got {v * unit_scale:g}")
+    v = number(key, value)
+    if v in allow and isinstance(value, float | np.floating):
+        return v
+    if not lo <= v <= hi:                       # NaN fails too
+        also = "".join(f" or {a:g}" for a in allow)
+        raise RobotFileError(key, f"must be in [{lo * unit_scale:g}, {hi * unit_scale:g}]{also}, "
+                                  f"got {_show(value, scale=unit_scale)}")
     return v
 
 
@@ -69,8 +69,14 @@ def points3(key: str, value: Any, coordinate_range: tuple[float, float], count: 
     return tuple(pts)
 
 
-def _show(value: Any, limit: int = 60) -> str:
-    """A short repr (a 400-digit number or a deep array must not flood the message)."""
+def _show(value: Any, limit: int = 60, scale: float = 1.0) -> str:
+    """A short repr (a 400-digit number or a deep array must not flood the message); a
+    number in the message's unit (times ``scale``)."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10 ** 18:
+        sign = "a negative" if value < 0 else "an"
+        return f"{sign} integer of about {int(value.bit_length() * math.log10(2)) + 1} digits"
+    if isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool):
+        return f"{float(value) * scale:g}"
     try:
         text = repr(value)
     except (RecursionError, ValueError):

@@ -48,6 +48,11 @@ SEED_PHI_RANGE_RAD: tuple[float, float, float] = (-math.pi / 2, math.pi / 2, mat
 
 #: Largest number of (phi, y, x) cells one call computes (about 160 MB per float field).
 MAX_CELLS = 20_000_000
+#: Largest number of (y, x) cells per orientation (the type-2 field's temporaries are
+#: about 250 bytes per cell of one orientation).
+MAX_GRID_POINTS = 1001 * 1001
+#: Smallest grid step, mm (a cell's area must not underflow).
+MIN_GRID_STEP_MM = 1e-3
 
 # Orientations per block of the vectorised loop: small blocks keep temporaries in cache.
 _PHI_BLOCK = 1
@@ -102,7 +107,19 @@ def inclusive_range(start: float, stop: float, step: float, what: str = "range",
 def _grid_axis(grid: Sequence[float]) -> np.ndarray:
     if isinstance(grid, str) or not isinstance(grid, Sequence | np.ndarray) or len(grid) != 3:
         raise InputError(f"grid must be (min_mm, max_mm, step_mm), got {grid!r}")
-    return inclusive_range(grid[0], grid[1], grid[2], what="grid")
+    x = inclusive_range(grid[0], grid[1], grid[2], what="grid")
+    check_grid(float(grid[2]), x.size, "grid")
+    return x
+
+
+def check_grid(step_mm: float, count: int, what: str) -> None:
+    """Refuse a grid step below ``MIN_GRID_STEP_MM`` or more than ``MAX_GRID_POINTS`` cells
+    per orientation (``count`` values along each axis); ``what`` names the option."""
+    if step_mm < MIN_GRID_STEP_MM:
+        raise InputError(f"{what}: the step must be at least {MIN_GRID_STEP_MM:g} mm, got {step_mm:g}")
+    if count * count > MAX_GRID_POINTS:
+        raise InputError(f"{what}: {count} x {count} = {count * count} cells per orientation exceeds "
+                         f"{MAX_GRID_POINTS}; use a larger step")
 
 
 def _orientations(phi_rad: float | Sequence[float] | np.ndarray) -> np.ndarray:

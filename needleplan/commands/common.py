@@ -54,6 +54,19 @@ def rate_arg(text: str) -> float:
     return r
 
 
+#: Most rows of a written trajectory (CSV, JSON): a longer motion is written at a lower
+#: rate. At most ``samples.MAX_SAMPLES``, which bounds every sampling.
+MAX_ROWS = 100_000
+
+
+def output_rate(duration_s: float, rate_hz: float) -> float:
+    """The rate a trajectory is written at: ``rate_hz``, or the lower rate that gives
+    ``MAX_ROWS`` rows (less a few for the junctions of an insertion's phases), Hz."""
+    from needleplan.samples import capped_rate
+
+    return capped_rate(duration_s, rate_hz, MAX_ROWS - 8)
+
+
 def percents(ratios: Any) -> str:
     """Ratios as whole percent joined by '/' (``[0.95, 0.5, 0.05]`` -> ``"95/50/5"``)."""
     return "/".join(f"{100 * float(x):.0f}" for x in ratios)
@@ -72,7 +85,9 @@ def pose_arg(text: str, what: str = "pose X,Y,PHI (mm, mm, deg)") -> Any:
 
 
 def add_robot_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--robot", metavar="FILE", help="robot file (TOML); default: the coursework robot")
+    p.add_argument("--robot", metavar="FILE",
+                   help="robot file (TOML, a regular file of at most 1 MiB; every number in its supported "
+                        "range, docs/conventions.md); default: the coursework robot")
 
 
 def add_json_option(p: argparse.ArgumentParser) -> None:

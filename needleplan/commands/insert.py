@@ -50,7 +50,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="working mode such as '+-+', or 'auto' (default): the best mode that serves every phase")
     common.add_robot_option(p)
     p.add_argument("--rate", metavar="HZ", default=str(DEFAULT_RATE_HZ),
-                   help=f"sampling rate of the written trajectory, Hz (default {DEFAULT_RATE_HZ:g})")
+                   help=f"sampling rate of the written trajectory, Hz (default {DEFAULT_RATE_HZ:g}, at most "
+                        f"{common.MAX_RATE_HZ:g}); lowered for a long insertion to keep at most {common.MAX_ROWS} rows")
     p.add_argument("--out", metavar="FILE.csv", help="write the trajectory CSV (plan columns, then "
                    "tip_x_mm, tip_y_mm, needle_deg, phase)")
     p.add_argument("--trajectory-json", metavar="FILE", help="write a JointTrajectory-like JSON (rad, s)")
@@ -155,7 +156,7 @@ def run(args: argparse.Namespace) -> int:
             common.print_json({"status": "refused", "reason": " ".join(str(exc).split()),
                                "violations": [v.message for v in exc.violations]})
         raise
-    samples = res.samples(req["rate_hz"])
+    samples = res.samples(common.output_rate(res.duration_s, req["rate_hz"]))
     check_samples(robot, samples, mode=res.mode, start=res.start, goal=res.goal)   # the rows as written
     report = insertion_report(res, samples)
     _write_outputs(res, samples, req["outputs"])

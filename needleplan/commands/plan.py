@@ -63,7 +63,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "the best mode feasible at both ends")
     common.add_robot_option(p)
     p.add_argument("--rate", metavar="HZ", default="100",
-                   help=f"sampling rate of --out and --trajectory-json, Hz (default 100, at most {common.MAX_RATE_HZ:g})")
+                   help=f"sampling rate of --out and --trajectory-json, Hz (default 100, at most {common.MAX_RATE_HZ:g}); "
+                        f"lowered for a long plan to keep at most {common.MAX_ROWS} rows")
     p.add_argument("--out", metavar="FILE.csv", help="write the trajectory CSV (mm, deg, s) sampled at --rate")
     p.add_argument("--trajectory-json", metavar="FILE.json",
                    help="write a JointTrajectory-like JSON (rad, s) sampled at --rate")
@@ -119,6 +120,7 @@ def run(args: argparse.Namespace) -> int:
                                "violations": [_violation(v) for v in exc.violations]})
         raise
 
+    rate = common.output_rate(result.duration_s, rate)     # a long plan: sparser, not millions of rows
     samples = result.sample_rate(rate)
     figures = _figures(result, paths)                 # render everything before writing
     _write(paths, samples, figures)

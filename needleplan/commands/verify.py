@@ -35,7 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
             "Exit 0 valid, 3 invalid (every reason on stderr), 2 unreadable input."
         ),
     )
-    p.add_argument("file", metavar="FILE.csv", help="trajectory CSV (mm, degrees, seconds)")
+    p.add_argument("file", metavar="FILE.csv",
+                   help="trajectory CSV (mm, degrees, seconds): a regular file of at most 64 MiB, 64 columns "
+                        "and 4000000 values")
     add_robot_option(p)
     p.add_argument("--mode", metavar="MODE", default="auto",
                    help="expected working mode, e.g. '+-+' (default auto: the mode of the first sample)")

@@ -27,11 +27,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--phi", metavar="DEG", action="extend", nargs="+", default=[],
                    help="platform rotation(s), deg; repeatable, or several values or 'A,B,C' "
-                        "(default: 0 unless --range is given)")
+                        "(default: 0 unless --range is given); |phi| <= 720")
     p.add_argument("--range", metavar="FROM:TO:STEP", dest="phi_range",
-                   help="orientation sweep in deg, both ends included, e.g. -90:90:5")
+                   help="orientation sweep in deg, both ends included, e.g. -90:90:5 (|phi| <= 720)")
     p.add_argument("--grid", metavar="MIN:MAX:STEP", default="-180:180:1",
-                   help="grid of x and y, mm (default -180:180:1, the coursework grid)")
+                   help="grid of x and y, mm (default -180:180:1, the coursework grid); |MIN|, |MAX| <= 1e6, "
+                        "STEP >= 0.001, at most 1001 x 1001 cells, and at most 2e7 cells over all orientations")
     p.add_argument("--mode", metavar="MODE",
                    help="working mode such as '+-+': also the singularity-free area per orientation")
     add_robot_option(p)
@@ -72,12 +73,19 @@ def run(args: argparse.Namespace) -> int:
 
     from needleplan.commands.common import load_robot, mode_arg, print_json
     from needleplan.errors import InputError
-    from needleplan.workspace_analysis import MAX_CELLS, inclusive_range, summary, workspace
+    from needleplan.workspace_analysis import (
+        MAX_CELLS,
+        check_grid,
+        inclusive_range,
+        summary,
+        workspace,
+    )
 
     lo, hi, step = _range3(args.grid, "--grid MIN:MAX:STEP (mm)")
     if max(abs(lo), abs(hi)) > 1e6:
         raise InputError(f"--grid: {args.grid.strip()!r} is out of range (|value| <= 1e6 mm)")
     axis = inclusive_range(lo, hi, step, what="--grid MIN:MAX:STEP (mm)", max_count=MAX_CELLS)
+    check_grid(step, axis.size, "--grid MIN:MAX:STEP (mm)")
     phis_deg = _orientations_deg(args)
     nphi = np.unique(np.round(phis_deg, 9)).size
     cells = nphi * axis.size * axis.size

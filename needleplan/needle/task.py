@@ -39,7 +39,7 @@ from ..planning.diagnosis import (
     pose_violations,
 )
 from ..robot import Robot
-from ..samples import Samples
+from ..samples import MAX_SAMPLES, Samples
 from ..timing import ExtraCoordinate, Limits, ReversedTrajectory, Trajectory, time_parameterize
 from ..verification import VerificationReport, check_samples
 from .diagnosis import blocked_refusal, line_refusal
@@ -254,7 +254,7 @@ def _tip_over(peak: tuple[float, float, float], robot: Robot) -> list[tuple[str,
 
 def _tip_motion(traj: Any, travel: float, rate_hz: float) -> tuple[float, float, float]:
     """Peak tip speed, acceleration and jerk along the line (exact chain rule), mm/s^k."""
-    t = np.linspace(0.0, traj.duration_s, max(int(traj.duration_s * rate_hz), 2) + 1)
+    t = np.linspace(0.0, traj.duration_s, min(max(int(traj.duration_s * rate_hz), 2), MAX_SAMPLES) + 1)
     _, ud, udd, uddd = traj.parameter(t)
     return (float(np.max(np.abs(ud))) * travel, float(np.max(np.abs(udd))) * travel,
             float(np.max(np.abs(uddd))) * travel)

@@ -5,7 +5,9 @@ The check evaluates every coordinate's velocity, acceleration and jerk by the ex
 rule (the path's analytic first derivative, its differences for the second and third) at
 
 * the sampling rate of the problem (the samples returned with the result, which the
-  planner's independent verifier checks again),
+  planner's independent verifier checks again; at most ``samples.MAX_SAMPLES`` of them, so
+  a motion longer than ``MAX_SAMPLES / check_rate_hz`` is sampled more sparsely in time but
+  no more sparsely along the path than a shorter one),
 * both ends and the middle of every constant-jerk piece, where a piece shorter than the
   sampling interval could hide an excess,
 * both sides of every interior knot of the path, where the path's third derivative (so
@@ -29,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import PlanningFailedError
 from ..samples import Samples, sample_times
 from .derivatives import KNOT_OFFSET, TimingProblem
 from .generator import Proposal
@@ -80,8 +83,9 @@ class Certified:
         return self.trajectory.duration_s
 
 
-class CertificationError(RuntimeError):
-    """The law could not be certified (non-finite derivatives: never for a checked path)."""
+class CertificationError(PlanningFailedError):
+    """The law could not be certified (non-finite derivatives: never for a checked path); a
+    refusal (exit 3), not a crash, when no generator's law could be."""
 
 
 def slowdown_factor(ratio: np.ndarray) -> float:

@@ -105,15 +105,18 @@ class TimeLaw:
         scale and the motion runs from rest at w = 0 to rest at ``w_end``."""
         a, v, w = self.a0, self.v0, self.w0
         w_e, v_e, a_e = piece_state(w, v, a, self.jerk, self.piece_durations)
-        sw = max(self.w_end, 1e-12)
         sv = max(float(np.max(np.abs(v))), 1e-12)
         sa = max(float(np.max(np.abs(a))), 1e-12)
+        # the start times are stored absolute, so each duration is known only to the
+        # rounding of their sums: what changes in that time is rounding, not a gap (a long
+        # motion with short jerk pieces)
+        dt = float(self.t0_s.size * np.spacing(max(self.duration_s, 1.0)))
+        tw = rtol * max(self.w_end, 1e-12) + 1e-12 + sv * dt
+        tv = rtol * sv + 1e-12 + sa * dt
+        ta = rtol * sa + 1e-12 + float(np.max(np.abs(self.jerk))) * dt
         finite = all(np.all(np.isfinite(x)) for x in (self.t0_s, w, v, a, self.jerk))
-        ok = (finite and abs(w[0]) <= rtol * sw + 1e-12 and abs(v[0]) <= rtol * sv + 1e-12
-              and abs(a[0]) <= rtol * sa + 1e-12
-              and np.all(np.abs(w_e[:-1] - w[1:]) <= rtol * sw + 1e-12)
-              and np.all(np.abs(v_e[:-1] - v[1:]) <= rtol * sv + 1e-12)
-              and np.all(np.abs(a_e[:-1] - a[1:]) <= rtol * sa + 1e-12)
-              and abs(w_e[-1] - self.w_end) <= rtol * sw + 1e-12
-              and abs(v_e[-1]) <= rtol * sv + 1e-12 and abs(a_e[-1]) <= rtol * sa + 1e-12)
+        ok = (finite and abs(w[0]) <= tw and abs(v[0]) <= tv and abs(a[0]) <= ta
+              and np.all(np.abs(w_e[:-1] - w[1:]) <= tw) and np.all(np.abs(v_e[:-1] - v[1:]) <= tv)
+              and np.all(np.abs(a_e[:-1] - a[1:]) <= ta)
+              and abs(w_e[-1] - self.w_end) <= tw and abs(v_e[-1]) <= tv and abs(a_e[-1]) <= ta)
         return bool(ok)

@@ -262,29 +262,34 @@ class ConstantAcceleration:
         self.v1 = v[1:]
         self.acc = (v[1:] - v[:-1]) / self.dt
         self.u_end = float(u[-1])
-        self.t0 = np.concatenate([[0.0], np.cumsum(self.dt)])
+        # The filter differences states and integrals over windows far shorter than a long
+        # motion: kept in long double, they do not cancel to noise (slow velocity limits
+        # with fast jerk limits).
+        h = self.dt.astype(np.longdouble)
+        self._t0 = np.concatenate([[0.0], np.cumsum(h)])
+        self.t0 = self._t0.astype(float)
         self.duration_s = float(self.t0[-1])
-        self._int = np.concatenate([[0.0], np.cumsum(self.u0 * self.dt + self.v0 * self.dt ** 2 / 2
-                                                     + self.acc * self.dt ** 3 / 6)])
+        self._int = np.concatenate([[0.0], np.cumsum(self.u0 * h + self.v0 * h ** 2 / 2 + self.acc * h ** 3 / 6)])
 
     def at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(integral of u from 0, u, u_dot, u_ddot) at times t, at rest at 0 before the start
         and at u_end after the end."""
-        tc = np.clip(t, 0.0, self.duration_s)
-        k = np.clip(np.searchsorted(self.t0, tc, side="right") - 1, 0, self.dt.size - 1)
-        s = tc - self.t0[k]
+        end = self._t0[-1]
+        tc = np.clip(t, 0.0, end)
+        k = np.clip(np.searchsorted(self._t0, tc, side="right") - 1, 0, self.dt.size - 1)
+        s = tc - self._t0[k]
         u0, v0, a = self.u0[k], self.v0[k], self.acc[k]
-        after, before = t > self.duration_s, t < 0.0
-        integral = np.where(after, self._int[-1] + self.u_end * (t - self.duration_s),
+        after, before = t > end, t < 0.0
+        integral = np.where(after, self._int[-1] + self.u_end * (t - end),
                             np.where(before, 0.0, self._int[k] + s * (u0 + s * (v0 / 2 + s * a / 6))))
         pos = np.where(after, self.u_end, np.where(before, 0.0, u0 + s * (v0 + s * a / 2)))
         vel = np.where(after | before, 0.0, v0 + a * s)
-        acc = np.where(after | before | (t >= self.duration_s), 0.0, a)
+        acc = np.where(after | before | (t >= end), 0.0, a)
         return integral, pos, vel, acc
 
     def filtered(self, tau: float) -> TimeLaw:
         """The law averaged over a window tau: constant-jerk pieces (exact)."""
-        b = np.unique(np.concatenate([self.t0, self.t0 + tau]))
+        b = np.unique(np.concatenate([self._t0, self._t0 + tau]))
         i1, p1, v1, _ = self.at(b[:-1])
         i0, p0, v0, _ = self.at(b[:-1] - tau)
         mid = 0.5 * (b[1:] + b[:-1])

@@ -182,7 +182,7 @@ def ruckig_section(w_a: float, w_b: float, v_a: float, v_b: float, vmax: float, 
                    jmax: float) -> tuple[list[Piece], float]:
     """Time-optimal jerk-limited motion of w from (w_a, v_a, 0) to (w_b, v_b, 0) with
     ruckig's offline calculation: its constant-jerk pieces and its duration."""
-    from ruckig import InputParameter, Result, Ruckig, Trajectory
+    from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
 
     otg = Ruckig(1)
     inp = InputParameter(1)
@@ -190,7 +190,10 @@ def ruckig_section(w_a: float, w_b: float, v_a: float, v_b: float, vmax: float, 
     inp.target_position, inp.target_velocity, inp.target_acceleration = [w_b], [v_b], [0.0]
     inp.max_velocity, inp.max_acceleration, inp.max_jerk = [vmax], [amax], [jmax]
     traj = Trajectory(1)
-    res = otg.calculate(inp, traj)
+    try:
+        res = otg.calculate(inp, traj)
+    except RuckigError:          # extreme ratios of the bounds (e.g. jerk / acceleration)
+        raise NoProposal(f"ruckig failed on the path section [{w_a:.4g}, {w_b:.4g}]") from None
     if res not in (Result.Working, Result.Finished):
         raise NoProposal(f"ruckig could not time the path section [{w_a:.4g}, {w_b:.4g}]: {res}")
     prof = traj.profiles[0][0]
