@@ -99,7 +99,7 @@ def load_plan(path: str | FilePath, robot: Robot | None = None) -> Motion:
     text = read_text_file(path, "plan file", MAX_PLAN_BYTES)
     try:
         doc = json.loads(text)
-    except (json.JSONDecodeError, RecursionError) as exc:
+    except (ValueError, RecursionError) as exc:   # JSONDecodeError, an integer of 4300+ digits, deep nesting
         raise InputError(f"plan file {path} is not valid JSON: {exc}") from None
     try:
         return motion_from_document(doc, robot)

@@ -30,7 +30,8 @@ _OUTPUTS = (
 def add_output_options(p: argparse.ArgumentParser) -> None:
     """``--rate``, ``--out``, ``--trajectory-json``, ``--json``, the plots and ``--save-plan``."""
     p.add_argument("--rate", metavar="HZ", default="100",
-                   help=f"sampling rate of --out and --trajectory-json, Hz (default 100, at most {common.MAX_RATE_HZ:g})")
+                   help=f"sampling rate of --out and --trajectory-json, Hz (default 100, at most {common.MAX_RATE_HZ:g}); "
+                        f"lowered for a long motion to keep at most {common.MAX_ROWS} rows")
     p.add_argument("--out", metavar="FILE.csv", help="write the trajectory CSV (mm, deg, s) sampled at --rate")
     p.add_argument("--trajectory-json", metavar="FILE.json",
                    help="write a JointTrajectory-like JSON (rad, s) sampled at --rate")

@@ -85,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
                                "violations": [outputs.violation_json(v) for v in exc.violations]})
         raise
 
+    rate = common.output_rate(result.duration_s, rate)     # a long plan: sparser, not millions of rows
     samples = result.sample_rate(rate)
     figures = outputs.render_figures(result, paths)   # render everything before writing
     outputs.write_outputs(paths, samples, figures, result)

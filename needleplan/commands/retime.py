@@ -41,6 +41,7 @@ def run(args: argparse.Namespace) -> int:
     robot = common.load_robot(args.robot) if args.robot is not None else None
     motion = load_plan(args.plan.strip(), robot)
     result = retime(motion, scaling)
+    rate = common.output_rate(result.duration_s, rate)     # a long motion: sparser, not millions of rows
     samples = result.sample_rate(rate)
     figures = outputs.render_figures(result, paths)
     outputs.write_outputs(paths, samples, figures, result)

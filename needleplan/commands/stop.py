@@ -50,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
     if not 0.0 <= at <= motion.duration_s:
         raise InputError(f"--at: {at:g} s is outside the plan (0 to {motion.duration_s:.6g} s)")
     result = stop(motion, at)
+    rate = common.output_rate(result.duration_s, rate)     # a long motion: sparser, not millions of rows
     samples = result.sample_rate(rate)
     figures = outputs.render_figures(result, paths)
     outputs.write_outputs(paths, samples, figures, result)
