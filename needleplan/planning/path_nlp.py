@@ -317,6 +317,11 @@ class PathNLP:
         par = self._parameters(start, goal, sigma, type2_sign, guard, start_theta_rad)
         x0 = np.asarray(initial_control_points, dtype=float)[1:-1].ravel()
         lbg, ubg = bounds
+        if np.any(np.isnan(lbg) | np.isnan(ubg) | (lbg > ubg) | (lbg == np.inf) | (ubg == -np.inf)) \
+                or not np.all(np.isfinite(x0)):
+            # bounds no path can meet (never expected): a failed solve, not a solver error
+            return NLPSolution(np.asarray(initial_control_points, dtype=float), float("inf"), False,
+                               "ill-posed bounds", 0, 0.0, float("inf"))
         t0 = time.perf_counter()
         with self._lock:
             res = self._solver(x0=x0, p=par, lbg=lbg, ubg=ubg)

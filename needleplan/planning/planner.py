@@ -271,7 +271,10 @@ class Planner:
             if kind == "local":
                 for v, u in zip(chk.violations, chk.where_u, strict=True):
                     bump = np.exp(-(((u_c - u) / LOCAL_WIDTH_SPANS) ** 2))
-                    if v.constraint == "reach_margin":
+                    if not (math.isfinite(v.amount) and math.isfinite(u)):    # e.g. out of reach
+                        local[0][:] += opt.reach_buffer_mm
+                        local[1][:] += opt.type2_buffer
+                    elif v.constraint == "reach_margin":
                         local[0][:] += max(2.0 * v.amount, opt.reach_buffer_mm) * bump
                     elif v.constraint == "type2":
                         local[1][:] += max(2.0 * v.amount, opt.type2_buffer) * bump

@@ -218,10 +218,11 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
         for r in runs[:]:
             if r.status == "proposed":
                 r.certify(problem, start_theta_rad)
-        for r in sorted((r for r in runs if r.certified is not None), key=lambda r: r.certified.duration_s):
-            run = _Run(f"{MinimumTime.name} from {r.name}")
+        bases = sorted((r.certified for r in runs if r.certified is not None), key=lambda c: c.duration_s)
+        for base in bases:
+            run = _Run(f"{MinimumTime.name} from {base.proposal.generator}")
             runs.append(run)
-            run.propose(MinimumTime(), problem, r.certified)
+            run.propose(MinimumTime(), problem, base)
         best = _certify_best(problem, runs, start_theta_rad)
     if best is None:
         run = _Run(SingleSection.name)
