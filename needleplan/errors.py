@@ -15,6 +15,7 @@ leg and by how much, so a caller can act on them without parsing the message.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -47,7 +48,26 @@ class Violation:
 
 
 class NeedlePlanError(Exception):
-    """Base class of every error raised on purpose by needleplan."""
+    """Base class of every error raised on purpose by needleplan.
+
+    Every subclass pickles and unpickles to an equal error (same class, message and
+    attributes), whatever its constructor takes, so errors cross process pools and
+    ``concurrent.futures`` executors (:func:`needleplan.plan_many`).
+    """
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Exception's own reduce calls cls(*self.args), which breaks every subclass whose
+        # constructor does not take its message alone (RobotFileError(key, message)).
+        return (rebuild_error, (type(self), self.args, dict(self.__dict__)))
+
+
+def rebuild_error(cls: type[NeedlePlanError], args: tuple[Any, ...], state: dict[str, Any]) -> NeedlePlanError:
+    """Unpickle a :class:`NeedlePlanError`: the instance without its constructor, then its
+    arguments and attributes."""
+    err = cls.__new__(cls, *args)
+    err.args = args
+    err.__dict__.update(state)
+    return err
 
 
 class InputError(NeedlePlanError, ValueError):
@@ -92,7 +112,22 @@ class MarginError(InfeasibleError):
 
 
 class SingularityError(InfeasibleError):
-    """Start and goal are separated by a type-2 singularity in the chosen working mode."""
+    """Start and goal are separated by a type-2 singularity in the chosen working mode.
+
+    Built by :meth:`opposite_sides`, its ``violations`` are one ``"type2_side"`` record per
+    end whose ``amount`` is that end's type-2 index (signed, no unit), so a caller sees
+    both sides without parsing the message.
+    """
+
+    @classmethod
+    def opposite_sides(cls, message: str, start_index: float, goal_index: float,
+                       names: tuple[str, str] = ("start", "goal")) -> SingularityError:
+        """The error for two ends whose type-2 indices (``start_index``, ``goal_index``) have
+        opposite signs; ``names`` are what the message calls the ends."""
+        return cls(message, (Violation("type2_side", f"type-2 index {start_index:+.4f} at the {names[0]}",
+                                       None, float(start_index), ""),
+                             Violation("type2_side", f"type-2 index {goal_index:+.4f} at the {names[1]}",
+                                       None, float(goal_index), "")))
 
 
 class NoFeasibleModeError(InfeasibleError):
@@ -100,7 +135,18 @@ class NoFeasibleModeError(InfeasibleError):
 
 
 class PlanningFailedError(InfeasibleError):
-    """The optimiser found no feasible path; the message says what was tried."""
+    """The optimiser found no feasible path; the message says what was tried.
+
+    Attributes
+    ----------
+    attempts : tuple
+        What was tried, in order: the planner's ``Attempt`` records (working mode, initial
+        guess, solver status, objective, iterations, time, note); empty when not given.
+    """
+
+    def __init__(self, message: str, violations: tuple[Violation, ...] = (), attempts: tuple[Any, ...] = ()) -> None:
+        super().__init__(message, violations)
+        self.attempts = tuple(attempts)
 
 
 class VerificationError(InfeasibleError):

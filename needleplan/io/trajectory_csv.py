@@ -1,86 +1,23 @@
-"""Files in and out: atomic writes; trajectory CSV and JointTrajectory-like JSON.
+"""The trajectory CSV: mm, degrees and seconds, the unit in every column name.
 
-Every output goes to a temporary file in the target folder and is renamed into place, so
-an interrupted or refused run never leaves a partial file and never overwrites a good file
-with a bad one.
+Written by :func:`write_csv` (deterministic, exact round trip of every number) and read
+back, or from another tool, by :func:`read_trajectory_csv`.
 """
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import io
-import json
 import math
 import os
-import tempfile
-from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 
-from .errors import InputError
-from .samples import Samples
-
-
-@contextlib.contextmanager
-def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; rename it onto ``path`` only on success."""
-    target = Path(path)
-    folder = target.parent if str(target.parent) else Path(".")
-    if not folder.is_dir():
-        raise InputError(f"cannot write {target}: folder {folder} does not exist")
-    if target.is_dir():
-        raise InputError(f"cannot write {target}: it is a folder")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
-    except OSError as exc:
-        raise InputError(f"cannot write {target}: {exc.strerror or exc}") from None
-    os.close(fd)
-    tmp_path = Path(tmp)
-    try:
-        yield tmp_path
-        # mkstemp makes the file owner-only; give it the permissions a plain open() would:
-        # those of the file it replaces, else the default ones (0666 less the umask)
-        try:
-            mode = target.stat().st_mode & 0o7777
-        except OSError:
-            mode = 0o666 & ~_UMASK
-        os.chmod(tmp_path, mode)
-        os.replace(tmp_path, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp_path.unlink()
-        raise
-
-
-def _read_umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-_UMASK = _read_umask()   # read once at import: os.umask is process-wide, not thread-safe
-
-
-def atomic_write_text(path: str | os.PathLike[str], write: Callable[[IO[str]], None]) -> None:
-    """Write a text file atomically; ``write`` receives the open file."""
-    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as fh:
-        write(fh)
-
-
-def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
-    """Write a binary file atomically (temporary file beside it, then rename)."""
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        fh.write(data)
-
-
-def _write_all(path: str | os.PathLike[str], text: str) -> None:
-    def write(fh: IO[str]) -> None:
-        fh.write(text)
-
-    atomic_write_text(path, write)
+from ..errors import InputError
+from ..samples import Samples
+from .atomic import write_all
 
 
 # ---------------------------------------------------------------------------------------
@@ -186,8 +123,7 @@ def write_csv(path: str | os.PathLike[str], samples: Any, rate_hz: float | None 
         if dt.size and not np.allclose(dt, 1.0 / r, rtol=1e-6, atol=0.0):
             raise InputError(f"write_csv: samples are not spaced at {r:g} Hz (spacing "
                              f"{float(dt.min()):.6g}..{float(dt.max()):.6g} s); resample them first")
-    text = samples_to_csv_text(samples)
-    _write_all(path, text)
+    write_all(path, samples_to_csv_text(samples))
 
 
 def _rate(rate_hz: Any) -> float:
@@ -316,64 +252,3 @@ def _is_number(text: str) -> bool:
     except ValueError:
         return False
     return True
-
-
-# ---------------------------------------------------------------------------------------
-# JointTrajectory-like JSON (radians and seconds, as that convention has it)
-# ---------------------------------------------------------------------------------------
-def trajectory_json_text(samples: Samples, joint_names: Sequence[str] = ("theta1", "theta2", "theta3")) -> str:
-    """The JSON of :func:`write_trajectory_json` as a string (deterministic)."""
-    if not isinstance(samples, Samples):
-        raise InputError(f"expected Samples, got {type(samples).__name__}")
-    names = [str(n) for n in joint_names]
-    if len(names) != 3 or len(set(names)) != 3:
-        raise InputError(f"joint_names must be 3 distinct names, got {list(joint_names)!r}")
-    pos = np.unwrap(np.asarray(samples.theta_rad, dtype=float), axis=0)
-    fields = [("positions", pos), ("velocities", samples.dtheta_rad_s), ("accelerations", samples.ddtheta_rad_s2)]
-    for key, a in fields:
-        if a is not None and not np.all(np.isfinite(a)):
-            raise InputError(f"{key} have NaN or inf values; refusing to write them")
-    if not np.all(np.isfinite(samples.t_s)):
-        raise InputError("t_s has NaN or inf values; refusing to write them")
-    cols = [(key, None if a is None else np.asarray(a, dtype=float).tolist()) for key, a in fields]
-    t = np.asarray(samples.t_s, dtype=float).tolist()
-    head = {
-        "joint_names": names,
-        "units": {"positions": "rad", "velocities": "rad/s", "accelerations": "rad/s^2", "time_from_start": "s"},
-        "duration_s": float(t[-1]),
-    }
-    lines = ["{"]
-    for key, value in head.items():
-        lines.append(f"  {json.dumps(key)}: {json.dumps(value, allow_nan=False)},")
-    lines.append('  "points": [')
-    pts = []
-    for k, tk in enumerate(t):
-        point = {key: ([] if a is None else a[k]) for key, a in cols}
-        point["time_from_start"] = tk
-        pts.append("    " + json.dumps(point, allow_nan=False))
-    lines.append(",\n".join(pts))
-    lines.append("  ]")
-    lines.append("}")
-    return "\n".join(lines) + "\n"
-
-
-def write_trajectory_json(
-    path: str | os.PathLike[str],
-    samples: Samples,
-    joint_names: Sequence[str] = ("theta1", "theta2", "theta3"),
-) -> None:
-    """Write a JointTrajectory-like JSON file atomically.
-
-    Layout: ``{"joint_names": [...], "units": {...}, "duration_s": T, "points": [{"positions":
-    [rad x3], "velocities": [rad/s x3], "accelerations": [rad/s^2 x3], "time_from_start": s},
-    ...]}``. Positions are unwrapped along time (continuous, so a follower never sees a
-    jump of 2 pi at +-180 deg); missing velocities/accelerations are written as ``[]`` (the
-    JointTrajectory convention for "not given").
-
-    Raises
-    ------
-    InputError
-        Bad joint names, non-finite values, unwritable folder.
-    """
-    text = trajectory_json_text(samples, joint_names)
-    _write_all(path, text)
