@@ -3,20 +3,37 @@
 Exit codes (docs/conventions.md): 0 done; 2 malformed input (one line, no traceback); 3 a
 well-formed request with no answer. Each subcommand lives in ``needleplan/commands/`` and
 imports the numerical library only when it runs, so ``needleplan --help`` is instant.
+
+Under ``--json`` every outcome is one JSON document on stdout with ``schema_version`` and
+``status``: the command's own (``ok``, or ``refused`` when it has its own refusal form), else
+``{"status": "refused", ...}`` for exit 3 and ``{"status": "invalid", "reason": ...}`` for
+exit 2 (docs/schemas/). SIGTERM ends a run as SIGINT does: temporaries removed, exit 143
+(130 for SIGINT). A closed stdout (``needleplan ik ... | head -1``) ends the run quietly,
+exit 0.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import re
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from typing import Any
 
 #: Subcommands in the order ``--help`` lists them; each module defines register() and run().
-COMMANDS = ("ik", "fk", "workspace", "plan", "insert", "verify")
+COMMANDS = ("ik", "fk", "workspace", "plan", "insert", "verify", "batch")
 
 EXIT_OK, EXIT_INPUT, EXIT_INFEASIBLE, EXIT_INTERNAL = 0, 2, 3, 1
+EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived: unwinds like KeyboardInterrupt, so temporaries are removed on the way."""
 
 # A value such as "-30,20,-10", "-inf" or the working mode "-+-" is data, not an option:
 # argparse would take it for an unknown flag, so it gets a leading space (stripped by the
@@ -27,8 +44,11 @@ _NEGATIVE_VALUE = re.compile(r"^(-(\d|\.\d|inf|nan)|[+-]{3}$)", re.IGNORECASE)
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (exit 2) instead of a usage block."""
 
+    last_error = ""
+
     def error(self, message: str) -> None:  # type: ignore[override]
         sys.stderr.write(f"{self.prog}: error: {message}\n")
+        _Parser.last_error = f"{self.prog}: {message}"
         raise SystemExit(EXIT_INPUT)
 
 
@@ -59,27 +79,86 @@ def protect_negative_values(argv: Sequence[str]) -> list[str]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (the console script passes it to sys.exit)."""
     args_in = sys.argv[1:] if argv is None else list(argv)
+    wants_json = "--json" in args_in
+    with _sigterm_raises():
+        try:
+            code = _run(args_in, wants_json)
+            sys.stdout.flush()
+        except BrokenPipeError:
+            # the reader went away (| head): what it wanted was printed; say nothing more
+            # (and keep Python's flush at exit from complaining about the closed pipe)
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            os.close(devnull)
+            return EXIT_OK
+    return code
+
+
+def _run(args_in: list[str], wants_json: bool) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(protect_negative_values(args_in))
     except SystemExit as exc:  # --help, --version, or a parse error already printed
-        return int(exc.code) if isinstance(exc.code, int) else EXIT_INPUT
+        code = int(exc.code) if isinstance(exc.code, int) else EXIT_INPUT
+        if code == EXIT_INPUT and wants_json:
+            _json_error("invalid", _command_of(args_in), "UsageError", getattr(parser, "last_error", "bad usage"))
+        return code
     from needleplan.errors import InfeasibleError, InputError
 
+    json_out = bool(getattr(args, "json", False))
     try:
         return int(args.run(args))
     except InputError as exc:
         sys.stderr.write(f"needleplan {args.command}: error: {_one_line(exc)}\n")
+        if json_out and not getattr(args, "json_emitted", False):
+            _json_error("invalid", args.command, type(exc).__name__, _one_line(exc))
         return EXIT_INPUT
     except InfeasibleError as exc:
         sys.stderr.write(f"needleplan {args.command}: refused: {_one_line(exc)}\n")
+        if json_out and not getattr(args, "json_emitted", False):
+            _json_error("refused", args.command, type(exc).__name__, _one_line(exc), exc.violations)
         return EXIT_INFEASIBLE
     except KeyboardInterrupt:
         sys.stderr.write("needleplan: interrupted\n")
-        return 130
+        return EXIT_INTERRUPTED
+    except Terminated:
+        sys.stderr.write("needleplan: terminated\n")
+        return EXIT_TERMINATED
+    except BrokenPipeError:
+        raise
     except Exception as exc:  # noqa: BLE001 - last line of defence: never a traceback
         sys.stderr.write(f"needleplan {args.command}: internal error: {type(exc).__name__}: {_one_line(exc)}\n")
         return EXIT_INTERNAL
+
+
+def _command_of(args_in: list[str]) -> str | None:
+    return next((a for a in args_in if a in COMMANDS), None)
+
+
+def _json_error(status: str, command: str | None, error: str, reason: str, violations: Any = ()) -> None:
+    from needleplan.commands.common import document, print_json, violation_dict
+
+    doc = document(status, command, error=error, reason=reason)
+    if status == "refused":
+        doc["violations"] = [violation_dict(v) for v in violations]
+    print_json(doc)
+
+
+@contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """SIGTERM raises :class:`Terminated` while the CLI runs (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        raise Terminated()
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _one_line(exc: BaseException) -> str:

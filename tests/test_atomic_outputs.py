@@ -1,7 +1,9 @@
-"""Every output (CSV, JSON, PNG) is written to a temporary file beside it and renamed into
-place: a refused or failed run writes nothing and never overwrites a good file, an
-interrupted write leaves neither a partial file nor a temporary one, and created files get
-the usual permissions (0666 less the umask), replaced files keep theirs."""
+"""Every output (CSV, JSON, PNG, animation, rosbag2) is written to a temporary beside it, and
+the files of one run are renamed into place together once all are complete: a refused or
+failed run writes nothing and never overwrites a good file, an interrupted write leaves
+neither a partial file nor a temporary one nor a mix of two runs, and created files get the
+usual permissions (0666 less the umask), replaced files keep theirs. (Real kills of real
+processes: tests/test_output_kills.py.)"""
 
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ import pytest
 
 import needleplan.io as npio
 from needleplan.cli import main
+from needleplan.io import OutputSet, atomic, output_set
 
 SENTINEL = b"good file from an earlier run\n"
 
@@ -132,38 +135,62 @@ class Boom(RuntimeError):
     pass
 
 
-@pytest.mark.parametrize("exc, code", [(Boom("disk on fire"), 1), (KeyboardInterrupt(), 130)])
-@pytest.mark.parametrize("command", ["plan", "insert"])
-def test_text_write_interrupted_midway(command: str, exc: BaseException, code: int, tmp_path: Path,
-                                       capsys: pytest.CaptureFixture[str],
-                                       monkeypatch: pytest.MonkeyPatch) -> None:
-    """The CSV writer dies after writing half of the temporary file: the target keeps its
-    old content (or does not appear), and the temporary file is removed."""
-    ok, _, _, _ = CASES[command]
-    seen: list[tuple[str, bytes]] = []
+def _half_then_die(exc: BaseException, seen: list[tuple[str, bytes]], which: str):
+    """A replacement of OutputSet.add_text / add_bytes that writes half of the temporary
+    of the file named ``which`` and then raises ``exc``; the other files are written."""
+    real_text, real_bytes = OutputSet.add_text, OutputSet.add_bytes
 
-    def half_then_die(path: str | os.PathLike[str], text: str) -> None:
-        def write(fh) -> None:
-            fh.write(text[: len(text) // 2])
-            fh.flush()
-            tmp = Path(fh.name)
+    def text(self: OutputSet, path: str | os.PathLike[str], data: str) -> None:
+        if Path(path).name != which:
+            return real_text(self, path, data)
+
+        def write(tmp: Path) -> None:
+            tmp.write_text(data[: len(data) // 2])
             seen.append((tmp.name, tmp.read_bytes()))
             raise exc
 
-        npio.atomic_write_text(path, write)
+        return self.add_file(path, write)
 
-    monkeypatch.setattr(npio, "_write_all", half_then_die)
+    def binary(self: OutputSet, path: str | os.PathLike[str], data: bytes) -> None:
+        if Path(path).name != which:
+            return real_bytes(self, path, data)
+
+        def write(tmp: Path) -> None:
+            tmp.write_bytes(data[: len(data) // 2])
+            seen.append((tmp.name, tmp.read_bytes()))
+            raise exc
+
+        return self.add_file(path, write)
+
+    return text, binary
+
+
+@pytest.mark.parametrize("which", ["t.csv", "t.json", "p.png"])
+@pytest.mark.parametrize("exc, code", [(Boom("disk on fire"), 1), (KeyboardInterrupt(), 130)])
+@pytest.mark.parametrize("command", ["plan", "insert"])
+def test_a_write_interrupted_midway_leaves_the_previous_set(command: str, exc: BaseException, code: int,
+                                                            which: str, tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture[str],
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """One file of the run dies half written (the others complete or not yet begun): every
+    target keeps its previous content (or does not appear), and no temporary is left."""
+    ok, _, _, names = CASES[command]
+    seen: list[tuple[str, bytes]] = []
+    text, binary = _half_then_die(exc, seen, which)
+    monkeypatch.setattr(OutputSet, "add_text", text)
+    monkeypatch.setattr(OutputSet, "add_bytes", binary)
     for folder, sentinel in ((tmp_path / "new", False), (tmp_path / "old", True)):
         folder.mkdir()
         if sentinel:
-            (folder / "t.csv").write_bytes(SENTINEL)
+            for n in names:
+                (folder / n).write_bytes(SENTINEL)
         rc, _, err = run(capsys, ok(folder))
         assert rc == code
         assert err.count("\n") == 1 and "Traceback" not in err
-        # the half-written temporary file existed beside the target, then went away
-        assert seen and seen[-1][0].startswith(".t.csv.") and seen[-1][0].endswith(".tmp")
+        # the half-written temporary existed beside its target, then went away
+        assert seen and seen[-1][0].startswith(f".{which}.np{os.getpid()}-") and seen[-1][0].endswith(".tmp")
         assert 0 < len(seen[-1][1])
-        assert listing(folder) == ({"t.csv": SENTINEL} if sentinel else {})
+        assert listing(folder) == ({n: SENTINEL for n in names} if sentinel else {})
 
 
 def _broken_savefig(self, fname, *args, **kwargs) -> None:
@@ -174,8 +201,7 @@ def _broken_savefig(self, fname, *args, **kwargs) -> None:
 @pytest.mark.parametrize("command", list(CASES))
 def test_figure_rendering_fails(command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                 monkeypatch: pytest.MonkeyPatch) -> None:
-    """Drawing fails: no output of the run is written or replaced (figures are rendered in
-    memory before any file is written)."""
+    """Drawing fails: no output of the run is written or replaced."""
     from matplotlib.figure import Figure
 
     ok, _, _, names = CASES[command]
@@ -185,33 +211,6 @@ def test_figure_rendering_fails(command: str, tmp_path: Path, capsys: pytest.Cap
     rc, _, err = run(capsys, ok(tmp_path))
     assert rc == 1 and "renderer crashed" in err and err.count("\n") == 1
     assert listing(tmp_path) == {n: SENTINEL for n in names}
-
-
-@pytest.mark.parametrize("command", list(CASES))
-def test_figure_write_interrupted_midway(command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                         monkeypatch: pytest.MonkeyPatch) -> None:
-    """The PNG writer dies after writing half of the temporary file: the old PNG is kept and
-    the temporary file removed."""
-    import needleplan.plots.figures as mpl
-
-    ok, _, _, names = CASES[command]
-    seen: list[int] = []
-
-    def half_then_die(data: bytes, path: str) -> None:
-        with npio.atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            fh.write(data[: len(data) // 2])
-            fh.flush()
-            seen.append(tmp.stat().st_size)
-            raise Boom("disk on fire")
-
-    monkeypatch.setattr(mpl, "write_png", half_then_die)
-    (tmp_path / "p.png").write_bytes(SENTINEL)
-    rc, _, err = run(capsys, ok(tmp_path))
-    assert rc == 1 and "disk on fire" in err and err.count("\n") == 1
-    assert seen and seen[0] > 0
-    files = listing(tmp_path)
-    assert files["p.png"] == SENTINEL
-    assert not [n for n in files if n.endswith(".tmp")]
 
 
 def test_csv_formatting_failure_writes_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str],
@@ -231,9 +230,13 @@ def test_rename_failure_leaves_no_temporary(tmp_path: Path, monkeypatch: pytest.
     def no_replace(src, dst) -> None:
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(npio.os, "replace", no_replace)
+    monkeypatch.setattr(atomic.os, "replace", no_replace)
     with pytest.raises(OSError):
         npio.atomic_write_text(tmp_path / "x.csv", lambda fh: fh.write("a,b\n"))
+    assert listing(tmp_path) == {}
+    with pytest.raises(OSError), OutputSet() as out:
+        out.add_text(tmp_path / "a.csv", "a\n")
+        out.add_text(tmp_path / "b.csv", "b\n")
     assert listing(tmp_path) == {}
 
 
@@ -246,12 +249,76 @@ def test_output_that_is_a_folder_is_an_input_error(tmp_path: Path) -> None:
     assert listing(tmp_path / "x.csv") == {}
 
 
+def test_nothing_is_renamed_before_the_commit(tmp_path: Path) -> None:
+    """Within an OutputSet every target keeps its previous content until the commit; then all
+    are new; the same target twice is refused."""
+    from needleplan.errors import InputError
+
+    for n in ("a.csv", "b.json"):
+        (tmp_path / n).write_bytes(SENTINEL)
+    with OutputSet() as out:
+        out.add_text(tmp_path / "a.csv", "new a\n")
+        out.add_bytes(tmp_path / "b.json", b"new b\n")
+        assert {n: v for n, v in listing(tmp_path).items() if not n.startswith(".")} == {
+            "a.csv": SENTINEL, "b.json": SENTINEL}
+        assert len(listing(tmp_path)) == 4                       # two temporaries beside them
+        with pytest.raises(InputError, match="twice"):
+            out.add_text(tmp_path / "a.csv", "again\n")
+    assert listing(tmp_path) == {"a.csv": b"new a\n", "b.json": b"new b\n"}   # the set survives the refusal
+
+
+def test_a_signal_during_the_renames_waits_until_all_are_done(tmp_path: Path,
+                                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    """SIGINT arriving after the first rename is delivered after the last: the folder never
+    holds one new file beside an old one, and the interrupt still ends the run."""
+    import signal
+
+    real = atomic.finish_file
+    calls: list[str] = []
+
+    def finish_then_signal(tmp: Path, target: Path) -> None:
+        real(tmp, target)
+        calls.append(target.name)
+        if len(calls) == 1:
+            signal.raise_signal(signal.SIGINT)
+
+    monkeypatch.setattr(output_set, "finish_file", finish_then_signal)
+    for n in ("a.csv", "b.json", "c.png"):
+        (tmp_path / n).write_bytes(SENTINEL)
+    with pytest.raises(KeyboardInterrupt), OutputSet() as out:
+        for n in ("a.csv", "b.json", "c.png"):
+            out.add_bytes(tmp_path / n, b"new\n")
+    assert calls == ["a.csv", "b.json", "c.png"]
+    assert listing(tmp_path) == {n: b"new\n" for n in ("a.csv", "b.json", "c.png")}
+
+
+def test_stale_temporaries_of_a_killed_process_are_swept(tmp_path: Path) -> None:
+    """A SIGKILL leaves temporaries behind; the next write of the same target removes those
+    whose process is gone and keeps a live process's."""
+    import subprocess
+    import sys
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True, check=True)
+    pid = int(dead.stdout)
+    stale = tmp_path / f".t.csv.np{pid}-0123abcd.tmp"
+    stale.write_bytes(b"half")
+    stale_dir = tmp_path / f".bag.np{pid}-0123abcd.tmp"
+    stale_dir.mkdir()
+    live = tmp_path / f".t.csv.np{os.getppid()}-0123abcd.tmp"     # our parent: alive
+    live.write_bytes(b"someone else's")
+    npio.atomic_write_text(tmp_path / "t.csv", lambda fh: fh.write("a\n"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([live.name, "t.csv", stale_dir.name])
+    assert atomic.sweep_folder(tmp_path) == [stale_dir]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([live.name, "t.csv"])
+
+
 def test_no_direct_writes_in_commands() -> None:
     """Audit: the commands and plot modules write files only through needleplan.io's atomic
     helpers (no open(..., "w") on a final path, no savefig but plots/figures.py's to memory)."""
     import re
 
-    root = Path(npio.__file__).parent
+    root = Path(npio.__file__).parents[1]
     pattern = re.compile(r"""open\([^)]*['"][wax]b?['"]|\.savefig\(|\.write_text\(|\.write_bytes\(""")
     offenders = []
     for p in sorted([*root.glob("commands/*.py"), *root.glob("plots/*.py"), root / "cli.py"]):

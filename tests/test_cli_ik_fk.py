@@ -48,7 +48,8 @@ def test_ik_json_shape(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = run(capsys, "ik", "60,60,30", "--json")
     assert code == 0
     doc = json.loads(out)
-    assert set(doc) == {"pose", "reachable", "legs"}
+    assert set(doc) == {"schema_version", "status", "command", "pose", "reachable", "legs"}
+    assert (doc["schema_version"], doc["status"], doc["command"]) == (1, "ok", "ik")
     assert doc["pose"] == {"x_mm": 60.0, "y_mm": 60.0, "phi_deg": 30.0}
     assert doc["reachable"] is True
     assert [leg["leg"] for leg in doc["legs"]] == [1, 2, 3]
@@ -189,7 +190,7 @@ def test_fk_json_shape(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = run(capsys, "fk", SIX_MODES, "--json")
     assert code == 0
     doc = json.loads(out)
-    assert set(doc) == {"theta_deg", "poses"}
+    assert set(doc) == {"schema_version", "status", "command", "theta_deg", "poses"}
     assert doc["theta_deg"] == [163.5579, 39.0496, -104.6622]
     assert len(doc["poses"]) == 6
     robot = Robot.default()
@@ -218,7 +219,10 @@ def test_fk_no_assembly_exit_3(capsys: pytest.CaptureFixture[str]) -> None:
     assert "no assembly" in err and err.count("\n") == 1 and "Traceback" not in err
     code, out, err = run(capsys, "fk", "-90,10,-45", "--json")
     assert code == 3
-    assert json.loads(out) == {"theta_deg": [-90.0, 10.0, -45.0], "poses": []}
+    doc = json.loads(out)
+    assert {k: doc[k] for k in ("schema_version", "status", "command", "theta_deg", "poses")} == {
+        "schema_version": 1, "status": "refused", "command": "fk", "theta_deg": [-90.0, 10.0, -45.0], "poses": []}
+    assert "no assembly" in doc["reason"] and doc["error"] == "AssemblyError"
 
 
 # ---------------------------------------------------------------------------------------

@@ -86,7 +86,8 @@ def test_json_summary(capsys: pytest.CaptureFixture[str]) -> None:
     assert list(doc["phase_durations_s"]) == ["approach", "insert"]
     assert math.isclose(doc["duration_s"], sum(doc["phase_durations_s"].values()))
     assert doc["max_line_error_mm"] <= 0.01 and doc["min_clearance_mm"] is None
-    assert doc["min_reach_margin_mm"] >= 5.0 and doc["min_type2_index"] >= 0.2
+    assert len(doc["min_reach_margin_mm"]) == 3 and min(doc["min_reach_margin_mm"]) >= 5.0   # per leg
+    assert doc["min_type2_index"] >= 0.2 and doc["schema_version"] == 1 and doc["command"] == "insert"
     assert doc["standoff_mm"] == 5.0
 
 

@@ -18,6 +18,7 @@ import pytest
 from needleplan import kinematics as kin
 from needleplan.cli import main
 from needleplan.io import STANDARD_COLUMNS
+from needleplan.planning import plan as npl_plan
 from needleplan.planning.diagnosis import mode_violations, pose_violations
 from needleplan.robot import Robot
 
@@ -57,7 +58,7 @@ def test_summary_has_units_and_agrees_with_json(capsys: pytest.CaptureFixture[st
     assert out.startswith(f"planned: mode {d['mode']} (auto")
     assert f"duration: {d['duration_s']:.3f} s" in out
     assert f"path length: {d['path_length_mm']:.2f} mm" in out
-    margins = ", ".join(f"{m:.2f}" for m in d["min_reach_margin_per_leg_mm"])
+    margins = ", ".join(f"{m:.2f}" for m in d["min_reach_margin_mm"])
     assert f"smallest reach margin per leg: {margins} mm (required 5 mm)" in out
     assert f"smallest |type-2 index|: {d['min_type2_index']:.4f} (required 0.2)" in out
     assert "plan time: " in out and " ms " in out
@@ -71,15 +72,18 @@ def test_summary_has_units_and_agrees_with_json(capsys: pytest.CaptureFixture[st
 
 def test_json_document(capsys: pytest.CaptureFixture[str], robot: Robot) -> None:
     d = run_json(capsys, *SEED, "--rate", "50")
-    required = {"status", "mode", "duration_s", "path_length_mm", "min_reach_margin_mm",
-                "min_reach_margin_per_leg_mm", "min_type2_index", "plan_ms", "samples"}
+    required = {"schema_version", "status", "command", "mode", "duration_s", "path_length_mm",
+                "min_reach_margin_mm", "min_type2_index", "plan_ms", "samples"}
     assert required <= set(d)
+    assert d["schema_version"] == 1 and d["command"] == "plan"
     assert d["status"] == "ok" and d["mode"] in kin.MODES and d["mode_chosen"] == "auto"
     assert 0.5 < d["duration_s"] < 20.0
     # the straight line is 84.85 mm long; the path cannot be shorter
     assert d["path_length_mm"] >= math.hypot(60, 60) - 1e-6
-    per_leg = d["min_reach_margin_per_leg_mm"]
-    assert len(per_leg) == 3 and d["min_reach_margin_mm"] == min(per_leg)
+    per_leg = d["min_reach_margin_mm"]                     # per leg, the shape of PlanResult's
+    assert len(per_leg) == 3
+    result = npl_plan(robot, kin.Pose.from_deg(0, 0, 0), kin.Pose.from_deg(60, 60, 30))
+    assert per_leg == pytest.approx([float(m) for m in result.min_reach_margin_mm], abs=1e-9)
     assert min(per_leg) >= robot.planning.reach_margin_mm
     assert d["min_type2_index"] >= robot.planning.type2_min
     assert d["plan_ms"] > 0
@@ -114,13 +118,13 @@ def test_csv_and_trajectory_json(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert np.all(np.abs(rows[[0, -1], 7:]) < 1e-6)            # at rest at both ends
 
     doc = json.loads(out_json.read_text())
+    assert set(doc) == {"header", "joint_names", "points"}
     assert doc["joint_names"] == ["theta1", "theta2", "theta3"]
-    assert doc["units"]["positions"] == "rad" and doc["units"]["time_from_start"] == "s"
-    assert doc["duration_s"] == pytest.approx(d["duration_s"])
     pts = doc["points"]
     assert len(pts) == len(rows)
-    assert set(pts[0]) == {"positions", "velocities", "accelerations", "time_from_start"}
-    assert pts[-1]["time_from_start"] == pytest.approx(t[-1])
+    assert set(pts[0]) == {"positions", "velocities", "accelerations", "effort", "time_from_start"}
+    end = pts[-1]["time_from_start"]
+    assert end["sec"] + end["nanosec"] * 1e-9 == pytest.approx(t[-1], abs=1e-9)
     assert np.allclose([p["positions"] for p in pts], np.radians(rows[:, 4:7]), atol=1e-12)
     assert np.allclose([p["velocities"] for p in pts], np.radians(rows[:, 7:10]), atol=1e-12)
 
@@ -216,8 +220,10 @@ def test_bad_output_paths_exit_2_before_planning(case: str, tmp_path: Path,
     argv, needle = BAD_OUTPUTS[case]
     (tmp_path / "dir.csv").mkdir()
     rc, out, err = run(capsys, *SEED, *(a.format(tmp=tmp_path) for a in argv), "--json")
-    assert rc == 2 and out == ""
+    assert rc == 2
     assert err.count("\n") == 1 and needle in err
+    doc = json.loads(out)
+    assert doc["status"] == "invalid" and doc["schema_version"] == 1 and needle in doc["reason"]
     assert files_in(tmp_path) == ["dir.csv"]
     assert files_in(tmp_path / "dir.csv") == []
 

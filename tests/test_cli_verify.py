@@ -48,7 +48,7 @@ def test_valid_file_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     # a mode that starts with "-" needs the "=" form (argparse would take it for an option)
     assert main(["verify", path, "--json", "--mode=-+-"]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert data["status"] == "valid" and data["reasons"] == []
+    assert data["status"] == "ok" and data["valid"] is True and data["reasons"] == []
     assert data["samples"] == 1001 and data["mode"] == "-+-"
     assert data["duration_s"] == pytest.approx(4.0)
     assert len(data["min_reach_margin_mm"]) == 3 and data["min_type2_index"] > 0.2
@@ -71,7 +71,7 @@ def test_invalid_file_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert main(["verify", path, "--json"]) == 3
     out, err = capsys.readouterr()
     data = json.loads(out)
-    assert data["status"] == "invalid"
+    assert data["status"] == "refused" and data["valid"] is False and data["reason"] == "; ".join(data["reasons"])
     assert len(data["reasons"]) == len(err.splitlines()) == len(data["violations"])
     assert {"constraint": "closure", "leg": 3} in [{k: v[k] for k in ("constraint", "leg")} for v in data["violations"]]
 

@@ -36,7 +36,7 @@ def test_default_is_seed_grid_at_phi0(capsys: pytest.CaptureFixture[str]) -> Non
 
 def test_json_shape(capsys: pytest.CaptureFixture[str]) -> None:
     d = run_json(capsys, "--phi", "-30", "--phi", "30", "--grid", "-180:180:2")
-    assert set(d) == {"grid", "orientations", "total_area_mm2", "total_cells"}
+    assert set(d) == {"schema_version", "status", "command", "grid", "orientations", "total_area_mm2", "total_cells"}
     assert d["grid"] == {"min_mm": -180.0, "max_mm": 180.0, "step_mm": 2.0}
     assert [o["phi_deg"] for o in d["orientations"]] == [-30.0, 30.0]
     for o in d["orientations"]:

@@ -1,4 +1,4 @@
-"""Trajectory files: CSV out and in (round trip, determinism, bad input), JSON out."""
+"""Trajectory files: CSV out and in (round trip, determinism, bad input), the JointTrajectory JSON out."""
 
 from __future__ import annotations
 
@@ -17,7 +17,9 @@ from needleplan.errors import InputError
 from needleplan.io import (
     STANDARD_COLUMNS,
     read_trajectory_csv,
+    ros_time,
     samples_to_csv_text,
+    trajectory_message,
     write_csv,
     write_trajectory_json,
 )
@@ -198,20 +200,57 @@ def test_joint_trajectory_json(tmp_path: Path) -> None:
     path = tmp_path / "t.json"
     write_trajectory_json(path, s, joint_names=("j1", "j2", "j3"))
     data = json.loads(path.read_text(encoding="utf-8"))
+    assert set(data) == {"header", "joint_names", "points"}               # the message's fields only
+    assert data["header"] == {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""}
     assert data["joint_names"] == ["j1", "j2", "j3"]
-    assert data["units"]["positions"] == "rad"
     pts = data["points"]
     assert len(pts) == len(s)
-    assert pts[0]["time_from_start"] == 0.0 and pts[-1]["time_from_start"] == pytest.approx(4.0)
+    assert all(set(p) == {"positions", "velocities", "accelerations", "effort", "time_from_start"} for p in pts)
+    assert pts[0]["time_from_start"] == {"sec": 0, "nanosec": 0}
+    assert pts[-1]["time_from_start"] == {"sec": 4, "nanosec": 0}
+    ns = [p["time_from_start"]["sec"] * 10**9 + p["time_from_start"]["nanosec"] for p in pts]
+    assert ns == [round(t * 1e9) for t in s.t_s]
+    assert all(0 <= p["time_from_start"]["nanosec"] < 10**9 and p["effort"] == [] for p in pts)
     pos = np.array([p["positions"] for p in pts])
     # continuous positions: equal to the stored angles modulo 2 pi, no jump between points
     assert np.allclose(np.remainder(pos - s.theta_rad + np.pi, 2 * np.pi) - np.pi, 0.0, atol=1e-12)
     assert np.max(np.abs(np.diff(pos, axis=0))) < 0.5
-    assert np.allclose([p["velocities"] for p in pts], s.dtheta_rad_s, rtol=0, atol=0)
-    assert np.allclose([p["accelerations"] for p in pts], s.ddtheta_rad_s2, rtol=0, atol=0)
+    assert np.array_equal([p["velocities"] for p in pts], s.dtheta_rad_s)
+    assert np.array_equal([p["accelerations"] for p in pts], s.ddtheta_rad_s2)
     path2 = tmp_path / "u.json"
     write_trajectory_json(path2, s, joint_names=("j1", "j2", "j3"))
     assert path.read_bytes() == path2.read_bytes()
+
+
+def test_joint_trajectory_positions_are_the_continuous_angles_as_given() -> None:
+    """Angles past +-180 deg (turns included) are written as they are, bit for bit."""
+    s = smooth_trajectory(rate_hz=20.0)
+    turned = Samples(s.t_s, s.poses, s.theta_rad + np.array([2 * np.pi, 0.0, -4 * np.pi]), s.dtheta_rad_s,
+                     s.ddtheta_rad_s2)
+    msg = trajectory_message(turned)
+    assert np.array_equal([p["positions"] for p in msg["points"]], turned.theta_rad)
+
+
+def test_ros_time_rounds_to_nanoseconds_and_refuses_what_it_cannot_hold() -> None:
+    assert ros_time(0.0) == {"sec": 0, "nanosec": 0}
+    assert ros_time(1.25) == {"sec": 1, "nanosec": 250_000_000}
+    assert ros_time(2.9999999999) == {"sec": 3, "nanosec": 0}                 # rounds up into the next second
+    assert ros_time(0.1234567894) == {"sec": 0, "nanosec": 123456789}
+    for bad in (-1e-3, math.inf, math.nan, 2.0**31):
+        with pytest.raises(InputError):
+            ros_time(bad)
+
+
+def test_a_last_point_within_a_nanosecond_of_the_previous_one_is_merged() -> None:
+    """The end time may follow the last regular sample by less than 1 ns: one stamp, the end kept."""
+    s = smooth_trajectory(rate_hz=10.0)
+    t = s.t_s.copy()
+    t[-1] = t[-2] + 2e-10
+    msg = trajectory_message(Samples(t, s.poses, s.theta_rad))
+    assert len(msg["points"]) == len(s) - 1
+    assert msg["points"][-1]["positions"] == s.theta_rad[-1].tolist()
+    with pytest.raises(InputError, match="increase"):
+        trajectory_message(Samples(t[::-1].copy(), s.poses, s.theta_rad))
 
 
 def test_joint_trajectory_json_without_derivatives_and_bad_names(tmp_path: Path) -> None:
@@ -221,8 +260,9 @@ def test_joint_trajectory_json_without_derivatives_and_bad_names(tmp_path: Path)
     data = json.loads(path.read_text(encoding="utf-8"))
     assert data["joint_names"] == ["theta1", "theta2", "theta3"]
     assert data["points"][3]["velocities"] == [] and data["points"][3]["accelerations"] == []
-    with pytest.raises(InputError):
-        write_trajectory_json(tmp_path / "x.json", s, joint_names=("a", "a", "b"))
+    for names in (("a", "a", "b"), ("a", "b"), ("a", "b", ""), ("a", "b", " c"), "abc"):
+        with pytest.raises(InputError, match="joint names"):
+            write_trajectory_json(tmp_path / "x.json", s, joint_names=names)
     assert not (tmp_path / "x.json").exists()
 
 

@@ -91,6 +91,35 @@ def print_json(obj: Any) -> None:
     sys.stdout.write(json.dumps(obj, indent=2, allow_nan=False) + "\n")
 
 
+#: Version of every ``--json`` document and batch result line (docs/schemas/); raised when
+#: a field changes meaning or goes away, not when one is added.
+SCHEMA_VERSION = 1
+
+
+def document(status: str, command: str | None, **fields: Any) -> dict[str, Any]:
+    """A ``--json`` document: ``schema_version``, ``status`` (``ok``, ``refused`` or
+    ``invalid``), ``command``, then ``fields``."""
+    return {"schema_version": SCHEMA_VERSION, "status": status, "command": command, **fields}
+
+
+def emit_json(args: argparse.Namespace, doc: dict[str, Any]) -> None:
+    """Print a command's ``--json`` document (the CLI then prints no error document)."""
+    print_json(doc)
+    args.json_emitted = True
+
+
+def finite_or_none(x: Any) -> float | None:
+    """A float, or None for NaN and infinities (JSON has neither)."""
+    v = float(x)
+    return v if math.isfinite(v) else None
+
+
+def violation_dict(v: Any) -> dict[str, Any]:
+    """A :class:`~needleplan.errors.Violation` as JSON (``amount`` None when not finite)."""
+    return {"constraint": v.constraint, "leg": v.leg, "amount": finite_or_none(v.amount), "unit": v.unit,
+            "message": v.message}
+
+
 def mode_arg(text: str, allow_auto: bool = True) -> str | None:
     """'auto' -> None, else a validated mode string such as '+-+'."""
     from needleplan.kinematics import parse_mode

@@ -40,10 +40,7 @@ def run(args: argparse.Namespace) -> int:
     robot = common.load_robot(args.robot)
     assemblies = fk(robot, [math.radians(t) for t in theta_deg])
     report = fk_report(theta_deg, assemblies)
-    if args.json:
-        common.print_json(report)
-    else:
-        print(format_table(report))
+    refusal = None
     if not assemblies:
         from needleplan.kinematics import elbow_points
 
@@ -51,10 +48,19 @@ def run(args: argparse.Namespace) -> int:
         m = elbow_points(robot, [math.radians(v) for v in theta_deg])
         elbows = ", ".join(f"({x:.1f}, {y:.1f})" for x, y in m)
         l2 = ", ".join(f"{v:g}" for v in robot.distal_mm)
-        raise AssemblyError(
+        refusal = AssemblyError(
             f"joint angles ({t}) deg admit no assembly: no platform placement puts every "
             f"platform joint at its distal length ({l2} mm) from its elbow (elbows at {elbows} mm)"
         )
+    if args.json:
+        doc = {**common.document("ok" if refusal is None else "refused", "fk"), **report}
+        if refusal is not None:
+            doc.update(error=type(refusal).__name__, reason=" ".join(str(refusal).split()), violations=[])
+        common.emit_json(args, doc)
+    else:
+        print(format_table(report))
+    if refusal is not None:
+        raise refusal
     return 0
 
 

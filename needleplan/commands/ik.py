@@ -44,17 +44,7 @@ def run(args: argparse.Namespace) -> int:
     report = ik_report(pose, sol, phi_deg=as_given[2])
 
     bad = unreachable_legs(robot, pose)
-    if not bad and plot_path is not None:
-        from needleplan.plots.figures import save_figure
-        from needleplan.plots.robot import draw_robot
-
-        save_figure(draw_robot(robot, pose), plot_path)
-
-    if args.json:
-        common.print_json(report)
-    else:
-        print(format_table(report))
-
+    refusal = None
     if bad:
         viol = tuple(
             Violation("reach", f"leg {leg} is {how} by {by:.2f} mm", leg, by, "mm") for leg, how, by in bad
@@ -63,11 +53,27 @@ def run(args: argparse.Namespace) -> int:
             f"P{leg} must come {'closer to' if how == 'too far' else 'farther from'} B{leg}" for leg, how, _ in bad
         )
         note = f" ({hint}{'; no plot written' if plot_path is not None else ''})"
-        raise UnreachableError(
+        refusal = UnreachableError(
             f"pose x = {pose.x_mm:g} mm, y = {pose.y_mm:g} mm, phi = {math.degrees(pose.phi_rad):g} deg "
             f"is unreachable: {'; '.join(v.message for v in viol)}{note}",
             viol,
         )
+    elif plot_path is not None:
+        from needleplan.plots.figures import save_figure
+        from needleplan.plots.robot import draw_robot
+
+        save_figure(draw_robot(robot, pose), plot_path)
+
+    if args.json:
+        doc = {**common.document("ok" if refusal is None else "refused", "ik"), **report}
+        if refusal is not None:
+            doc.update(error=type(refusal).__name__, reason=" ".join(str(refusal).split()),
+                       violations=[common.violation_dict(v) for v in refusal.violations])
+        common.emit_json(args, doc)
+    else:
+        print(format_table(report))
+    if refusal is not None:
+        raise refusal
     return 0
 
 

@@ -3,23 +3,23 @@
 The target and the entry (one skin point, or a stretch of skin from which the entry with the
 largest smallest margin is chosen) define the insertion line; keep-out circles must clear the
 needle shaft between entry and target. Every input and output path is checked before any
-planning; files are written only after the whole task was planned and verified, each
-atomically. Exit 2: malformed input; exit 3: a refusal that says which leg, circle or mode
-and where on the line (under ``--json`` a ``{"status": "refused", ...}`` document is still
-printed on stdout).
+planning; files are written only after the whole task was planned and verified, all
+renamed into place together once every one is complete. Exit 2: malformed input; exit 3: a
+refusal that says which leg, circle or mode and where on the line (under ``--json`` the CLI
+prints a ``{"status": "refused", ...}`` document on stdout).
 
-Units: mm and degrees on the command line and in the files; the JointTrajectory-like JSON
+Units: mm and degrees on the command line and in the files; the ROS 2 JointTrajectory JSON
 is in radians and seconds.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
-from pathlib import Path
 from typing import Any
 
-from needleplan.commands import common
+from needleplan.commands import common, outputs
 
 DEFAULT_RATE_HZ = 100.0
 
@@ -53,12 +53,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"sampling rate of the written trajectory, Hz (default {DEFAULT_RATE_HZ:g})")
     p.add_argument("--out", metavar="FILE.csv", help="write the trajectory CSV (plan columns, then "
                    "tip_x_mm, tip_y_mm, needle_deg, phase)")
-    p.add_argument("--trajectory-json", metavar="FILE", help="write a JointTrajectory-like JSON (rad, s)")
+    p.add_argument("--trajectory-json", metavar="FILE",
+                   help="write a ROS 2 trajectory_msgs/msg/JointTrajectory as JSON (rad, s)")
+    outputs.add_ros_options(p)
     common.add_json_option(p)
     p.add_argument("--plot-joints", metavar="FILE.png", help="joint angles, velocities, accelerations and jerks over time")
     p.add_argument("--plot-margins", metavar="FILE.png", help="reach margins, type-2 index and limit use over time")
     p.add_argument("--plot-path", metavar="FILE.png",
                    help="skin segment, keep-out circles, needle line, entry, target and the motion")
+    outputs.add_animation_options(p)
     p.set_defaults(run=run)
 
 
@@ -68,7 +71,7 @@ def _output(value: str | None, what: str, suffix: str | None, seen: dict[str, st
     if value is None:
         return None
     path = common.output_path(what, value, suffix)
-    key = str(Path(path).resolve())
+    key = os.path.realpath(path)
     if key in seen:
         raise InputError(f"{what}: {path} is also the file of {seen[key]}")
     seen[key] = what
@@ -127,7 +130,7 @@ def parse_request(args: argparse.Namespace) -> dict[str, Any]:
     mode = common.mode_arg(args.mode)
     rate = common.rate_arg(args.rate)
     seen: dict[str, str] = {}
-    outputs = {
+    files = {
         "out": _output(args.out, "--out", None, seen),
         "trajectory_json": _output(args.trajectory_json, "--trajectory-json", None, seen),
         "plot_joints": _output(args.plot_joints, "--plot-joints", ".png", seen),
@@ -136,33 +139,28 @@ def parse_request(args: argparse.Namespace) -> dict[str, Any]:
     }
     return {"target": target, "entry": entry, "entry_segment": segment, "avoid": avoid, "start": start,
             "standoff_mm": standoff, "clearance_mm": clearance, "retract": bool(args.retract), "mode": mode,
-            "rate_hz": rate, "outputs": outputs}
+            "rate_hz": rate, "outputs": files, "trajectory_outputs": outputs.parse(args, seen)}
 
 
 def run(args: argparse.Namespace) -> int:
-    from needleplan.errors import InfeasibleError
     from needleplan.needle import plan_insertion
     from needleplan.verification import check_samples
 
     req = parse_request(args)
     robot = common.load_robot(args.robot)
-    try:
-        res = plan_insertion(robot, req["target"], entry=req["entry"], entry_segment=req["entry_segment"],
-                             avoid=req["avoid"], start=req["start"], standoff_mm=req["standoff_mm"],
-                             clearance_mm=req["clearance_mm"], retract=req["retract"], mode=req["mode"])
-    except InfeasibleError as exc:
-        if args.json:
-            common.print_json({"status": "refused", "reason": " ".join(str(exc).split()),
-                               "violations": [v.message for v in exc.violations]})
-        raise
+    res = plan_insertion(robot, req["target"], entry=req["entry"], entry_segment=req["entry_segment"],
+                         avoid=req["avoid"], start=req["start"], standoff_mm=req["standoff_mm"],
+                         clearance_mm=req["clearance_mm"], retract=req["retract"], mode=req["mode"])
     samples = res.samples(req["rate_hz"])
     check_samples(robot, samples, mode=res.mode, start=res.start, goal=res.goal)   # the rows as written
+    topts = req["trajectory_outputs"]
     report = insertion_report(res, samples)
-    _write_outputs(res, samples, req["outputs"])
+    report["files"] = {**{k: v for k, v in req["outputs"].items() if v is not None}, **topts.files()}
+    _write_outputs(res, samples, req["outputs"], topts)
     if args.json:
-        common.print_json(report)
+        common.emit_json(args, report)
     else:
-        sys.stdout.write(format_summary(res, report, req["outputs"]))
+        sys.stdout.write(format_summary(res, report, {**req["outputs"], **topts.files()}))
     return 0
 
 
@@ -184,7 +182,7 @@ def insertion_report(res: Any, samples: Any) -> dict[str, Any]:
 
     ch = res.entry_choice
     return {
-        "status": "ok",
+        **common.document("ok", "insert"),
         "entry_mm": [float(v) for v in res.entry_mm],
         "target_mm": [float(v) for v in res.target_mm],
         "depth_mm": float(res.depth_mm),
@@ -192,7 +190,7 @@ def insertion_report(res: Any, samples: Any) -> dict[str, Any]:
         "duration_s": float(res.duration_s),
         "phase_durations_s": res.phase_durations_s,
         "max_line_error_mm": max(float(res.max_line_error_mm), float(np.max(lerr))),
-        "min_reach_margin_mm": float(np.min(res.min_reach_margin_mm)),
+        "min_reach_margin_mm": [float(v) for v in res.min_reach_margin_mm],   # per leg, as the library
         "min_type2_index": float(res.min_type2_index),
         "min_clearance_mm": num(res.min_clearance_mm),
         "max_axis_error_mm": max(float(res.max_axis_error_mm), float(np.max(aerr))),
@@ -213,11 +211,11 @@ def insertion_report(res: Any, samples: Any) -> dict[str, Any]:
     }
 
 
-def _write_outputs(res: Any, samples: Any, out: dict[str, str | None]) -> None:
-    """Render every figure to PNG bytes first, then write the files (each atomically), so
-    a failure while drawing leaves every output untouched."""
-    from needleplan.io import write_csv, write_trajectory_json
-    from needleplan.plots.figures import png_bytes, write_png
+def _write_outputs(res: Any, samples: Any, out: dict[str, str | None], topts: outputs.TrajectoryOutputs) -> None:
+    """Write every file of the run into one OutputSet: all renamed into place together once
+    every one is complete, so a failure anywhere leaves every output untouched."""
+    from needleplan.io import OutputSet
+    from needleplan.plots.figures import png_bytes
 
     figures: list[tuple[Any, str]] = []
     if any(out[k] is not None for k in ("plot_joints", "plot_margins", "plot_path")):
@@ -229,13 +227,20 @@ def _write_outputs(res: Any, samples: Any, out: dict[str, str | None]) -> None:
             figures.append((plots.plot_insertion_margins(res, samples), out["plot_margins"]))
         if out["plot_path"] is not None:
             figures.append((plots.plot_insertion_path(res), out["plot_path"]))
-    pngs = [(png_bytes(fig), path) for fig, path in figures]
-    if out["out"] is not None:
-        write_csv(out["out"], samples)
-    if out["trajectory_json"] is not None:
-        write_trajectory_json(out["trajectory_json"], samples)
-    for data, path in pngs:
-        write_png(data, path)
+    paths = {k: v for k, v in out.items() if v is not None}
+
+    def animate(tmp: Any) -> None:
+        from needleplan.plots.animation import render_animation
+
+        seg = res.entry_choice.segment_mm
+        render_animation(res.robot, res.samples(outputs.animation_rate_hz(topts)), tmp, mode=res.mode,
+                         fps=topts.fps, size_px=topts.size_px, keep_outs=res.avoid, skin_mm=seg,
+                         line_mm=(res.entry_mm, res.target_mm), fmt=topts.animate_format)
+
+    with OutputSet() as files:
+        outputs.write_trajectory_files(files, paths, samples, res.robot, topts, animate)
+        for fig, path in figures:
+            files.add_bytes(path, png_bytes(fig))
 
 
 def format_summary(res: Any, report: dict[str, Any], out: dict[str, str | None]) -> str:
@@ -249,7 +254,7 @@ def format_summary(res: Any, report: dict[str, Any], out: dict[str, str | None])
         + ", ".join(f"{k} {v:.3f} s" for k, v in d.items()) + ")",
         f"line error <= {report['max_line_error_mm']:.2g} mm, axis through the entry within "
         f"{report['max_axis_error_mm']:.2g} mm; tip speed <= {report['max_tip_speed_mm_s']:.3f} mm/s",
-        f"margins: reach >= {report['min_reach_margin_mm']:.2f} mm, |type-2 index| >= {report['min_type2_index']:.3f}"
+        f"margins: reach >= {min(report['min_reach_margin_mm']):.2f} mm, |type-2 index| >= {report['min_type2_index']:.3f}"
         + (f", keep-out clearance {report['min_clearance_mm']:.2f} mm" if report["min_clearance_mm"] is not None
            else ""),
     ]
@@ -270,7 +275,8 @@ def format_summary(res: Any, report: dict[str, Any], out: dict[str, str | None])
         else:
             lines.append("runner-up region: none (the margin has one maximum on the segment)")
     for key, what in (("out", "trajectory CSV"), ("trajectory_json", "trajectory JSON"),
-                      ("plot_joints", "joint plot"), ("plot_margins", "margin plot"), ("plot_path", "path plot")):
-        if out[key] is not None:
+                      ("plot_joints", "joint plot"), ("plot_margins", "margin plot"), ("plot_path", "path plot"),
+                      ("rosbag", "rosbag2"), ("animate", "animation")):
+        if out.get(key) is not None:
             lines.append(f"wrote {what}: {out[key]}")
     return "\n".join(lines) + "\n"

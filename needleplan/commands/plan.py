@@ -8,13 +8,17 @@ Outputs (each written atomically, only after the plan succeeded):
 
 * a readable summary on stdout (or ``--json``);
 * ``--out FILE.csv``: the trajectory sampled at ``--rate`` Hz (mm, degrees, seconds);
-* ``--trajectory-json FILE.json``: JointTrajectory-like (radians, seconds);
-* ``--plot-joints / --plot-margins / --plot-path FILE.png``: figures.
+* ``--trajectory-json FILE.json``: a ROS 2 ``trajectory_msgs/msg/JointTrajectory`` (radians,
+  seconds as ``{sec, nanosec}``), ``--rosbag DIR``: the same message in a rosbag2;
+* ``--plot-joints / --plot-margins / --plot-path FILE.png``: figures; ``--animate FILE.gif``.
+
+All files of a run are renamed into place together, once every one is complete
+(:class:`needleplan.io.OutputSet`).
 
 Exit codes: 0 planned; 2 malformed input (nothing planned, nothing written); 3 refused
 (unreachable end pose, inside a margin, a type-2 singularity between start and goal, no
 feasible mode, solver failed): the reason on stderr, no file written or changed. Under
-``--json`` a refusal also prints ``{"status": "refused", "reason": ...}`` on stdout.
+``--json`` a refusal prints ``{"status": "refused", "reason": ...}`` on stdout (the CLI does).
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ import math
 import os
 from typing import TYPE_CHECKING, Any
 
-from needleplan.commands import common
+from needleplan.commands import common, outputs
 
 if TYPE_CHECKING:
     from needleplan.planning import PlanResult
@@ -66,7 +70,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"sampling rate of --out and --trajectory-json, Hz (default 100, at most {common.MAX_RATE_HZ:g})")
     p.add_argument("--out", metavar="FILE.csv", help="write the trajectory CSV (mm, deg, s) sampled at --rate")
     p.add_argument("--trajectory-json", metavar="FILE.json",
-                   help="write a JointTrajectory-like JSON (rad, s) sampled at --rate")
+                   help="write a ROS 2 trajectory_msgs/msg/JointTrajectory as JSON (rad, s) sampled at --rate")
+    outputs.add_ros_options(p)
     common.add_json_option(p)
     p.add_argument("--plot-joints", metavar="FILE.png",
                    help="figure: joint angle, velocity, acceleration and jerk over time with the limits")
@@ -74,19 +79,20 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="figure: reach margins, type-2 index and joint-limit usage over time")
     p.add_argument("--plot-path", metavar="FILE.png",
                    help="figure: the platform path over the workspace, the robot at start and goal")
+    outputs.add_animation_options(p)
     p.set_defaults(run=run)
 
 
-def output_paths(args: argparse.Namespace) -> dict[str, str]:
+def output_paths(args: argparse.Namespace, seen: dict[str, str] | None = None) -> dict[str, str]:
     """Validated output paths by attribute name, before anything is planned.
 
     Each must end in its extension, its folder must exist and be writable, it must not be a
-    folder itself, and no two outputs may share a file.
+    folder itself, and no two outputs may share a file (``seen``: real path -> option).
     """
     from needleplan.errors import InputError
 
     out: dict[str, str] = {}
-    seen: dict[str, str] = {}
+    seen = {} if seen is None else seen
     for flag, attr, ext in _OUTPUTS:
         value = getattr(args, attr)
         if value is None:
@@ -101,38 +107,27 @@ def output_paths(args: argparse.Namespace) -> dict[str, str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from needleplan.errors import InfeasibleError
     from needleplan.planning import plan
 
     start = common.pose_arg(args.start, "--from X,Y,PHI (mm, mm, deg)")
     goal = common.pose_arg(args.goal, "--to X,Y,PHI (mm, mm, deg)")
     mode = common.mode_arg(args.mode)
     rate = common.rate_arg(args.rate)
-    paths = output_paths(args)
+    taken: dict[str, str] = {}
+    paths = output_paths(args, taken)
+    topts = outputs.parse(args, taken)
     robot = common.load_robot(args.robot)
-    try:
-        result = plan(robot, start, goal, mode)
-    except InfeasibleError as exc:
-        if args.json:
-            common.print_json({"status": "refused", "error": type(exc).__name__,
-                               "reason": " ".join(str(exc).split()),
-                               "violations": [_violation(v) for v in exc.violations]})
-        raise
+    result = plan(robot, start, goal, mode)
 
     samples = result.sample_rate(rate)
-    figures = _figures(result, paths)                 # render everything before writing
-    _write(paths, samples, figures)
+    figures = _figures(result, paths)
+    _write(paths, samples, figures, result, topts)
+    files = {**paths, **topts.files()}
     if args.json:
-        common.print_json(report(result, samples, rate, auto=mode is None, files=paths))
+        common.emit_json(args, report(result, samples, rate, auto=mode is None, files=files))
     else:
-        print(summary(result, samples, rate, auto=mode is None, files=paths))
+        print(summary(result, samples, rate, auto=mode is None, files=files))
     return 0
-
-
-def _violation(v: Any) -> dict[str, Any]:
-    amount = float(v.amount)
-    return {"constraint": v.constraint, "leg": v.leg, "amount": amount if math.isfinite(amount) else None,
-            "unit": v.unit, "message": v.message}
 
 
 def _figures(result: PlanResult, paths: dict[str, str]) -> dict[str, Any]:
@@ -152,19 +147,23 @@ def _figures(result: PlanResult, paths: dict[str, str]) -> dict[str, Any]:
     return figs
 
 
-def _write(paths: dict[str, str], samples: Samples, figures: dict[str, Any]) -> None:
-    """Render the figures to PNG bytes, then write every file (each atomically): a failure
-    while drawing leaves every output untouched."""
-    from needleplan.io import write_csv, write_trajectory_json
-    from needleplan.plots.figures import png_bytes, write_png
+def _write(paths: dict[str, str], samples: Samples, figures: dict[str, Any], result: PlanResult,
+           topts: outputs.TrajectoryOutputs) -> None:
+    """Write every file of the run into one OutputSet: each to a temporary, all renamed into
+    place once every one is complete (a failure anywhere leaves every output untouched)."""
+    from needleplan.io import OutputSet
+    from needleplan.plots.figures import png_bytes
 
-    pngs = {attr: png_bytes(fig) for attr, fig in figures.items()}
-    if "out" in paths:
-        write_csv(paths["out"], samples)
-    if "trajectory_json" in paths:
-        write_trajectory_json(paths["trajectory_json"], samples)
-    for attr, data in pngs.items():
-        write_png(data, paths[attr])
+    def animate(tmp: Any) -> None:
+        from needleplan.plots.animation import render_animation
+
+        render_animation(result.robot, result.sample_rate(outputs.animation_rate_hz(topts)), tmp,
+                         mode=result.mode, fps=topts.fps, size_px=topts.size_px, fmt=topts.animate_format)
+
+    with OutputSet() as out:
+        outputs.write_trajectory_files(out, paths, samples, result.robot, topts, animate)
+        for attr, fig in figures.items():
+            out.add_bytes(paths[attr], png_bytes(fig))
 
 
 def _pose_dict(q: Any) -> dict[str, float]:
@@ -181,13 +180,12 @@ def report(result: PlanResult, samples: Samples, rate_hz: float, *, auto: bool,
     v = result.verification
     margins = [float(m) for m in result.min_reach_margin_mm]
     return {
-        "status": "ok",
+        **common.document("ok", "plan"),
         "mode": result.mode,
         "mode_chosen": "auto" if auto else "given",
         "duration_s": float(result.duration_s),
         "path_length_mm": float(result.path_length_mm),
-        "min_reach_margin_mm": min(margins),
-        "min_reach_margin_per_leg_mm": margins,
+        "min_reach_margin_mm": margins,                  # per leg, as PlanResult.min_reach_margin_mm
         "min_type2_index": float(result.min_type2_index),
         "plan_ms": float(result.plan_ms),
         "nlp_ms": float(result.nlp_ms),
@@ -244,7 +242,8 @@ def summary(result: PlanResult, samples: Samples, rate_hz: float, *, auto: bool,
     names = {"out": f"trajectory CSV, {len(samples)} rows at {rate_hz:g} Hz",
              "trajectory_json": f"JointTrajectory JSON, {len(samples)} points at {rate_hz:g} Hz",
              "plot_joints": "joint profiles figure", "plot_margins": "margins figure",
-             "plot_path": "path figure"}
+             "plot_path": "path figure", "rosbag": "rosbag2 with the JointTrajectory",
+             "animate": "animation"}
     for attr, path in files.items():
         lines.append(f"  wrote {path} ({names[attr]})")
     return "\n".join(lines)

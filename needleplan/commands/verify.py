@@ -13,10 +13,11 @@ from typing import TYPE_CHECKING
 from needleplan.commands.common import (
     add_json_option,
     add_robot_option,
+    document,
+    emit_json,
     load_robot,
     mode_arg,
     percents,
-    print_json,
 )
 
 if TYPE_CHECKING:
@@ -52,7 +53,12 @@ def run(args: argparse.Namespace) -> int:
     samples = read_trajectory_csv(args.file.strip())
     report = verify(robot, samples, mode=mode)
     if args.json:
-        print_json(report.to_dict())
+        d = report.to_dict()
+        d.pop("status")
+        doc = {**document("ok" if report.ok else "refused", "verify"), "valid": report.ok, **d}
+        if not report.ok:
+            doc["reason"] = "; ".join(report.reasons)
+        emit_json(args, doc)
     if report.ok:
         if not args.json:
             _summary(report, robot)

@@ -70,7 +70,7 @@ def _orientations_deg(args: argparse.Namespace) -> list[float]:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from needleplan.commands.common import load_robot, mode_arg, print_json
+    from needleplan.commands.common import document, emit_json, load_robot, mode_arg
     from needleplan.errors import InputError
     from needleplan.workspace_analysis import MAX_CELLS, inclusive_range, summary, workspace
 
@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
         _plot(res, plot, several_phi=len(args.phi) > 0 and args.phi_range is None)
     out = summary(res)
     if args.json:
-        print_json(out)
+        emit_json(args, {**document("ok", "workspace"), **out})
     else:
         sys.stdout.write(_text(out))
     return 0

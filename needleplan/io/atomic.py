@@ -52,8 +52,15 @@ def sweep_stale(target: Path) -> list[Path]:
     """Remove the temporaries of ``target`` left by processes that no longer run (a SIGKILL
     cannot be caught); returns what was removed. Another live process's temporaries stay."""
     folder = target.parent if str(target.parent) else Path(".")
-    pattern = re.compile(rf"^\.{re.escape(target.name)}\.np(\d+)-[0-9a-f]{{8}}\.tmp$")
-    removed = []
+    return sweep_folder(folder, target.name)
+
+
+def sweep_folder(folder: Path, name: str | None = None) -> list[Path]:
+    """Remove the temporaries in ``folder`` (of the target ``name``, or of any target) whose
+    process no longer runs; returns what was removed."""
+    target = re.escape(name) if name is not None else r".+"
+    pattern = re.compile(rf"^\.{target}\.np(\d+)-[0-9a-f]{{8}}\.tmp$")
+    removed: list[Path] = []
     try:
         entries = list(os.scandir(folder))
     except OSError:
@@ -82,16 +89,32 @@ def check_target(target: Path, *, folder_ok: bool = False) -> None:
         raise InputError(f"cannot write {target}: it is a folder")
 
 
-def new_temporary(target: Path) -> Path:
-    """Create an empty temporary file beside ``target`` (after sweeping stale ones)."""
+def new_temporary(target: Path, *, sweep: bool = True) -> Path:
+    """Create an empty temporary file beside ``target`` (after sweeping stale ones, unless
+    ``sweep`` is false: a batch sweeps its folder once)."""
     check_target(target)
-    sweep_stale(target)
+    if sweep:
+        sweep_stale(target)
     tmp = temporary_name(target)
     try:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     except OSError as exc:
         raise InputError(f"cannot write {target}: {exc.strerror or exc}") from None
     os.close(fd)
+    return tmp
+
+
+def write_temporary(target: Path, text: str) -> Path:
+    """Write ``text`` to a new temporary beside ``target`` and return its path (for another
+    process to rename, e.g. the batch command's parent); removed again if the write fails.
+    The folder is not swept (the caller sweeps it once)."""
+    tmp = new_temporary(target, sweep=False)
+    try:
+        with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+    except BaseException:
+        remove_temporary(tmp)
+        raise
     return tmp
 
 

@@ -10,7 +10,7 @@ nested messages as objects, ``builtin_interfaces`` times as ``{"sec", "nanosec"}
                  "time_from_start": {"sec": 0, "nanosec": 10000000}}, ...]}
 
 Positions are the trajectory's continuous joint angles as the library gives them (turns
-included, never wrapped into (-pi, pi]). Missing velocities or accelerations, and the
+included, never wrapped into (-pi, pi]; angles that another tool wrapped are unwrapped). Missing velocities or accelerations, and the
 effort, are empty lists: the message's way of saying "not given". A header stamp of zero
 tells a ``joint_trajectory_controller`` to start at once. Nothing else is in the file (the
 run's summary is the command's ``--json``).
@@ -122,7 +122,9 @@ def trajectory_message(samples: Samples, joint_names: Sequence[str] = DEFAULT_JO
     # a point less than 1 ns before the next one (the end time may follow the last regular
     # sample that closely) would share its stamp: the later one, the exact end, is kept
     keep = [k for k in range(len(ns)) if k == len(ns) - 1 or ns[k] < ns[k + 1]]
-    pos = _column(samples.theta_rad, "positions")
+    # continuous already; a jump of more than pi between two points (angles wrapped by another
+    # tool) is taken as a wrap, so that a follower never sees a jump of 2 pi
+    pos = _column(np.unwrap(np.asarray(samples.theta_rad, dtype=float), axis=0), "positions")
     vel = _column(samples.dtheta_rad_s, "velocities")
     acc = _column(samples.ddtheta_rad_s2, "accelerations")
     assert pos is not None

@@ -46,11 +46,11 @@ class OutputSet:
     """Files of one run, renamed into place together (use as a context manager).
 
     >>> with OutputSet() as out:                       # doctest: +SKIP
-    ...     out.write_text("move.csv", csv_text)
-    ...     out.write_bytes("move.png", png)
+    ...     out.add_text("move.csv", csv_text)
+    ...     out.add_bytes("move.png", png)
     ... # both renamed into place here; on an exception neither is touched
 
-    Every ``write_*`` call writes its temporary at once (so the memory of a large output is
+    Every ``add_*`` call writes its temporary at once (so the memory of a large output is
     freed); nothing replaces a target before :meth:`commit`. Leaving the ``with`` block
     normally commits, by an exception discards. Not shared between threads.
     """
@@ -82,7 +82,7 @@ class OutputSet:
         self._targets[key] = str(target)
         return target
 
-    def write_file(self, path: str | os.PathLike[str], write: Callable[[Path], object]) -> None:
+    def add_file(self, path: str | os.PathLike[str], write: Callable[[Path], object]) -> None:
         """Write ``path`` through ``write(temporary_path)`` (a writer that takes a file name).
 
         The temporary is removed when ``write`` raises.
@@ -96,31 +96,31 @@ class OutputSet:
             self.discard()
             raise
 
-    def write_text(self, path: str | os.PathLike[str], text: str) -> None:
+    def add_text(self, path: str | os.PathLike[str], text: str) -> None:
         """A text file (UTF-8, ``\\n`` line ends)."""
         def write(tmp: Path) -> None:
             with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
                 fh.write(text)
 
-        self.write_file(path, write)
+        self.add_file(path, write)
 
-    def write_stream(self, path: str | os.PathLike[str], write: Callable[[IO[str]], object]) -> None:
+    def add_stream(self, path: str | os.PathLike[str], write: Callable[[IO[str]], object]) -> None:
         """A text file that ``write`` fills through its open handle."""
         def opened(tmp: Path) -> None:
             with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
                 write(fh)
 
-        self.write_file(path, opened)
+        self.add_file(path, opened)
 
-    def write_bytes(self, path: str | os.PathLike[str], data: bytes) -> None:
+    def add_bytes(self, path: str | os.PathLike[str], data: bytes) -> None:
         """A binary file."""
         def write(tmp: Path) -> None:
             with open(tmp, "wb") as fh:
                 fh.write(data)
 
-        self.write_file(path, write)
+        self.add_file(path, write)
 
-    def write_folder(self, path: str | os.PathLike[str], write: Callable[[Path], object]) -> None:
+    def add_folder(self, path: str | os.PathLike[str], write: Callable[[Path], object]) -> None:
         """A folder output (a rosbag2): ``write(new_folder)`` creates a folder of the target's
         name inside a temporary folder beside it (so files named after the folder are named
         right); at the commit it replaces the previous folder of that name."""

@@ -108,4 +108,4 @@ def write_rosbag(path: str | os.PathLike[str], samples: Any, joint_names: Any = 
     message = trajectory_message(samples, joint_names, frame_id=frame_id)
     check_topic(topic)
     with OutputSet() as out:
-        out.write_folder(path, lambda tmp: write_bag_folder(tmp, message, topic))
+        out.add_folder(path, lambda tmp: write_bag_folder(tmp, message, topic))
