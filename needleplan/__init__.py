@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 __version__ = "0.1.0"
 
 if TYPE_CHECKING:
+    from .batch import plan_many
     from .errors import (
         AssemblyError,
         InfeasibleError,
@@ -33,7 +34,14 @@ if TYPE_CHECKING:
         VerificationError,
         Violation,
     )
-    from .io import read_trajectory_csv, write_csv, write_trajectory_json
+    from .io import (
+        OutputSet,
+        read_trajectory_csv,
+        trajectory_message,
+        write_csv,
+        write_rosbag,
+        write_trajectory_json,
+    )
     from .kinematics import (
         MODES,
         Assembly,
@@ -61,6 +69,7 @@ if TYPE_CHECKING:
         check_path,
         plan,
     )
+    from .plots.animation import render_animation
     from .robot import JointLimits, Needle, PlanningMargins, Robot
     from .samples import Samples
     from .timing import (
@@ -85,7 +94,10 @@ _EXPORTS = {
     **dict.fromkeys(("AssemblyError", "InfeasibleError", "InputError", "InsertionError", "MarginError",
                      "NeedlePlanError", "NoFeasibleModeError", "PlanningFailedError", "RobotFileError",
                      "SingularityError", "UnreachableError", "VerificationError", "Violation"), "errors"),
-    **dict.fromkeys(("read_trajectory_csv", "write_csv", "write_trajectory_json"), "io"),
+    "plan_many": "batch",
+    **dict.fromkeys(("OutputSet", "read_trajectory_csv", "trajectory_message", "write_csv", "write_rosbag",
+                     "write_trajectory_json"), "io"),
+    "render_animation": "plots.animation",
     **dict.fromkeys(("MODES", "Assembly", "IKResult", "Pose", "PoseLike", "fk", "ik", "jacobians", "joint_angles",
                      "reach_margins", "type2_index", "velocity_conditioning"), "kinematics"),
     **dict.fromkeys(("EntryCandidate", "EntryChoice", "InsertionResult", "KeepOut", "plan_insertion"), "needle"),
@@ -104,14 +116,15 @@ __all__ = [
     "Assembly", "AssemblyError", "Attempt", "Candidate", "EntryCandidate", "EntryChoice",
     "ExtraCoordinate", "Generator", "HalfPlaneGuard", "IKResult", "InfeasibleError", "InputError",
     "InsertionError", "InsertionResult", "JointLimits", "KeepOut", "Limits", "MODES", "MarginError",
-    "NLPSize", "Needle", "NeedlePlanError", "NoFeasibleModeError", "NoProposal", "Path",
+    "NLPSize", "Needle", "NeedlePlanError", "NoFeasibleModeError", "NoProposal", "OutputSet", "Path",
     "PathCheck", "PlanOptions", "PlanResult", "Planner", "PlanningFailedError", "PlanningMargins",
     "Pose", "PoseLike", "Proposal", "Reparam", "ReversedTrajectory", "Robot", "RobotFileError",
     "Samples", "SingularityError", "TimeLaw", "Timing", "Tolerances", "Trajectory",
     "UnreachableError", "VerificationError", "VerificationReport", "Violation", "WorkspaceResult",
     "check_path", "fk", "ik", "jacobians", "joint_angles", "orientation_workspace", "plan",
-    "plan_insertion", "reach_margins", "read_trajectory_csv", "time_parameterize", "type2_index",
-    "velocity_conditioning", "verify", "workspace", "write_csv", "write_trajectory_json",
+    "plan_insertion", "plan_many", "reach_margins", "read_trajectory_csv", "render_animation",
+    "time_parameterize", "trajectory_message", "type2_index", "velocity_conditioning", "verify",
+    "workspace", "write_csv", "write_rosbag", "write_trajectory_json",
 ]
 
 

@@ -146,6 +146,8 @@ class PlanTask:
         from needleplan.planning import plan
 
         doc = _head(req, req.line, req.index)
+        if req.start is None:            # a joint start: not planned here until the library has one
+            return {**doc, "status": "invalid", "error": "InputError", "reason": "from_joints is not supported yet"}
         try:
             res = plan(self.robot, req.start, req.goal, req.mode)
         except InfeasibleError as exc:

@@ -216,5 +216,5 @@ def _signals_held() -> Iterator[None]:
     finally:
         for s in held:
             signal.signal(s, previous[s])
-        for s in dict.fromkeys(arrived):
-            signal.raise_signal(s)
+        for signum in dict.fromkeys(arrived):
+            signal.raise_signal(signum)

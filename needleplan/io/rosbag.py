@@ -12,7 +12,7 @@ import os
 import re
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from ..errors import InputError
 from .joint_trajectory import MESSAGE_TYPE, trajectory_message
@@ -20,7 +20,7 @@ from .joint_trajectory import MESSAGE_TYPE, trajectory_message
 #: Where a ``joint_trajectory_controller`` named ``joint_trajectory_controller`` listens.
 DEFAULT_TOPIC = "/joint_trajectory_controller/joint_trajectory"
 #: rosbag2 metadata version written.
-BAG_VERSION = 8
+BAG_VERSION: Literal[8] = 8
 _TOKEN = r"[A-Za-z_][A-Za-z0-9_]*"
 _TOPIC = re.compile(rf"^/{_TOKEN}(/{_TOKEN})*$")
 

@@ -19,7 +19,6 @@ from ..errors import InputError
 from ..samples import Samples
 from .atomic import write_all
 
-
 # ---------------------------------------------------------------------------------------
 # Trajectory CSV (mm, degrees, seconds; the unit in every column name)
 # ---------------------------------------------------------------------------------------
