@@ -39,7 +39,7 @@ FORMATS = (".gif", ".mp4")
 FPS_RANGE = (1.0, 60.0)
 SIZE_RANGE_PX = (120, 2000)
 #: Most frames one animation may have (a long or slow trajectory gets a lower frame rate).
-MAX_FRAMES = 3000
+MAX_FRAMES = 1200
 DPI = 100.0
 LEG_COLOR, PLATFORM_COLOR, NEEDLE_COLOR, TRACE_COLOR = "tab:blue", "0.35", "black", "tab:purple"
 KEEP_OUT_COLOR, BODY_COLOR, SKIN_COLOR = "#d62728", "#f4c7a1", "#8c510a"
@@ -118,8 +118,12 @@ def _circles(keep_outs: Sequence[Any]) -> list[tuple[float, float, float]]:
     return out
 
 
-class _Scene:
-    """The figure and the artists that change from frame to frame."""
+class RobotScene:
+    """The figure of an animation: what does not move drawn once, the robot redrawn per frame.
+
+    Parameters as :func:`render_animation` (``size_px`` checked). :meth:`frame` gives the
+    pixels of one sample, :meth:`status` its text, :meth:`pixel` where a point (mm) lands.
+    """
 
     def __init__(self, robot: Robot, s: Samples, mode: str | None, size_px: tuple[int, int],
                  keep_outs: Sequence[Any], body: Any, skin_mm: Any, line_mm: Any, title: str | None) -> None:
@@ -157,7 +161,8 @@ class _Scene:
         (self.trace,) = ax.plot([], [], color=TRACE_COLOR, lw=1.4, zorder=7)
         self.legs = [ax.plot([], [], color=LEG_COLOR, lw=2.2, marker="o", ms=5, mfc="white", mec=LEG_COLOR,
                              zorder=5)[0] for _ in range(3)]
-        self.platform = ax.fill([0, 0, 0], [0, 0, 0], fc="0.85", ec=PLATFORM_COLOR, lw=1.6, alpha=0.8, zorder=4)[0]
+        # translucent, so that keep-outs, the skin and the target beneath stay in sight
+        self.platform = ax.fill([0, 0, 0], [0, 0, 0], fc=(0.7, 0.7, 0.7, 0.3), ec=PLATFORM_COLOR, lw=1.6, zorder=4)[0]
         (self.needle,) = ax.plot([], [], color=NEEDLE_COLOR, lw=2.0, solid_capstyle="butt", zorder=6)
         (self.tip_mark,) = ax.plot([], [], ls="none", marker="v", ms=5, color=NEEDLE_COLOR, zorder=7)
         self.clock = self.fig.text(0.02, top + 0.005, "", va="bottom", ha="left", fontsize=8, family="monospace")
@@ -219,18 +224,27 @@ class _Scene:
         self.needle.set_data([self.holder[k, 0], self.tip[k, 0]], [self.holder[k, 1], self.tip[k, 1]])
         self.tip_mark.set_data([self.tip[k, 0]], [self.tip[k, 1]])
         self.trace.set_data(self.q[: k + 1, 0], self.q[: k + 1, 1])
-        t = float(self.s.t_s[k])
-        phase = "" if self.phase is None else f", {self.phase[k]}"
-        self.clock.set_text(
-            f"t = {t:6.3f} s of {self.s.duration_s:.3f} s{phase}\n"
-            f"x = {self.q[k, 0]:7.2f} mm, y = {self.q[k, 1]:7.2f} mm, phi = {math.degrees(self.q[k, 2]):7.2f} deg\n"
-            f"smallest so far: reach margin {self.min_margin[k]:.2f} mm (leg {self.min_leg[k]}),\n"
-            f"                 |type-2 index| {self.min_type2[k]:.4f}")
+        self.clock.set_text(self.status(k))
         canvas = self.fig.canvas
         canvas.restore_region(self.background)
         for a in self.dynamic:
             self.fig.draw_artist(a)
         return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+
+    def status(self, k: int) -> str:
+        """The text of sample ``k``: time (and phase), pose, smallest margins up to it."""
+        t = float(self.s.t_s[k])
+        phase = "" if self.phase is None else f", {self.phase[k]}"
+        return (f"t = {t:6.3f} s of {self.s.duration_s:.3f} s{phase}\n"
+                f"x = {self.q[k, 0]:7.2f} mm, y = {self.q[k, 1]:7.2f} mm, phi = {math.degrees(self.q[k, 2]):7.2f} deg\n"
+                f"smallest so far: reach margin {self.min_margin[k]:.2f} mm (leg {self.min_leg[k]}),\n"
+                f"                 |type-2 index| {self.min_type2[k]:.4f}")
+
+    def pixel(self, xy_mm: Any) -> tuple[int, int]:
+        """(row, column) of the frame pixel where the point ``xy_mm`` (base frame) is drawn."""
+        x, y = self.ax.transData.transform(np.asarray(xy_mm, dtype=float))
+        return int(round(self.size[1] - y)), int(round(x))
 
 
 def _locator() -> Any:
@@ -298,7 +312,7 @@ def render_animation(robot: Robot, samples: Samples, path: str | os.PathLike[str
         fps = (MAX_FRAMES - 1) / duration
     if suffix == ".mp4":
         size = (size[0] - size[0] % 2, size[1] - size[1] % 2)       # H.264 in yuv420p: even sizes
-    scene = _Scene(robot, samples, mode, size, keep_outs, body, skin_mm, line_mm, title)
+    scene = RobotScene(robot, samples, mode, size, keep_outs, body, skin_mm, line_mm, title)
     frames = [scene.frame(int(k)) for k in frame_indices(np.asarray(samples.t_s), fps)]
     if suffix == ".gif":
         _write_gif(path, frames, fps)
@@ -337,4 +351,4 @@ def _write_mp4(path: str | os.PathLike[str], frames: list[np.ndarray], fps: floa
         raise RuntimeError(f"ffmpeg failed (exit {done.returncode}): {done.stderr.decode(errors='replace').strip()}")
 
 
-__all__ = ["check_format", "check_fps", "check_size", "ffmpeg_path", "frame_indices", "render_animation"]
+__all__ = ["RobotScene", "check_format", "check_fps", "check_size", "ffmpeg_path", "frame_indices", "render_animation"]
