@@ -1,0 +1,109 @@
+"""Outputs of one run belong together, under real kills of real processes: a run killed by
+SIGTERM or SIGINT while its files are being written leaves the previous run's set whole and
+no temporary; killed at any moment, the folder holds one run's set or the other's, never a
+mix; after a SIGKILL (which nothing can catch) the next run sweeps the temporaries left."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+NAMES = ("t.csv", "t.json", "a.gif")
+
+
+def argv(folder: Path, goal: str) -> list[str]:
+    return [sys.executable, "-m", "needleplan", "plan", "--from", "0,0,0", "--to", goal,
+            "--out", str(folder / "t.csv"), "--trajectory-json", str(folder / "t.json"),
+            "--animate", str(folder / "a.gif"), "--animate-size", "400x400"]
+
+
+def start(folder: Path, goal: str) -> subprocess.Popen[bytes]:
+    env = {**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"}
+    return subprocess.Popen(argv(folder, goal), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+
+
+def contents(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+@pytest.fixture(scope="module")
+def references(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, bytes]]:
+    """The complete sets of run A and run B (the outputs are deterministic, the GIF too)."""
+    out = {}
+    for name, goal in (("A", "30,20,10"), ("B", "60,60,30")):
+        folder = tmp_path_factory.mktemp(name)
+        proc = start(folder, goal)
+        assert proc.wait(timeout=120) == 0, proc.stderr.read() if proc.stderr else ""
+        out[name] = contents(folder)
+        assert sorted(out[name]) == sorted(NAMES)
+    assert all(out["A"][n] != out["B"][n] for n in NAMES)
+    return out
+
+
+def wait_for_temporary(folder: Path, name: str, proc: subprocess.Popen[bytes], timeout_s: float = 120.0) -> None:
+    """Return as soon as the temporary of ``name`` exists (the run is writing its set)."""
+    prefix = f".{name}.np{proc.pid}-"
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if any(p.startswith(prefix) for p in os.listdir(folder)):
+            return
+        assert proc.poll() is None, "the run ended before writing"
+        time.sleep(0.002)
+    raise AssertionError("no temporary appeared")
+
+
+def seed_with(folder: Path, files: dict[str, bytes]) -> None:
+    for n, data in files.items():
+        (folder / n).write_bytes(data)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_killed_while_writing_leaves_the_previous_set(sig: signal.Signals, tmp_path: Path,
+                                                      references: dict[str, dict[str, bytes]]) -> None:
+    """The animation is the last file written: when its temporary exists, the new CSV and
+    JSON are complete temporaries. A kill then must not leave them beside the old GIF."""
+    seed_with(tmp_path, references["A"])
+    proc = start(tmp_path, "60,60,30")
+    wait_for_temporary(tmp_path, "a.gif", proc)
+    assert sum(n.endswith(".tmp") for n in os.listdir(tmp_path)) == 3          # csv, json and gif pending
+    proc.send_signal(sig)
+    rc = proc.wait(timeout=60)
+    err = proc.stderr.read().decode() if proc.stderr else ""
+    assert rc == 128 + sig, err
+    assert err.strip() in ("needleplan: terminated", "needleplan: interrupted")
+    assert contents(tmp_path) == references["A"]                                 # whole, and nothing else
+
+
+@pytest.mark.parametrize("delay_s", [0.5, 1.2, 1.9, 2.6, 3.3])
+def test_killed_at_any_moment_leaves_one_set(delay_s: float, tmp_path: Path,
+                                             references: dict[str, dict[str, bytes]]) -> None:
+    seed_with(tmp_path, references["A"])
+    proc = start(tmp_path, "60,60,30")
+    time.sleep(delay_s)
+    proc.send_signal(signal.SIGTERM)
+    rc = proc.wait(timeout=60)
+    # 143: the CLI caught it; -15: it came before the CLI began (importing) or after it ended
+    assert rc in (0, 128 + signal.SIGTERM, -signal.SIGTERM)
+    assert contents(tmp_path) in (references["A"], references["B"])
+
+
+def test_after_a_sigkill_the_next_run_sweeps_the_temporaries(tmp_path: Path,
+                                                             references: dict[str, dict[str, bytes]]) -> None:
+    seed_with(tmp_path, references["A"])
+    proc = start(tmp_path, "60,60,30")
+    wait_for_temporary(tmp_path, "a.gif", proc)
+    proc.kill()
+    proc.wait(timeout=60)
+    files = contents(tmp_path)
+    assert {n: files[n] for n in NAMES} == references["A"]                      # the previous set is whole
+    assert len(files) == len(NAMES) + 3                                         # and what SIGKILL left
+    again = start(tmp_path, "60,60,30")
+    assert again.wait(timeout=120) == 0
+    assert contents(tmp_path) == references["B"]                                # swept
