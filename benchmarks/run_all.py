@@ -47,6 +47,8 @@ from collections.abc import Callable  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
 from typing import Any  # noqa: E402
 
+import bench_animation  # noqa: E402
+import bench_batch  # noqa: E402
 import bench_ik  # noqa: E402
 import bench_insertion  # noqa: E402
 import bench_plan  # noqa: E402
@@ -82,6 +84,8 @@ ROWS = (
     "CLI wall time",
     "Insertion plan, single entry, warm median",
     "Insertion plan, entry segment + keep-out, warm median",
+    "Animation, reference move, 20 frames/s GIF",
+    "Batch, 2 workers / 1 worker throughput",
     "Peak memory, CLI plan process",
     "Peak memory, benchmark process",
 )
@@ -92,6 +96,7 @@ COUNTS = {
     "ws_repeat": (20, 3), "ws_port_step": (6, 15), "ws_port_repeat": (3, 1),
     "plan_repeats": (30, 5), "pairs": (60, 4), "topp_pairs": (20, 4), "short_moves": (30, 3), "cli_repeats": (5, 3),
     "ins_repeats": (15, 3), "monotonicity": (200, 6), "branch_limit_sets": (4, 0),
+    "anim_repeats": (3, 1), "batch_requests": (1000, 40),
 }
 
 
@@ -330,6 +335,26 @@ def insertion_rows(f: dict[str, Any]) -> list[Row]:
     ]
 
 
+def animation_rows(f: dict[str, Any]) -> list[Row]:
+    w, h = f["size_px"]
+    return [Row(f"{label('Animation, reference move, 20 frames/s GIF')} ({f['frames']} frames, {w}×{h} px, "
+                f"render_animation of the plan sampled at 100 Hz; median of {f['first_repeats']} after a first run)",
+                f"{f['median_s']:.2f} s ({f['bytes'] / 1e6:.1f} MB)", f"≤ {bench_animation.GOAL_S:g} s",
+                f"warm plan() of the move {f['plan_ms']:.0f} ms; {f['median_s'] * 1e3 / f['frames']:.0f} ms per frame",
+                status(f["median_s"], bench_animation.GOAL_S))]
+
+
+def batch_rows(f: dict[str, Any]) -> list[Row]:
+    one, two = f["one"], f["two"]
+    return [Row(f"{label('Batch, 2 workers / 1 worker throughput')}: `needleplan batch` of {f['requests']:,} random "
+                f"moves ({two['ok']} planned, {two['refused']} refused), fresh processes, whole command",
+                f"**{f['ratio']:.2f}×** ({two['per_s']:.1f} requests/s in {two['wall_s']:.1f} s)",
+                f"≥ {bench_batch.GOAL_RATIO:g}× on {f['cores']} cores",
+                f"1 worker (plans in the command's process): {one['per_s']:.1f} requests/s in {one['wall_s']:.1f} s"
+                + ("" if f["same_outcomes"] else "; **outcomes differ**"),
+                status(f["ratio"], bench_batch.GOAL_RATIO, at_least=True))]
+
+
 def time_law_rows(mono: dict[str, Any], jerk: dict[str, Any] | None, br: dict[str, Any]) -> list[Row]:
     """Monotonicity in the limits, the jerk-to-infinity ratio and one row per branch."""
     w = mono["worst"]
@@ -496,6 +521,12 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
         figures["time_law"] = {"monotonicity": mono, "jerk_to_infinity": jerk, "branches": br}
         return time_law_rows(mono, jerk, br)
 
+    def anim() -> list[Row]:
+        return animation_rows(figures.setdefault("animation", bench_animation.measure(k["anim_repeats"])))
+
+    def batch() -> list[Row]:
+        return batch_rows(figures.setdefault("batch", bench_batch.measure(k["batch_requests"], _CALLER_ENV)))
+
     def labels(*starts: str) -> tuple[str, ...]:
         return tuple(label(x) for x in starts)
 
@@ -513,12 +544,15 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
     section("minimum-time option", labels("Option minimum_time=True"), option)
     section("insertion", labels("Insertion plan, single entry, warm median",
                                 "Insertion plan, entry segment + keep-out, warm median"), ins)
+    section("animation", labels("Animation, reference move, 20 frames/s GIF"), anim)
     # after every timing of plan(): its many plans would disturb them
     section("time law", labels("Time law, one limit raised", "Time law, jerk limit 100 times", "Time law branch"),
             timing)
     section("jerk-limited optimum", labels("Duration / TOPP-RA optimum, short moves",
                                            "Duration / TOPP-RA optimum, short moves the jerk limits allow under 1.3",
                                            "Duration / jerk-limited optimum"), references)
+    # subprocesses on both cores: last, so that they disturb no in-process timing
+    section("batch (subprocesses)", labels("Batch, 2 workers / 1 worker throughput"), batch)
     rss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     figures["self_maxrss_kib"] = rss_kib
     figures["self_maxrss_mib_after"] = rss
