@@ -152,7 +152,7 @@ def test_request_parser_recognises_a_joint_start() -> None:
 # the progress bar: on a terminal only
 # ---------------------------------------------------------------------------------------
 def _batch_process(tmp_path: Path, stderr: Any) -> subprocess.Popen[bytes]:
-    req = write_requests(tmp_path, ['{"from": [0, 0, 0], "to": [%d, 0, 0]}' % (5 + k) for k in range(6)])
+    req = write_requests(tmp_path, [json.dumps({"from": [0, 0, 0], "to": [5 + k, 0, 0]}) for k in range(6)])
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     return subprocess.Popen([sys.executable, "-m", "needleplan", "batch", str(req), "--out-dir", str(tmp_path / "o"),
                              "--workers", "1"], stdout=subprocess.PIPE, stderr=stderr, env=env)
