@@ -86,7 +86,8 @@ def test_single_move_files_are_a_valid_trajectory(tmp_path: Path) -> None:
     assert verify(Robot.default(), samples).ok
     doc = json.loads((tmp_path / "o" / "single_move.json").read_text())
     assert len(doc["points"]) == len(samples)
-    assert doc["duration_s"] == pytest.approx(samples.duration_s)
+    end = doc["points"][-1]["time_from_start"]
+    assert end["sec"] + 1e-9 * end["nanosec"] == pytest.approx(samples.duration_s, abs=1e-9)
 
 
 def test_sequence_is_one_continuous_trajectory(tmp_path: Path) -> None:
