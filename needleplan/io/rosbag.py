@@ -2,7 +2,7 @@
 
 Needs the ``ros`` extra (``pip install 'needleplan[ros]'``: the pure-Python ``rosbags``
 library, no ROS installation). The bag is a folder: sqlite3 storage, rosbag2 metadata
-version 8 (read by ROS 2 Iron and later), one connection on ``topic`` with CDR-serialised
+version 8 (the older of the two versions rosbags writes), one connection on ``topic`` with CDR-serialised
 ``trajectory_msgs/msg/JointTrajectory``, the same message as :func:`trajectory_message`.
 """
 
