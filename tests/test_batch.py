@@ -78,6 +78,7 @@ def test_results_in_request_order_bad_lines_named(tmp_path: Path, capsys: pytest
     assert "+*+" in reasons[9] and "exactly one of 'from'" in reasons[10]
     assert "JSON object" in reasons[11]
     assert r[0]["id"] == "reference" and r[6]["id"] == 8 and r[6]["mode"] == "+++"
+    assert "id" not in r[2]
     # every planned request has its CSV, and each CSV is a trajectory the verifier accepts
     names = sorted(p.name for p in out.iterdir())
     assert names == ["request-00001.csv", "request-00007.csv", "request-00011.csv", "results.jsonl"]

@@ -128,6 +128,7 @@ def test_batch_documents_validate(tmp_path: pathlib.Path, capsys: pytest.Capture
     check("batch", doc)
     lines = [json.loads(x) for x in (tmp_path / "out" / "results.jsonl").read_text().splitlines()]
     assert [x["status"] for x in lines] == ["ok", "refused", "invalid"]
+    assert lines[0]["id"] == 7 and lines[2]["id"] == "short"             # an invalid line keeps its id
     for x in lines:
         check("batch-result", x)
     reqs.write_text('{"from": [0, 0, 0], "to": [30, 20, 10]}\n')

@@ -211,8 +211,8 @@ def run(args: argparse.Namespace) -> int:
             if req.start_joints_deg is not None and not joint_start_supported():
                 raise InputError("from_joints is not supported yet")
         except InputError as exc:
-            results.append({**_head(None, line, index), "status": "invalid", "error": type(exc).__name__,
-                            "reason": " ".join(str(exc).split())})
+            results.append({**_head(None, line, index), **_given_id(text), "status": "invalid",
+                            "error": type(exc).__name__, "reason": " ".join(str(exc).split())})
             continue
         results.append(None)
         todo.append(req)
@@ -244,6 +244,17 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"needleplan batch: {counts['refused']} refused, {counts['invalid']} invalid "
                          f"(see {out_dir / RESULTS})\n")
     return code
+
+
+def _given_id(text: str) -> dict[str, Any]:
+    """``{"id": ...}`` of a line that is a JSON object with a usable id, else empty (so an
+    invalid line still carries its id when it has one)."""
+    try:
+        rid = json.loads(text).get("id")
+    except (ValueError, AttributeError, RecursionError):
+        return {}
+    ok = isinstance(rid, str | int) and not isinstance(rid, bool) and len(str(rid)) <= 200
+    return {"id": rid} if ok else {}
 
 
 def _plan_all(todo: list[BatchRequest], task: PlanTask, workers: int) -> list[dict[str, Any] | Exception]:

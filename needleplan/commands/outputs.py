@@ -78,7 +78,7 @@ class TrajectoryOutputs:
 
     def names(self, robot: Robot) -> tuple[str, str, str]:
         """The joint names of the messages: ``--joint-names``, else the robot's."""
-        return self.joint_names if self.joint_names is not None else tuple(robot.joint_names)  # type: ignore[return-value]
+        return self.joint_names if self.joint_names is not None else robot.joint_names
 
     def files(self) -> dict[str, str]:
         """The outputs by name, for the summaries and ``--json``."""
