@@ -107,3 +107,26 @@ def test_after_a_sigkill_the_next_run_sweeps_the_temporaries(tmp_path: Path,
     again = start(tmp_path, "60,60,30")
     assert again.wait(timeout=120) == 0
     assert contents(tmp_path) == references["B"]                                # swept
+
+
+def test_a_terminated_batch_leaves_the_previous_results(tmp_path: Path) -> None:
+    """SIGTERM while two workers write their CSVs: exit 143, the workers stop, the previous
+    run's results.jsonl and CSVs stay whole and no temporary is left."""
+    import json
+
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    out = tmp_path / "out"
+    small, big = tmp_path / "small.jsonl", tmp_path / "big.jsonl"
+    small.write_text(json.dumps({"from": [0, 0, 0], "to": [10, 0, 0]}) + "\n")
+    big.write_text("".join(json.dumps({"from": [0, 0, 0], "to": [k % 50, 20, 0]}) + "\n" for k in range(400)))
+    cmd = [sys.executable, "-m", "needleplan", "batch", "--out-dir", str(out), "--workers", "2"]
+    assert subprocess.run([*cmd, str(small)], env=env, capture_output=True).returncode == 0
+    before = contents(out)
+    proc = subprocess.Popen([*cmd, str(big)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    end = time.monotonic() + 120
+    while not any(n.startswith(".request-") for n in os.listdir(out)):            # workers are writing
+        assert proc.poll() is None and time.monotonic() < end
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=120) == 128 + signal.SIGTERM
+    assert contents(out) == before
