@@ -9,6 +9,10 @@ line in a fresh process with ``--workers 1`` (plans in that process) and ``--wor
 requests per second of the whole command's wall time (start-up, the pool, every worker's
 NLP build and the writes included). Baseline in the same run: the one-worker throughput.
 Goal: two workers >= 1.7 times one on a 2-core machine.
+
+What two cores give at the moment of the run is measured beside it: the throughput of two
+processes running the same pure-Python loop against one (2.0 on an idle 2-core machine; near 1
+when other jobs hold the cores, and then no batch can be faster with two workers).
 """
 
 from __future__ import annotations
@@ -41,6 +45,25 @@ def requests(n: int, seed: int = 11) -> list[str]:
     return out
 
 
+def _burn(n: int) -> float:
+    t0 = time.perf_counter()
+    s = 0
+    for i in range(n):
+        s += i * i
+    return time.perf_counter() - t0
+
+
+def machine_parallel_ratio(n: int = 10_000_000) -> float:
+    """Throughput of two processes running a CPU-bound loop, over one process's (the ceiling
+    of any two-worker speed-up at this moment)."""
+    import multiprocessing as mp
+
+    one = _burn(n)
+    with mp.get_context("spawn").Pool(2) as pool:
+        two = max(pool.map(_burn, [n, n]))
+    return 2.0 * one / two
+
+
 def run_batch(req: Path, out_dir: Path, workers: int, env: dict[str, str]) -> dict[str, Any]:
     t0 = time.perf_counter()
     done = subprocess.run([sys.executable, "-m", "needleplan", "batch", str(req), "--out-dir", str(out_dir),
@@ -59,12 +82,14 @@ def measure(n: int = 1000, env: dict[str, str] | None = None) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="needleplan_bench_batch_") as tmp:
         req = Path(tmp) / "requests.jsonl"
         req.write_text("\n".join(requests(n)) + "\n")
+        ceiling_before = machine_parallel_ratio()
         one = run_batch(req, Path(tmp) / "w1", 1, env)
         two = run_batch(req, Path(tmp) / "w2", 2, env)
+        ceiling_after = machine_parallel_ratio()
         same = (Path(tmp) / "w1" / "results.jsonl").read_text().count('"ok"') == \
             (Path(tmp) / "w2" / "results.jsonl").read_text().count('"ok"')
     return {"requests": n, "one": one, "two": two, "ratio": two["per_s"] / one["per_s"], "same_outcomes": same,
-            "cores": os.cpu_count()}
+            "cores": os.cpu_count(), "machine_ratio": (ceiling_before, ceiling_after)}
 
 
 def main() -> None:
@@ -75,7 +100,9 @@ def main() -> None:
         r = f[key]
         print(f"{r['workers']} worker(s): {f['requests']} requests in {r['wall_s']:.1f} s = {r['per_s']:.1f}/s "
               f"({r['ok']} planned, {r['refused']} refused)")
-    print(f"2 workers / 1 worker: {f['ratio']:.2f}x (goal >= {GOAL_RATIO:g}x, {f['cores']} cores)")
+    a, b = f["machine_ratio"]
+    print(f"2 workers / 1 worker: {f['ratio']:.2f}x (goal >= {GOAL_RATIO:g}x, {f['cores']} cores); two CPU-bound "
+          f"processes / one on this machine meanwhile: {a:.2f}x before, {b:.2f}x after")
 
 
 if __name__ == "__main__":

@@ -350,8 +350,9 @@ def batch_rows(f: dict[str, Any]) -> list[Row]:
                 f"moves ({two['ok']} planned, {two['refused']} refused), fresh processes, whole command",
                 f"**{f['ratio']:.2f}×** ({two['per_s']:.1f} requests/s in {two['wall_s']:.1f} s)",
                 f"≥ {bench_batch.GOAL_RATIO:g}× on {f['cores']} cores",
-                f"1 worker (plans in the command's process): {one['per_s']:.1f} requests/s in {one['wall_s']:.1f} s"
-                + ("" if f["same_outcomes"] else "; **outcomes differ**"),
+                f"1 worker (plans in the command's process): {one['per_s']:.1f} requests/s in {one['wall_s']:.1f} s; "
+                f"two CPU-bound processes / one on the machine meanwhile {f['machine_ratio'][0]:.2f}× before, "
+                f"{f['machine_ratio'][1]:.2f}× after (the ceiling)" + ("" if f["same_outcomes"] else "; **outcomes differ**"),
                 status(f["ratio"], bench_batch.GOAL_RATIO, at_least=True))]
 
 
