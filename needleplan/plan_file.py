@@ -67,6 +67,17 @@ def plan_document(motion: Motion) -> dict[str, Any]:
     }
 
 
+def plan_text(motion: Motion | Any) -> str:
+    """The plan file's text of a motion (or a PlanResult): one line of JSON.
+
+    Raises
+    ------
+    InputError
+        Not a motion or a plan.
+    """
+    return json.dumps(plan_document(as_motion(motion)), allow_nan=False, separators=(",", ":")) + "\n"
+
+
 def save_plan(motion: Motion | Any, path: str | FilePath) -> None:
     """Write a motion (or a PlanResult) as a plan file, atomically.
 
@@ -75,9 +86,10 @@ def save_plan(motion: Motion | Any, path: str | FilePath) -> None:
     InputError
         Not a motion or a plan.
     """
-    text = json.dumps(plan_document(as_motion(motion)), allow_nan=False, separators=(",", ":"))
+    text = plan_text(motion)
+
     def write(f: Any) -> None:
-        f.write(text + "\n")
+        f.write(text)
 
     atomic_write_text(path, write)
 

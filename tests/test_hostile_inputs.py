@@ -38,7 +38,8 @@ from needleplan import plan, verify
 from needleplan.cli import main
 from needleplan.commands.common import MAX_ROWS
 from needleplan.errors import InputError, RobotFileError
-from needleplan.io import MAX_CSV_BYTES, MAX_CSV_COLUMNS, MAX_CSV_VALUES, read_trajectory_csv
+from needleplan.io import read_trajectory_csv
+from needleplan.io.trajectory_csv import MAX_CSV_BYTES, MAX_CSV_COLUMNS, MAX_CSV_VALUES
 from needleplan.kinematics import Pose
 from needleplan.robot import (
     ACCELERATION_RANGE_DEG_S2,

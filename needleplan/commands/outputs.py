@@ -1,17 +1,193 @@
-"""Output files shared by the commands that produce a motion (plan, retime, stop): the
-options, their validation before anything is computed, the figures, the writes."""
+"""Outputs shared by the commands that produce a trajectory (``plan``, ``retime``, ``stop``,
+``insert``): the file options and their validation, the ROS 2 options, the animation
+options, the figures, and one :class:`OutputSet` for every file of the run.
+
+Every option is checked before anything is planned (exit 2 on a bad one): joint names of
+the wrong count, an ``--animate`` or ``--rosbag`` target that cannot be written, MP4 without
+ffmpeg, a rosbag2 without the ``ros`` extra. No numpy or matplotlib at import time.
+"""
 
 from __future__ import annotations
 
 import argparse
 import math
 import os
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from needleplan.commands import common
 
 if TYPE_CHECKING:
+    from needleplan.io import OutputSet
+    from needleplan.robot import Robot
     from needleplan.samples import Samples
+
+#: The topic of ``--rosbag`` unless ``--rosbag-topic`` says otherwise (needleplan.io.DEFAULT_TOPIC).
+DEFAULT_TOPIC = "/joint_trajectory_controller/joint_trajectory"
+DEFAULT_FPS = 20.0
+DEFAULT_SIZE = "640x640"
+
+
+def add_ros_options(p: argparse.ArgumentParser) -> None:
+    """``--joint-names``, ``--rosbag``, ``--rosbag-topic``."""
+    p.add_argument("--joint-names", metavar="A,B,C",
+                   help="joint names in --trajectory-json and --rosbag (default: the robot file's [robot] "
+                        "joint_names, else theta1,theta2,theta3)")
+    p.add_argument("--rosbag", metavar="DIR",
+                   help="write a rosbag2 folder holding the trajectory as one trajectory_msgs/msg/JointTrajectory, "
+                        "for ros2 bag play (needs the ros extra: pip install 'needleplan[ros]')")
+    p.add_argument("--rosbag-topic", metavar="TOPIC", default=DEFAULT_TOPIC,
+                   help=f"topic of --rosbag (default {DEFAULT_TOPIC})")
+
+
+def add_animation_options(p: argparse.ArgumentParser) -> None:
+    """``--animate``, ``--animate-fps``, ``--animate-size``."""
+    p.add_argument("--animate", metavar="FILE.gif",
+                   help="write an animation of the robot moving, with the time and the smallest margins so far "
+                        "(.gif, or .mp4 when ffmpeg is installed)")
+    p.add_argument("--animate-fps", metavar="FPS", default=f"{DEFAULT_FPS:g}",
+                   help=f"frames per second of motion time (default {DEFAULT_FPS:g}, at most 60)")
+    p.add_argument("--animate-size", metavar="WxH", default=DEFAULT_SIZE,
+                   help=f"frame size in px (default {DEFAULT_SIZE})")
+
+
+@dataclass(frozen=True)
+class TrajectoryOutputs:
+    """The checked ROS 2 and animation options of one run.
+
+    Attributes
+    ----------
+    joint_names : three str or None
+        From ``--joint-names``; None: the robot's.
+    rosbag : str or None
+    topic : str
+    animate : str or None
+    animate_format : str
+        ".gif" or ".mp4".
+    fps : float
+    size_px : (int, int)
+    """
+
+    joint_names: tuple[str, str, str] | None
+    rosbag: str | None
+    topic: str
+    animate: str | None
+    animate_format: str
+    fps: float
+    size_px: tuple[int, int]
+
+    def names(self, robot: Robot) -> tuple[str, str, str]:
+        """The joint names of the messages: ``--joint-names``, else the robot's."""
+        return self.joint_names if self.joint_names is not None else robot.joint_names
+
+    def files(self) -> dict[str, str]:
+        """The outputs by name, for the summaries and ``--json``."""
+        return {k: v for k, v in (("rosbag", self.rosbag), ("animate", self.animate)) if v is not None}
+
+
+def parse(args: argparse.Namespace, taken: dict[str, str]) -> TrajectoryOutputs:
+    """Check the ROS 2 and animation options; ``taken`` (real path -> option) holds the run's
+    other outputs, which these may not share (InputError)."""
+    from needleplan.errors import InputError
+    from needleplan.io import check_joint_names, check_topic
+
+    names = None
+    if args.joint_names is not None:
+        names = check_joint_names([n.strip() for n in args.joint_names.strip().split(",")])
+    topic = check_topic(args.rosbag_topic.strip())
+    rosbag = None if args.rosbag is None else rosbag_folder(args.rosbag)
+    animate, fmt = None, ".gif"
+    fps = _fps(args.animate_fps)
+    size = _size(args.animate_size)
+    if args.animate is not None:
+        from needleplan.plots.animation import check_format
+
+        animate = common.output_path("--animate", args.animate, None)
+        fmt = check_format(animate)
+    for flag, path in (("--rosbag", rosbag), ("--animate", animate)):
+        if path is None:
+            continue
+        key = os.path.realpath(path)
+        if key in taken:
+            raise InputError(f"{flag}: {path!r} is also the file of {taken[key]}")
+        taken[key] = flag
+    return TrajectoryOutputs(names, rosbag, topic, animate, fmt, fps, size)
+
+
+def rosbag_folder(value: str) -> str:
+    """A ``--rosbag`` folder: new, or a previous rosbag2 (it holds ``metadata.yaml``) to
+    replace; its parent must exist and be writable; the ``ros`` extra must be installed."""
+    from needleplan.errors import InputError
+    from needleplan.io.rosbag import rosbags_available
+
+    path = value.strip().rstrip("/") or value.strip()
+    if not path or not os.path.basename(path):
+        raise InputError(f"--rosbag: expected a folder name, got {value!r}")
+    parent = os.path.dirname(path) or "."
+    if not os.path.isdir(parent):
+        raise InputError(f"--rosbag: cannot write {path!r}: folder {parent!r} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise InputError(f"--rosbag: cannot write {path!r}: folder {parent!r} is not writable")
+    if os.path.lexists(path) and not (os.path.isdir(path) and not os.path.islink(path)
+                                      and os.path.isfile(os.path.join(path, "metadata.yaml"))):
+        raise InputError(f"--rosbag: {path!r} exists and is not a rosbag2 folder (no metadata.yaml); "
+                         "give a new folder name")
+    if not rosbags_available():
+        raise InputError("--rosbag needs the rosbags library: pip install 'needleplan[ros]'")
+    return path
+
+
+def _fps(text: str) -> float:
+    from needleplan.plots.animation import FPS_RANGE
+
+    (v,) = common.numbers(text, 1, "--animate-fps FPS")
+    if not FPS_RANGE[0] <= v <= FPS_RANGE[1]:
+        from needleplan.errors import InputError
+
+        raise InputError(f"--animate-fps: must be in [{FPS_RANGE[0]:g}, {FPS_RANGE[1]:g}] frames/s, got {text.strip()!r}")
+    return v
+
+
+def _size(text: str) -> tuple[int, int]:
+    from needleplan.errors import InputError
+    from needleplan.plots.animation import SIZE_RANGE_PX
+
+    parts = text.strip().lower().split("x")
+    lo, hi = SIZE_RANGE_PX
+    if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+        raise InputError(f"--animate-size: expected WIDTHxHEIGHT in px such as {DEFAULT_SIZE}, got {text.strip()!r}")
+    w, h = (int(p) for p in parts)
+    if not (lo <= w <= hi and lo <= h <= hi):
+        raise InputError(f"--animate-size: width and height must be in [{lo}, {hi}] px, got {text.strip()!r}")
+    return w, h
+
+
+def animation_rate_hz(opts: TrajectoryOutputs) -> float:
+    """Sampling rate of the animation's samples, Hz: a few per frame, so that the smallest
+    margins "so far" see the motion between frames too."""
+    return max(4.0 * opts.fps, 100.0)
+
+
+def write_trajectory_files(out: OutputSet, paths: dict[str, str], samples: Samples, robot: Robot,
+                           opts: TrajectoryOutputs, animate: Callable[[Any], Any] | None) -> None:
+    """Write the CSV (``paths["out"]``), the JointTrajectory JSON (``paths["trajectory_json"]``),
+    the rosbag2 and the animation (``animate(temporary_path)``) into ``out``."""
+    from needleplan.io import samples_to_csv_text, trajectory_json_text
+
+    names = opts.names(robot)
+    if "out" in paths:
+        out.add_text(paths["out"], samples_to_csv_text(samples))
+    if "trajectory_json" in paths:
+        out.add_text(paths["trajectory_json"], trajectory_json_text(samples, names))
+    if opts.rosbag is not None:
+        from needleplan.io import trajectory_message
+        from needleplan.io.rosbag import write_bag_folder
+
+        message = trajectory_message(samples, names)
+        out.add_folder(opts.rosbag, lambda tmp: write_bag_folder(tmp, message, opts.topic))
+    if opts.animate is not None and animate is not None:
+        out.add_file(opts.animate, animate)
 
 
 #: option -> (attribute, required extension)
@@ -28,13 +204,15 @@ _OUTPUTS = (
 
 
 def add_output_options(p: argparse.ArgumentParser) -> None:
-    """``--rate``, ``--out``, ``--trajectory-json``, ``--json``, the plots and ``--save-plan``."""
+    """``--rate``, ``--out``, ``--trajectory-json``, the ROS 2 options, ``--json``, the plots,
+    ``--save-plan`` and the animation options."""
     p.add_argument("--rate", metavar="HZ", default="100",
                    help=f"sampling rate of --out and --trajectory-json, Hz (default 100, at most {common.MAX_RATE_HZ:g}); "
                         f"lowered for a long motion to keep at most {common.MAX_ROWS} rows")
     p.add_argument("--out", metavar="FILE.csv", help="write the trajectory CSV (mm, deg, s) sampled at --rate")
     p.add_argument("--trajectory-json", metavar="FILE.json",
-                   help="write a JointTrajectory-like JSON (rad, s) sampled at --rate")
+                   help="write a ROS 2 trajectory_msgs/msg/JointTrajectory as JSON (rad, s) sampled at --rate")
+    add_ros_options(p)
     common.add_json_option(p)
     p.add_argument("--plot-joints", metavar="FILE.png",
                    help="figure: joint angle, velocity, acceleration and jerk over time with the limits")
@@ -45,18 +223,19 @@ def add_output_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--save-plan", metavar="FILE.json",
                    help="write the plan file (versioned JSON: robot, mode, path, time law, scaling, start joint "
                    "angles) that retime and stop read")
+    add_animation_options(p)
 
 
-def output_paths(args: argparse.Namespace) -> dict[str, str]:
+def output_paths(args: argparse.Namespace, seen: dict[str, str] | None = None) -> dict[str, str]:
     """Validated output paths by attribute name, before anything is planned.
 
     Each must end in its extension, its folder must exist and be writable, it must not be a
-    folder itself, and no two outputs may share a file.
+    folder itself, and no two outputs may share a file (``seen``: real path -> option).
     """
     from needleplan.errors import InputError
 
     out: dict[str, str] = {}
-    seen: dict[str, str] = {}
+    seen = {} if seen is None else seen
     for flag, attr, ext in _OUTPUTS:
         value = getattr(args, attr)
         if value is None:
@@ -68,12 +247,6 @@ def output_paths(args: argparse.Namespace) -> dict[str, str]:
         seen[key] = flag
         out[attr] = path
     return out
-
-
-def violation_json(v: Any) -> dict[str, Any]:
-    amount = float(v.amount)
-    return {"constraint": v.constraint, "leg": v.leg, "amount": amount if math.isfinite(amount) else None,
-            "unit": v.unit, "message": v.message}
 
 
 def render_figures(result: Any, paths: dict[str, str]) -> dict[str, Any]:
@@ -94,25 +267,38 @@ def render_figures(result: Any, paths: dict[str, str]) -> dict[str, Any]:
     return figs
 
 
-def write_outputs(paths: dict[str, str], samples: Samples, figures: dict[str, Any], motion: Any = None) -> None:
-    """Render the figures to PNG bytes, then write every file (each atomically): a failure
-    while drawing leaves every output untouched. ``motion``: what ``--save-plan`` saves."""
-    from needleplan.io import write_csv, write_trajectory_json
-    from needleplan.plots.figures import png_bytes, write_png
-
-    pngs = {attr: png_bytes(fig) for attr, fig in figures.items()}
-    if "save_plan" in paths:
-        from needleplan.plan_file import save_plan
-
-        save_plan(motion, paths["save_plan"])
-    if "out" in paths:
-        write_csv(paths["out"], samples)
-    if "trajectory_json" in paths:
-        write_trajectory_json(paths["trajectory_json"], samples)
-    for attr, data in pngs.items():
-        write_png(data, paths[attr])
+def check_outputs(args: argparse.Namespace) -> tuple[dict[str, str], TrajectoryOutputs]:
+    """Every output option of :func:`add_output_options`, checked before anything is
+    computed: the file paths by attribute, and the ROS 2 and animation options."""
+    taken: dict[str, str] = {}
+    paths = output_paths(args, taken)
+    return paths, parse(args, taken)
 
 
+def write_outputs(paths: dict[str, str], samples: Samples, figures: dict[str, Any], motion: Any,
+                  topts: TrajectoryOutputs) -> dict[str, str]:
+    """Write every file of the run into one OutputSet: each to a temporary, all renamed into
+    place once every one is complete (a failure anywhere leaves every output untouched).
+    ``motion``: a PlanResult or a Motion (what the animation draws and ``--save-plan``
+    saves). Returns every file written by option name."""
+    from needleplan.io import OutputSet
+    from needleplan.plots.figures import png_bytes
+
+    def animate(tmp: Any) -> None:
+        from needleplan.plots.animation import render_animation
+
+        render_animation(motion.robot, motion.sample_rate(animation_rate_hz(topts)), tmp,
+                         mode=motion.mode, fps=topts.fps, size_px=topts.size_px, fmt=topts.animate_format)
+
+    with OutputSet() as out:
+        write_trajectory_files(out, paths, samples, motion.robot, topts, animate)
+        for attr, fig in figures.items():
+            out.add_bytes(paths[attr], png_bytes(fig))
+        if "save_plan" in paths:
+            from needleplan.plan_file import plan_text
+
+            out.add_text(paths["save_plan"], plan_text(motion))
+    return {**paths, **topts.files()}
 
 
 def motion_report(motion: Any, samples: Samples, rate_hz: float, files: dict[str, str]) -> dict[str, Any]:
@@ -122,7 +308,7 @@ def motion_report(motion: Any, samples: Samples, rate_hz: float, files: dict[str
     v = motion.verification
     start, goal = motion.start.as_array(), motion.goal.as_array()
     return {
-        "status": "ok",
+        **common.document("ok", motion.kind if motion.kind != "retime" else "retime"),
         "kind": motion.kind,
         "mode": motion.mode,
         "robot_mode": motion.robot_mode,
@@ -131,7 +317,7 @@ def motion_report(motion: Any, samples: Samples, rate_hz: float, files: dict[str
         "start_offset_s": float(motion.start_offset_s),
         "scaling": {"velocity": motion.scaling.velocity, "acceleration": motion.scaling.acceleration,
                     "jerk": motion.scaling.jerk},
-        "min_reach_margin_per_leg_mm": [float(m) for m in v.min_reach_margin_mm],
+        "min_reach_margin_mm": [float(m) for m in v.min_reach_margin_mm],
         "min_type2_index": float(v.min_abs_type2_index),
         "samples": len(samples),
         "rate_hz": rate_hz,

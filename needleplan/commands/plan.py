@@ -7,17 +7,22 @@ acceleration and jerk limits (scaled by ``--velocity-scaling`` etc.); it starts 
 rest. ``--from-joints`` starts from the encoders' angles; a start inside its margins is
 planned out of them unless ``--strict-start``.
 
-Outputs (each written atomically, only after the plan succeeded):
+Outputs (only after the plan succeeded):
 
 * a readable summary on stdout (or ``--json``);
 * ``--out FILE.csv``: the trajectory sampled at ``--rate`` Hz (mm, degrees, seconds);
-* ``--trajectory-json FILE.json``: JointTrajectory-like (radians, seconds);
-* ``--plot-joints / --plot-margins / --plot-path FILE.png``: figures.
+* ``--trajectory-json FILE.json``: a ROS 2 ``trajectory_msgs/msg/JointTrajectory`` (radians,
+  seconds as ``{sec, nanosec}``), ``--rosbag DIR``: the same message in a rosbag2;
+* ``--plot-joints / --plot-margins / --plot-path FILE.png``: figures; ``--animate FILE.gif``;
+* ``--save-plan FILE.json``: the plan file that ``retime`` and ``stop`` read.
+
+All files of a run are renamed into place together, once every one is complete
+(:class:`needleplan.io.OutputSet`).
 
 Exit codes: 0 planned; 2 malformed input (nothing planned, nothing written); 3 refused
 (unreachable end pose, inside a margin, a type-2 singularity between start and goal, no
 feasible mode, solver failed): the reason on stderr, no file written or changed. Under
-``--json`` a refusal also prints ``{"status": "refused", "reason": ...}`` on stdout.
+``--json`` a refusal prints ``{"status": "refused", "reason": ...}`` on stdout (the CLI does).
 """
 
 from __future__ import annotations
@@ -65,7 +70,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from needleplan.errors import InfeasibleError
     from needleplan.planning import PlanOptions, plan
 
     start = common.start_arg(args)
@@ -74,26 +78,19 @@ def run(args: argparse.Namespace) -> int:
     options = PlanOptions(strict_start=args.strict_start, deadline_s=common.deadline_arg(args.deadline),
                           **common.scaling_args(args))
     rate = common.rate_arg(args.rate)
-    paths = outputs.output_paths(args)
+    paths, topts = outputs.check_outputs(args)
     robot = common.load_robot(args.robot)
-    try:
-        result = plan(robot, start, goal, mode, options=options)
-    except InfeasibleError as exc:
-        if args.json:
-            common.print_json({"status": "refused", "error": type(exc).__name__,
-                               "reason": " ".join(str(exc).split()),
-                               "violations": [outputs.violation_json(v) for v in exc.violations]})
-        raise
+    result = plan(robot, start, goal, mode, options=options)
 
     rate = common.output_rate(result.duration_s, rate)     # a long plan: sparser, not millions of rows
     samples = result.sample_rate(rate)
     figures = outputs.render_figures(result, paths)   # render everything before writing
-    outputs.write_outputs(paths, samples, figures, result)
+    files = outputs.write_outputs(paths, samples, figures, result, topts)
     chosen = "robot" if mode is None else "auto" if mode == "auto" else "given"
     if args.json:
-        common.print_json(report(result, samples, rate, chosen=chosen, files=paths))
+        common.emit_json(args, report(result, samples, rate, chosen=chosen, files=files))
     else:
-        print(summary(result, samples, rate, chosen=chosen, files=paths))
+        print(summary(result, samples, rate, chosen=chosen, files=files))
     return 0
 
 
@@ -112,7 +109,7 @@ def report(result: PlanResult, samples: Samples, rate_hz: float, *, chosen: str,
     v = result.verification
     margins = [float(m) for m in result.min_reach_margin_mm]
     return {
-        "status": "ok",
+        **common.document("ok", "plan"),
         "mode": result.mode,
         "mode_chosen": chosen,
         "robot_mode": result.robot_mode,
@@ -122,8 +119,7 @@ def report(result: PlanResult, samples: Samples, rate_hz: float, *, chosen: str,
                     "jerk": result.scaling.jerk},
         "duration_s": float(result.duration_s),
         "path_length_mm": float(result.path_length_mm),
-        "min_reach_margin_mm": min(margins),
-        "min_reach_margin_per_leg_mm": margins,
+        "min_reach_margin_mm": margins,                  # per leg, as PlanResult.min_reach_margin_mm
         "min_type2_index": float(result.min_type2_index),
         "plan_ms": float(result.plan_ms),
         "nlp_ms": float(result.nlp_ms),
@@ -186,7 +182,8 @@ def summary(result: PlanResult, samples: Samples, rate_hz: float, *, chosen: str
     names = {"out": f"trajectory CSV, {len(samples)} rows at {rate_hz:g} Hz",
              "trajectory_json": f"JointTrajectory JSON, {len(samples)} points at {rate_hz:g} Hz",
              "plot_joints": "joint profiles figure", "plot_margins": "margins figure",
-             "plot_path": "path figure", "save_plan": "plan file: retime and stop read it"}
+             "plot_path": "path figure", "save_plan": "plan file: retime and stop read it",
+             "rosbag": "rosbag2 with the JointTrajectory", "animate": "animation"}
     for attr, path in files.items():
         lines.append(f"  wrote {path} ({names[attr]})")
     return "\n".join(lines)

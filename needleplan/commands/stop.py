@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     if not math.isfinite(at):
         raise InputError(f"--at: must be a finite number of seconds, got {text!r}")
     rate = common.rate_arg(args.rate)
-    paths = outputs.output_paths(args)
+    paths, topts = outputs.check_outputs(args)
     robot = common.load_robot(args.robot) if args.robot is not None else None
     motion = load_plan(args.plan.strip(), robot)
     if not 0.0 <= at <= motion.duration_s:
@@ -53,11 +53,11 @@ def run(args: argparse.Namespace) -> int:
     rate = common.output_rate(result.duration_s, rate)     # a long motion: sparser, not millions of rows
     samples = result.sample_rate(rate)
     figures = outputs.render_figures(result, paths)
-    outputs.write_outputs(paths, samples, figures, result)
+    files = outputs.write_outputs(paths, samples, figures, result, topts)
     if args.json:
-        common.print_json(outputs.motion_report(result, samples, rate, paths))
+        common.emit_json(args, outputs.motion_report(result, samples, rate, files))
     else:
-        print(outputs.motion_summary(result, samples, paths,
+        print(outputs.motion_summary(result, samples, files,
                                      f"stopped: at t = {at:g} s of {motion.duration_s:.3f} s, at rest "
                                      f"{result.duration_s:.3f} s later"))
     return 0

@@ -243,8 +243,10 @@ def diagnose_ends(robot: Robot, start: np.ndarray, goal: np.ndarray, modes: Sequ
         if v:
             why[mode] = tuple(v)
         elif i0 * i1 < 0:
+            # both indices as the amounts (signed): what SingularityError.opposite_sides carries
             msg = opposite_sides_message(mode, i0, i1, f"the {what[0]}", f"the {what[1]}")
-            why[mode] = (Violation("type2_side", msg, None, min(abs(i0), abs(i1)), ""),)
+            why[mode] = (Violation("type2_side", msg, None, i0, ""),
+                         Violation("type2_side", f"type-2 index {i1:+.4f} at the {what[1]}", None, i1, ""))
         else:
             ok.append(ModeSide(mode, float(np.sign(i0)), i0))
     return EndsDiagnosis(tuple(ok), why, what)
@@ -261,8 +263,10 @@ def mode_refusal(diag: EndsDiagnosis, mode: str | None, hint_modes: Sequence[str
             else " No working mode has both ends feasible.")
     if mode is not None:
         v = diag.why[mode]
+        if v[0].constraint == "type2_side" and len(v) == 2 and v[1].constraint == "type2_side":
+            return SingularityError.opposite_sides(v[0].message + hint, v[0].amount, v[1].amount, diag.ends)
         if v[0].constraint == "type2_side":
-            return SingularityError(v[0].message + hint, v)
+            return SingularityError(v[0].message.rstrip(".") + "." + hint, v)
         return MarginError("; ".join(x.message for x in v) + "." + hint, v)
     msg = f"no working mode is feasible at both {diag.ends[0]} and {diag.ends[1]}: " + "; ".join(f"{m}: {r[0].message}" for m, r in diag.why.items())
     return NoFeasibleModeError(msg, tuple(Violation(r[0].constraint, f"{m}: {r[0].message}", r[0].leg, r[0].amount,

@@ -194,7 +194,8 @@ class Planner:
             tried = "; ".join(f"{a.mode} from {a.guess}: {a.status}{' (' + a.note + ')' if a.note else ''}"
                               for a in attempts)
             raise PlanningFailedError(f"no feasible path found in working mode(s) "
-                                      f"{', '.join(c.mode for c in candidates)}; tried: {tried}")
+                                      f"{', '.join(c.mode for c in candidates)}; tried: {tried}",
+                                      attempts=tuple(attempts))
         sol, side, chk = best
         return self._finish(req, side, sol.control_points, sol.cost, mode_costs, attempts, chk, t0)
 
@@ -339,7 +340,8 @@ class Deadline:
             return
         tried = "; ".join(f"{a.mode} from {a.guess}: {a.status}{' (' + a.note + ')' if a.note else ''}"
                           for a in attempts) or "nothing finished"
-        raise PlanningFailedError(f"no plan within {self.limit_s:g} s (stopped before {doing}); tried: {tried}")
+        raise PlanningFailedError(f"no plan within {self.limit_s:g} s (stopped before {doing}); tried: {tried}",
+                                  attempts=tuple(attempts))
 
 
 class _Request:
@@ -381,7 +383,7 @@ def get_planner(robot: Robot, options: PlanOptions | None = None) -> Planner:
     return _PLANNERS.get((robot, options or PlanOptions()))
 
 
-def plan(robot: Robot, start: PoseLike, goal: PoseLike, mode: str | None = None, *,
+def plan(robot: Robot, start: PoseLike | JointState, goal: PoseLike, mode: str | None = None, *,
          options: PlanOptions | None = None, initial_path: Path | None = None,
          guard: HalfPlaneGuard | None = None) -> PlanResult:
     """Plan, time and verify a motion (see :meth:`Planner.plan`); mm and radians.
