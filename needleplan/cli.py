@@ -14,7 +14,7 @@ import sys
 from collections.abc import Sequence
 
 #: Subcommands in the order ``--help`` lists them; each module defines register() and run().
-COMMANDS = ("ik", "fk", "workspace", "plan", "insert", "verify")
+COMMANDS = ("ik", "fk", "workspace", "plan", "insert", "session", "verify")
 
 EXIT_OK, EXIT_INPUT, EXIT_INFEASIBLE, EXIT_INTERNAL = 0, 2, 3, 1
 

@@ -115,3 +115,9 @@ class InsertionError(InfeasibleError):
     """An insertion request that has no answer for a needle-specific reason: every entry is
     blocked by a keep-out circle, the entry segment has zero length, or the target lies on
     the entry."""
+
+
+class CollisionError(InfeasibleError):
+    """A part of the robot (a link, the platform, the needle holder or shaft) would enter the
+    body or a keep-out, or the needle would enter the body elsewhere than at the entry;
+    ``violations`` names the part, the obstacle and by how much."""

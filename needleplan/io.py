@@ -14,7 +14,7 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -321,8 +321,10 @@ def _is_number(text: str) -> bool:
 # ---------------------------------------------------------------------------------------
 # JointTrajectory-like JSON (radians and seconds, as that convention has it)
 # ---------------------------------------------------------------------------------------
-def trajectory_json_text(samples: Samples, joint_names: Sequence[str] = ("theta1", "theta2", "theta3")) -> str:
-    """The JSON of :func:`write_trajectory_json` as a string (deterministic)."""
+def trajectory_json_text(samples: Samples, joint_names: Sequence[str] = ("theta1", "theta2", "theta3"),
+                         extra: Mapping[str, Any] | None = None) -> str:
+    """The JSON of :func:`write_trajectory_json` as a string (deterministic); ``extra``:
+    more top-level entries (JSON values, e.g. an insertion's ``phases``), after ``duration_s``."""
     if not isinstance(samples, Samples):
         raise InputError(f"expected Samples, got {type(samples).__name__}")
     names = [str(n) for n in joint_names]
@@ -337,11 +339,15 @@ def trajectory_json_text(samples: Samples, joint_names: Sequence[str] = ("theta1
         raise InputError("t_s has NaN or inf values; refusing to write them")
     cols = [(key, None if a is None else np.asarray(a, dtype=float).tolist()) for key, a in fields]
     t = np.asarray(samples.t_s, dtype=float).tolist()
-    head = {
+    head: dict[str, Any] = {
         "joint_names": names,
         "units": {"positions": "rad", "velocities": "rad/s", "accelerations": "rad/s^2", "time_from_start": "s"},
         "duration_s": float(t[-1]),
     }
+    for key, value in (extra or {}).items():
+        if key in head or key == "points":
+            raise InputError(f"extra entry {key!r} clashes with a standard entry of the trajectory JSON")
+        head[str(key)] = value
     lines = ["{"]
     for key, value in head.items():
         lines.append(f"  {json.dumps(key)}: {json.dumps(value, allow_nan=False)},")
@@ -361,6 +367,7 @@ def write_trajectory_json(
     path: str | os.PathLike[str],
     samples: Samples,
     joint_names: Sequence[str] = ("theta1", "theta2", "theta3"),
+    extra: Mapping[str, Any] | None = None,
 ) -> None:
     """Write a JointTrajectory-like JSON file atomically.
 
@@ -368,12 +375,13 @@ def write_trajectory_json(
     [rad x3], "velocities": [rad/s x3], "accelerations": [rad/s^2 x3], "time_from_start": s},
     ...]}``. Positions are unwrapped along time (continuous, so a follower never sees a
     jump of 2 pi at +-180 deg); missing velocities/accelerations are written as ``[]`` (the
-    JointTrajectory convention for "not given").
+    JointTrajectory convention for "not given"). ``extra`` adds top-level entries after
+    ``duration_s`` (an insertion writes its ``phases``: name, start and end time in s).
 
     Raises
     ------
     InputError
-        Bad joint names, non-finite values, unwritable folder.
+        Bad joint names, non-finite values, unwritable folder, an ``extra`` key that clashes.
     """
-    text = trajectory_json_text(samples, joint_names)
+    text = trajectory_json_text(samples, joint_names, extra)
     _write_all(path, text)

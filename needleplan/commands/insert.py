@@ -1,12 +1,13 @@
-"""`needleplan insert`: plan a needle insertion (approach, insertion, optional retraction).
+"""`needleplan insert`: plan a needle insertion (approach, insertion, dwell, retraction).
 
-The target and the entry (one skin point, or a stretch of skin from which the entry with the
-largest smallest margin is chosen) define the insertion line; keep-out circles must clear the
-needle shaft between entry and target. Every input and output path is checked before any
-planning; files are written only after the whole task was planned and verified, each
-atomically. Exit 2: malformed input; exit 3: a refusal that says which leg, circle or mode
-and where on the line (under ``--json`` a ``{"status": "refused", ...}`` document is still
-printed on stdout).
+The target and the entry (one skin point, a stretch of skin, or with ``--body`` and neither
+the body's whole boundary, on which the entry with the largest smallest margin is chosen)
+define the insertion line. The body (``--body``) only the needle shaft may enter, through
+the entry; nothing enters a keep-out (``--avoid`` circles, ``--avoid-polygon``), the shaft
+keeps ``--clearance`` from them. Every input and output path is checked before any planning;
+files are written only after the whole task was planned and verified, each atomically.
+Exit 2: malformed input; exit 3: a refusal that says which leg, part, keep-out or mode and
+where (under ``--json`` a ``{"status": "refused", ...}`` document is still printed on stdout).
 
 Units: mm and degrees on the command line and in the files; the JointTrajectory-like JSON
 is in radians and seconds.
@@ -27,27 +28,37 @@ DEFAULT_RATE_HZ = 100.0
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "insert",
-        help="plan a needle insertion: approach, insertion along the line, optional retraction",
+        help="plan a needle insertion: approach, insertion along the line, dwell, retraction",
         description="Plan a needle insertion to --target through --entry (or the best entry on "
-                    "--entry-segment), missing the --avoid circles: an approach to the pre-insertion "
-                    "pose (the tip --standoff mm before the entry, on the line), the insertion at the "
-                    "needle's speed limit, and with --retract the way back. mm and degrees.",
+                    "--entry-segment, or on the whole --body boundary), with every part of the robot out "
+                    "of the --body and the keep-outs: an approach to the pre-insertion pose (the tip "
+                    "--standoff mm before the entry, on the line), the insertion at the needle's speed "
+                    "limit, --dwell seconds at the target, and with --retract the way back. mm and degrees.",
     )
     p.add_argument("--target", metavar="X,Y", required=True, help="target (lesion), mm")
-    p.add_argument("--entry", metavar="X,Y", help="entry point on the skin, mm")
+    p.add_argument("--body", metavar="X1,Y1:X2,Y2:...",
+                   help="the patient, a polygon in mm (robot frame): only the needle shaft may enter it, "
+                        "through the entry; its boundary is the skin")
+    p.add_argument("--entry", metavar="X,Y", help="entry point on the skin (on the body's boundary within 0.5 mm), mm")
     p.add_argument("--entry-segment", metavar="X1,Y1:X2,Y2",
-                   help="accessible skin from (X1,Y1) to (X2,Y2), mm: the entry is chosen on it")
+                   help="accessible skin from (X1,Y1) to (X2,Y2), mm: the entry is chosen on it (along the "
+                        "body's boundary within 0.5 mm); with --body and neither option, on the whole boundary")
     p.add_argument("--avoid", metavar="X,Y,R", action="append", default=[],
                    help="keep-out circle, centre and radius in mm (repeatable)")
+    p.add_argument("--avoid-polygon", metavar="X1,Y1:X2,Y2:...", action="append", default=[],
+                   help="keep-out polygon in mm (repeatable)")
     p.add_argument("--clearance", metavar="MM", default="2",
-                   help="clearance of the needle shaft from every keep-out circle, mm (default 2)")
+                   help="clearance of the needle shaft from every keep-out, mm (default 2)")
     p.add_argument("--from", dest="start", metavar="X,Y,PHI",
                    help="start pose, mm, mm, deg (default 0,0,0: the platform centred, unrotated)")
     p.add_argument("--standoff", metavar="MM", default="10",
                    help="tip distance before the entry at the pre-insertion pose, mm (default 10)")
     p.add_argument("--retract", action="store_true", help="retract the needle to the pre-insertion pose")
-    p.add_argument("--mode", metavar="MODE", default="auto",
-                   help="working mode such as '+-+', or 'auto' (default): the best mode that serves every phase")
+    p.add_argument("--dwell", metavar="S", default="0",
+                   help="hold at the target this long before retracting, s (default 0)")
+    p.add_argument("--mode", metavar="MODE",
+                   help="working mode such as '+-+', or 'auto': the best mode in which every rule holds for every "
+                        "phase (default: the robot's working mode, robot file [assembly])")
     common.add_robot_option(p)
     p.add_argument("--rate", metavar="HZ", default=str(DEFAULT_RATE_HZ),
                    help=f"sampling rate of the written trajectory, Hz (default {DEFAULT_RATE_HZ:g})")
@@ -58,7 +69,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plot-joints", metavar="FILE.png", help="joint angles, velocities, accelerations and jerks over time")
     p.add_argument("--plot-margins", metavar="FILE.png", help="reach margins, type-2 index and limit use over time")
     p.add_argument("--plot-path", metavar="FILE.png",
-                   help="skin segment, keep-out circles, needle line, entry, target and the motion")
+                   help="body, skin, keep-outs, needle line, entry, target, the motion and the robot at its "
+                        "closest approach")
     p.set_defaults(run=run)
 
 
@@ -95,6 +107,16 @@ def _point(text: str, what: str) -> tuple[float, float]:
     return x, y
 
 
+def _points(text: str, what: str, least: int) -> list[tuple[float, float]]:
+    """'X1,Y1:X2,Y2:...' to at least ``least`` points (mm)."""
+    from needleplan.errors import InputError
+
+    parts = text.strip().split(":")
+    if len(parts) < least:
+        raise InputError(f"{what}: expected at least {least} points X,Y separated by ':', got {text.strip()!r}")
+    return [_point(q, what) for q in parts]
+
+
 def parse_request(args: argparse.Namespace) -> dict[str, Any]:
     """Validate every input and output of the command; the keyword arguments of
     :func:`needleplan.needle.plan_insertion` plus the output settings."""
@@ -102,18 +124,20 @@ def parse_request(args: argparse.Namespace) -> dict[str, Any]:
     from needleplan.errors import InputError
 
     target = _point(args.target, "--target X,Y (mm)")
-    if (args.entry is None) == (args.entry_segment is None):
-        raise InputError("give exactly one of --entry X,Y and --entry-segment X1,Y1:X2,Y2")
+    if args.entry is not None and args.entry_segment is not None:
+        raise InputError("give at most one of --entry X,Y and --entry-segment X1,Y1:X2,Y2")
+    if args.body is None and args.entry is None and args.entry_segment is None:
+        raise InputError("give --entry X,Y or --entry-segment X1,Y1:X2,Y2 (or --body to choose the entry on its boundary)")
     entry = _point(args.entry, "--entry X,Y (mm)") if args.entry is not None else None
     segment = None
     if args.entry_segment is not None:
-        parts = args.entry_segment.strip().split(":")
-        if len(parts) != 2:
+        pts = _points(args.entry_segment, "--entry-segment X1,Y1:X2,Y2 (mm)", 2)
+        if len(pts) != 2:
             raise InputError(f"--entry-segment: expected X1,Y1:X2,Y2 (two points separated by ':'), got "
                              f"{args.entry_segment.strip()!r}")
-        segment = (_point(parts[0], "--entry-segment X1,Y1:X2,Y2 (mm)"),
-                   _point(parts[1], "--entry-segment X1,Y1:X2,Y2 (mm)"))
-    avoid = []
+        segment = (pts[0], pts[1])
+    body = _points(args.body, "--body X1,Y1:X2,Y2:... (mm)", 3) if args.body is not None else None
+    avoid: list[Any] = []
     for text in args.avoid:
         x, y, r = common.numbers(text, 3, "--avoid X,Y,R (mm)")
         if r <= 0:
@@ -121,10 +145,16 @@ def parse_request(args: argparse.Namespace) -> dict[str, Any]:
         if max(abs(x), abs(y), r) > 1e6:
             raise InputError(f"--avoid: {text.strip()!r} is out of range (|value| <= 1e6 mm)")
         avoid.append((x, y, r))
+    for text in args.avoid_polygon:
+        avoid.append(_points(text, "--avoid-polygon X1,Y1:X2,Y2:... (mm)", 3))
     start = common.pose_arg(args.start, "--from X,Y,PHI (mm, mm, deg)") if args.start is not None else None
     standoff = _nonneg(args.standoff, "--standoff MM")
     clearance = _nonneg(args.clearance, "--clearance MM")
-    mode = common.mode_arg(args.mode)
+    dwell = _nonneg(args.dwell, "--dwell S")
+    if dwell > 3600:
+        raise InputError(f"--dwell: at most 3600 s, got {args.dwell.strip()!r}")
+    mode = None if args.mode is None else ("auto" if args.mode.strip() == "auto"
+                                           else common.mode_arg(args.mode, allow_auto=False))
     rate = common.rate_arg(args.rate)
     seen: dict[str, str] = {}
     outputs = {
@@ -134,9 +164,13 @@ def parse_request(args: argparse.Namespace) -> dict[str, Any]:
         "plot_margins": _output(args.plot_margins, "--plot-margins", ".png", seen),
         "plot_path": _output(args.plot_path, "--plot-path", ".png", seen),
     }
+    if body is not None:
+        from needleplan.collision import as_polygon
+
+        as_polygon(body, "--body")                     # malformed polygons are input errors
     return {"target": target, "entry": entry, "entry_segment": segment, "avoid": avoid, "start": start,
-            "standoff_mm": standoff, "clearance_mm": clearance, "retract": bool(args.retract), "mode": mode,
-            "rate_hz": rate, "outputs": outputs}
+            "body": body, "standoff_mm": standoff, "clearance_mm": clearance, "retract": bool(args.retract),
+            "dwell_s": dwell, "mode": mode, "rate_hz": rate, "outputs": outputs}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -148,8 +182,9 @@ def run(args: argparse.Namespace) -> int:
     robot = common.load_robot(args.robot)
     try:
         res = plan_insertion(robot, req["target"], entry=req["entry"], entry_segment=req["entry_segment"],
-                             avoid=req["avoid"], start=req["start"], standoff_mm=req["standoff_mm"],
-                             clearance_mm=req["clearance_mm"], retract=req["retract"], mode=req["mode"])
+                             avoid=req["avoid"], start=req["start"], body=req["body"], standoff_mm=req["standoff_mm"],
+                             clearance_mm=req["clearance_mm"], retract=req["retract"], dwell_s=req["dwell_s"],
+                             mode=req["mode"])
     except InfeasibleError as exc:
         if args.json:
             common.print_json({"status": "refused", "reason": " ".join(str(exc).split()),
@@ -189,25 +224,30 @@ def insertion_report(res: Any, samples: Any) -> dict[str, Any]:
         "target_mm": [float(v) for v in res.target_mm],
         "depth_mm": float(res.depth_mm),
         "mode": res.mode,
+        "robot_mode": res.robot.assembly.working_mode,
         "duration_s": float(res.duration_s),
         "phase_durations_s": res.phase_durations_s,
+        "phases": res.phase_list(),
         "max_line_error_mm": max(float(res.max_line_error_mm), float(np.max(lerr))),
         "min_reach_margin_mm": float(np.min(res.min_reach_margin_mm)),
         "min_type2_index": float(res.min_type2_index),
         "min_clearance_mm": num(res.min_clearance_mm),
         "max_axis_error_mm": max(float(res.max_axis_error_mm), float(np.max(aerr))),
         "max_tip_speed_mm_s": float(res.max_tip_speed_mm_s),
-        "approach_tip_guarded": bool(res.approach_tip_guarded),
-        "start_tip_side_mm": float(res.start_tip_side_mm),
+        "body": res.scene.body is not None,
+        "keep_outs": len(res.scene.keep_outs),
+        "closest": None if res.closest is None else res.closest.to_dict(),
         "needle_deg": math.degrees(res.direction_rad),
         "standoff_mm": float(res.standoff_mm),
+        "dwell_s": 0.0 if res.dwell is None else float(res.dwell.duration_s),
         "start": {"x_mm": res.start.x_mm, "y_mm": res.start.y_mm, "phi_deg": res.start.phi_deg},
         "pre_insertion": {"x_mm": res.pre_pose.x_mm, "y_mm": res.pre_pose.y_mm, "phi_deg": res.pre_pose.phi_deg},
         "final": {"x_mm": res.final_pose.x_mm, "y_mm": res.final_pose.y_mm, "phi_deg": res.final_pose.phi_deg},
-        "entry_choice": None if ch.segment_mm is None else {
+        "entry_choice": None if ch.skin is None else {
             "chosen": ch.chosen.to_dict(),
             "runner_up": None if ch.runner_up is None else ch.runner_up.to_dict(),
             "evaluations": ch.evaluations,
+            "on": ch.skin.describe(),
         },
         "samples": len(samples),
     }
@@ -233,7 +273,7 @@ def _write_outputs(res: Any, samples: Any, out: dict[str, str | None]) -> None:
     if out["out"] is not None:
         write_csv(out["out"], samples)
     if out["trajectory_json"] is not None:
-        write_trajectory_json(out["trajectory_json"], samples)
+        write_trajectory_json(out["trajectory_json"], samples, res.robot.joint_names, extra={"phases": res.phase_list()})
     for data, path in pngs:
         write_png(data, path)
 
@@ -241,34 +281,40 @@ def _write_outputs(res: Any, samples: Any, out: dict[str, str | None]) -> None:
 def format_summary(res: Any, report: dict[str, Any], out: dict[str, str | None]) -> str:
     """The readable summary printed without ``--json``."""
     e, t = report["entry_mm"], report["target_mm"]
-    d = report["phase_durations_s"]
+    mode = report["mode"] + ("" if report["mode"] == report["robot_mode"] else
+                             f" (the robot's working mode is {report['robot_mode']})")
     lines = [
         f"insertion: entry ({e[0]:.2f}, {e[1]:.2f}) mm -> target ({t[0]:.2f}, {t[1]:.2f}) mm, depth "
         f"{report['depth_mm']:.2f} mm, needle at {report['needle_deg']:.2f} deg, standoff {report['standoff_mm']:g} mm",
-        f"working mode {report['mode']}; duration {report['duration_s']:.3f} s ("
-        + ", ".join(f"{k} {v:.3f} s" for k, v in d.items()) + ")",
+        f"working mode {mode}; duration {report['duration_s']:.3f} s",
+        "phases: " + ", ".join(f"{p['name']} {p['start_s']:.3f}-{p['end_s']:.3f} s" for p in report["phases"]),
         f"line error <= {report['max_line_error_mm']:.2g} mm, axis through the entry within "
         f"{report['max_axis_error_mm']:.2g} mm; tip speed <= {report['max_tip_speed_mm_s']:.3f} mm/s",
         f"margins: reach >= {report['min_reach_margin_mm']:.2f} mm, |type-2 index| >= {report['min_type2_index']:.3f}"
-        + (f", keep-out clearance {report['min_clearance_mm']:.2f} mm" if report["min_clearance_mm"] is not None
-           else ""),
+        + (f", needle shaft to the keep-outs >= {report['min_clearance_mm']:.2f} mm"
+           if report["min_clearance_mm"] is not None else ""),
     ]
-    if report["approach_tip_guarded"]:
-        lines.append("approach: the needle tip stayed outside the skin line")
+    c = report["closest"]
+    if c is not None:
+        lines.append(f"closest approach: {c['part']} to {c['obstacle']}, {c['distance_mm']:.2f} mm ({c['margin_mm']:.2f} "
+                     f"mm beyond its rule) at t = {c['time_s']:.3f} s ({c['phase']})")
+    if report["body"]:
+        lines.append("the needle entered the body only through the entry; no part of the robot touched the body or a "
+                     "keep-out")
     else:
-        lines.append(f"approach: NOT guarded: the start pose has the needle tip "
-                     f"{-report['start_tip_side_mm']:.2f} mm beyond the skin line; start from outside to keep it out")
+        lines.append("approach: the needle tip stayed outside the skin line")
     ch = report["entry_choice"]
     if ch is not None:
         c = ch["chosen"]
-        lines.append(f"entry chosen at {100 * c['fraction']:.1f}% of the segment: smallest margin {c['margin_mm']:.2f} mm"
-                     f" ({ch['evaluations']} evaluations)")
+        lines.append(f"entry chosen on {ch['on']} at {100 * c['fraction']:.1f}%: smallest margin {c['margin_mm']:.2f} "
+                     f"mm ({ch['evaluations']} evaluations)")
         r = ch["runner_up"]
         if r is not None:
+            ok = "feasible" if r["feasible"] else "infeasible"
             lines.append(f"runner-up region at {100 * r['fraction']:.1f}% (({r['entry_mm'][0]:.2f}, "
-                         f"{r['entry_mm'][1]:.2f}) mm): smallest margin {r['margin_mm']:.2f} mm")
+                         f"{r['entry_mm'][1]:.2f}) mm): smallest margin {r['margin_mm']:.2f} mm ({ok})")
         else:
-            lines.append("runner-up region: none (the margin has one maximum on the segment)")
+            lines.append("runner-up region: none (the margin has one maximum)")
     for key, what in (("out", "trajectory CSV"), ("trajectory_json", "trajectory JSON"),
                       ("plot_joints", "joint plot"), ("plot_margins", "margin plot"), ("plot_path", "path plot")):
         if out[key] is not None:

@@ -39,10 +39,10 @@ Units: millimetres and radians in the library; the CLI speaks degrees.
 
 from __future__ import annotations
 
+from ..collision import KeepOut, Polygon, Scene
 from .entry import EntryCandidate, EntryChoice, EntryScores, choose_entry, entry_objective
 from .geometry import (
     InsertionLine,
-    KeepOut,
     insertion_line,
     line_errors,
     needle_direction,
@@ -50,8 +50,11 @@ from .geometry import (
     skin_half_plane,
     tip_position,
 )
-from .task import InsertionResult, concatenate_phases, plan_insertion
+from .result import Closest, Dwell, InsertionResult, concatenate_phases
+from .skin import Skin
+from .task import plan_insertion
 
-__all__ = ["EntryCandidate", "EntryChoice", "EntryScores", "InsertionLine", "InsertionResult", "KeepOut",
-           "choose_entry", "concatenate_phases", "entry_objective", "insertion_line", "line_errors",
-           "needle_direction", "plan_insertion", "pose_for_tip", "skin_half_plane", "tip_position"]
+__all__ = ["Closest", "Dwell", "EntryCandidate", "EntryChoice", "EntryScores", "InsertionLine", "InsertionResult",
+           "KeepOut", "Polygon", "Scene", "Skin", "choose_entry", "concatenate_phases", "entry_objective",
+           "insertion_line", "line_errors", "needle_direction", "plan_insertion", "pose_for_tip", "skin_half_plane",
+           "tip_position"]

@@ -1,4 +1,5 @@
-"""Why an insertion line cannot be used: which leg fails at what depth, which circle blocks."""
+"""Why an insertion cannot be done: which leg fails at what depth, which keep-out blocks, which
+part of the robot meets the body or a keep-out, and in which working modes none does."""
 
 from __future__ import annotations
 
@@ -8,7 +9,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from .. import kinematics as kin
+from ..collision import Scene, describe_margin, pose_margins
+from ..collision.parts import SHAFT
 from ..errors import (
+    CollisionError,
     InfeasibleError,
     InsertionError,
     MarginError,
@@ -16,8 +20,10 @@ from ..errors import (
     UnreachableError,
     Violation,
 )
+from ..kinematics import MODES
+from ..planning.diagnosis import fmt_pose, mode_violations, pose_violations
 from ..robot import Robot
-from .geometry import InsertionLine, KeepOut
+from .geometry import InsertionLine, insertion_line
 
 
 # ---------------------------------------------------------------------------------------
@@ -119,12 +125,17 @@ def line_refusal(robot: Robot, line: InsertionLine, modes: Sequence[tuple[str, f
     return None
 
 
-def blocked_refusal(line: InsertionLine, circles: Sequence[KeepOut], clearance_mm: float, prefix: str) -> InsertionError | None:
-    """The refusal for a shaft that misses a keep-out circle by less than ``clearance_mm``,
-    or None."""
+def blocked_refusal(robot: Robot, line: InsertionLine, scene: Scene, prefix: str) -> InsertionError | None:
+    """The refusal for a needle shaft (swept from the pre-insertion holder to the target) that
+    misses a keep-out by less than the scene's clearance, or None."""
+    from .line_rules import segment_margins
+
+    clearance_mm = scene.clearance_mm
+    first = 1 if scene.body is not None else 0
+    holder = line.entry_mm - (line.standoff_mm + robot.needle.shaft_length_mm) * line.direction
     bad = []
-    for i, c in enumerate(circles):
-        gap = float(c.gap_mm(line.entry_mm, line.target_mm))
+    for i, c in enumerate(scene.keep_outs):
+        gap = float(segment_margins(scene, holder[None], line.target_mm[None], [first + i])[0, 0])
         short = clearance_mm - gap
         if short > 0:
             bad.append((i, c, gap, short))
@@ -136,3 +147,75 @@ def blocked_refusal(line: InsertionLine, circles: Sequence[KeepOut], clearance_m
     return InsertionError(prefix + f"the needle from ({line.entry_mm[0]:.2f}, {line.entry_mm[1]:.2f}) to "
                           f"({line.target_mm[0]:g}, {line.target_mm[1]:g}) mm is blocked: " + "; ".join(parts),
                           tuple(Violation("keep_out", p, None, s, "mm") for p, (_, _, _, s) in zip(parts, bad, strict=True)))
+
+
+# ---------------------------------------------------------------------------------------
+# Collisions: which part meets which obstacle, where, in which modes every part stays out
+# ---------------------------------------------------------------------------------------
+def start_collisions(robot: Robot, scene: Scene, start: np.ndarray, mode: str) -> list[Violation]:
+    """The approach rules the start pose breaks in ``mode`` (a part in the body or a
+    keep-out, the needle in the body)."""
+    if scene.empty:
+        return []
+    m = pose_margins(robot, scene, np.asarray(start, dtype=float)[None], mode, "approach")[0]
+    out = []
+    for i, o in zip(*np.nonzero(m < -1e-9), strict=True):
+        what = describe_margin(robot, scene, int(i), int(o), float(m[i, o]), "approach")
+        out.append(Violation("collision", f"at the start pose {fmt_pose(start)} {what} in working mode {mode}", None,
+                             -float(m[i, o]), "mm"))
+    return out
+
+
+def line_collision(robot: Robot, scene: Scene, line: InsertionLine, mode: str, prefix: str = "",
+                   samples: int = 401) -> CollisionError | None:
+    """The refusal for a line along which a link, the platform or the holder meets the body or
+    a keep-out in ``mode`` (the worst depth of each part and obstacle), or None."""
+    if scene.empty:
+        return None
+    z = np.linspace(-line.standoff_mm, line.depth_mm, samples)
+    m = pose_margins(robot, scene, line.poses_at_depth(robot, z), mode, "line")
+    m[:, SHAFT] = np.inf                  # the shaft's rules are the skin and keep-out checks
+    if not np.any(m < 0):
+        return None
+    parts, viol = [], []
+    for i, o in zip(*np.nonzero(np.min(m, axis=0) < 0), strict=True):
+        k = int(np.argmin(m[:, i, o]))
+        what = describe_margin(robot, scene, int(i), int(o), float(m[k, i, o]), "line")
+        parts.append(f"{what} at depth {_depth_txt(float(z[k]))}")
+        viol.append(Violation("collision", parts[-1], None, -float(m[k, i, o]), "mm"))
+    order = np.argsort([-v.amount for v in viol])
+    parts = [parts[j] for j in order]
+    return CollisionError(f"{prefix}on the insertion line in working mode {mode}: " + "; ".join(parts),
+                          tuple(viol[j] for j in order))
+
+
+def modes_clear(robot: Robot, scene: Scene, start: np.ndarray, target: np.ndarray | None = None,
+                entry: np.ndarray | None = None, standoff_mm: float = 0.0) -> list[str]:
+    """The working modes in which the start pose is feasible and every part stays out of the
+    body and the keep-outs at the start (and along the line from ``entry`` to ``target``)."""
+    from .entry import entry_objective
+
+    out: list[str] = []
+    if pose_violations(robot, start, "start"):
+        return out
+    idx = kin.type2_indices(robot, start, list(MODES))
+    for k, mode in enumerate(MODES):
+        if mode_violations(robot, start, "start", mode, float(idx[k])) or start_collisions(robot, scene, start, mode):
+            continue
+        if target is not None and entry is not None:
+            sc = entry_objective(robot, target, np.asarray(entry, dtype=float)[None], standoff_mm=standoff_mm,
+                                 scene=scene, modes=[(mode, float(np.sign(idx[k])))])
+            if not min(sc.parts_mm[0], sc.type2_mm[0], sc.reach_mm[0]) >= 0:
+                continue
+            line = insertion_line(robot, entry, target, standoff_mm)
+            if line_collision(robot, scene, line, mode, samples=101) is not None:
+                continue
+        out.append(mode)
+    return out
+
+
+def with_modes(exc: InfeasibleError, modes: Sequence[str]) -> InfeasibleError:
+    """The same refusal, its message ending with the modes in which every part stays out."""
+    tail = (f"; working modes in which every part stays out: {', '.join(modes)}" if modes
+            else "; no working mode keeps every part out")
+    return type(exc)(str(exc) + tail, exc.violations)

@@ -10,22 +10,25 @@ from typing import Any
 import numpy as np
 
 from .. import kinematics as kin
-from ..errors import InputError, InsertionError
+from ..collision import Polygon, Scene, as_scene
+from ..collision.geometry import point_segment
 from ..robot import Robot
 from .geometry import (
     DEFAULT_CLEARANCE_MM,
     DEFAULT_STANDOFF_MM,
     DEPTH_SAMPLES,
-    MIN_DEPTH_MM,
     SCAN_POINTS,
-    as_keep_outs,
+    SCAN_POINTS_OUTLINE,
     as_point,
     as_standoff,
-    pose_for_tip,
-    segment_distance,
 )
+from .line_rules import LineFrames, LineTerms, line_terms
+from .skin import Skin, as_segment
 
-_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+#: The refinement of the entry stops when its grid steps are this short, mm of skin.
+ENTRY_TOL_MM = 0.05
+#: Entries per bracket and round of that refinement.
+REFINE_POINTS = 9
 
 
 # ---------------------------------------------------------------------------------------
@@ -33,39 +36,54 @@ _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 # ---------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class EntryScores:
-    """Margins of insertion lines, one value per line (all mm; larger is safer).
+    """Margins of insertion lines, one value per line (all mm; larger is safer; >= 0 keeps
+    every rule of the line).
 
     Attributes
     ----------
     total_mm : ndarray, shape (K,)
-        The objective: ``min(reach_mm, type2_mm, clearance_mm)``; -inf for a line of zero
-        depth.
+        The objective: the smallest of the terms below (the mode terms of the best mode);
+        -inf for a line of zero depth.
     reach_mm : ndarray, shape (K,)
         Smallest reach margin of any leg anywhere on the line minus ``reach_margin_mm``
         (exact: a platform point moves on a straight segment).
     type2_mm : ndarray, shape (K,)
-        ``(sign |index| - type2_min) * rho`` at the depth samples, smallest over depth,
-        best over the candidate modes (rho: the platform's mean radius; the sign is each
-        mode's sign at the start, so a line on the other side of a singularity scores
-        negative).
+        ``(sign |index| - type2_min) * rho`` at the depth samples, smallest over depth, in
+        the best mode (rho: the platform's mean radius; the sign is each mode's sign at the
+        start, so a line on the other side of a singularity scores negative).
     clearance_mm : ndarray, shape (K,)
-        Smallest distance of the segment E-T from a circle minus the radius and
-        ``clearance_mm`` (+inf without circles).
+        Smallest distance of the swept needle shaft from a keep-out less ``clearance_mm``
+        (+inf without keep-outs).
+    skin_mm : ndarray, shape (K,)
+        The body's rules (:attr:`needleplan.needle.line_rules.LineTerms.skin_mm`; +inf
+        without a body).
+    parts_mm : ndarray, shape (K,)
+        Smallest margin of the links', the platform's and the holder's rules along the
+        line in the best mode (sampled; at most 30 mm).
     best_mode : list of str
-        The candidate mode with the best ``type2_mm`` per line.
+        The candidate mode with the best ``min(type2_mm, parts_mm)`` per line.
+    terms : LineTerms
+        The line rules' parts, per candidate mode.
     """
 
     total_mm: np.ndarray
     reach_mm: np.ndarray
     type2_mm: np.ndarray
     clearance_mm: np.ndarray
+    skin_mm: np.ndarray
+    parts_mm: np.ndarray
     best_mode: list[str]
+    terms: LineTerms
+
+
+def _scene(scene: Scene | None, body: Any, avoid: Sequence[Any], clearance_mm: float) -> Scene:
+    return scene if scene is not None else as_scene(body, avoid, clearance_mm)
 
 
 def entry_objective(robot: Robot, target_mm: Any, entries_mm: Any, *,
                     standoff_mm: float = DEFAULT_STANDOFF_MM, avoid: Sequence[Any] = (),
-                    clearance_mm: float = DEFAULT_CLEARANCE_MM,
-                    modes: Sequence[tuple[str, float]] = (("+++", 1.0),),
+                    clearance_mm: float = DEFAULT_CLEARANCE_MM, body: Polygon | Any = None,
+                    scene: Scene | None = None, modes: Sequence[tuple[str, float]] = (("+++", 1.0),),
                     depth_samples: int = DEPTH_SAMPLES) -> EntryScores:
     """Margins of the insertion lines from each entry in ``entries_mm`` to the target.
 
@@ -73,6 +91,8 @@ def entry_objective(robot: Robot, target_mm: Any, entries_mm: Any, *,
     ----------
     target_mm : (2,)
     entries_mm : array_like, shape (K, 2)
+    avoid, clearance_mm, body : keep-outs, the shaft's clearance and the body (see
+        :class:`needleplan.collision.Scene`), or ``scene`` instead of them.
     modes : sequence of (mode, sign)
         Candidate working modes and the sign of the type-2 index they must keep (the
         sign at the start pose).
@@ -84,68 +104,58 @@ def entry_objective(robot: Robot, target_mm: Any, entries_mm: Any, *,
     EntryScores
     """
     t = as_point(target_mm, "target")
-    e = np.asarray(entries_mm, dtype=float).reshape(-1, 2)
-    s = as_standoff(standoff_mm)
-    circles = as_keep_outs(avoid)
-    v = t - e
-    depth = np.hypot(v[:, 0], v[:, 1])
-    ok = depth >= MIN_DEPTH_MM
-    d = v / np.where(ok, depth, 1.0)[:, None]
-    d[~ok] = (1.0, 0.0)
-    alpha = np.arctan2(d[:, 1], d[:, 0])
-    phi = alpha - robot.needle.axis_rad
-    c, sn = np.cos(phi), np.sin(phi)
+    sc = _scene(scene, body, avoid, clearance_mm)
+    fr = LineFrames.of(robot, t, np.asarray(entries_mm, dtype=float).reshape(-1, 2), as_standoff(standoff_mm))
+    k_n = fr.entry.shape[0]
+    c, sn = np.cos(fr.alpha - robot.needle.axis_rad), np.sin(fr.alpha - robot.needle.axis_rad)
     # platform points relative to the tip, (K, 3, 2): Rot(phi) (b_i - tip_mm)
     rel = robot.platform_xy - np.asarray(robot.needle.tip_mm)
     rx, ry = kin.platform_point(0.0, 0.0, c[:, None], sn[:, None], rel[:, 0], rel[:, 1])
-    tip0 = e - s * d
-    p0 = tip0[:, None, :] + np.stack([rx, ry], axis=-1)            # pre-insertion
-    p1 = t[None, None, :] + np.stack([rx, ry], axis=-1)            # final
+    off = np.stack([rx, ry], axis=-1)
+    p0, p1 = fr.pre_tip[:, None, :] + off, t[None, None, :] + off                 # pre-insertion, final
     base = robot.base_xy
-    dmin = segment_distance(base, p0, p1)                          # (K, 3)
+    dmin = point_segment(base, p0, p1)[0]                                            # (K, 3)
     dmax = np.maximum(np.linalg.norm(p0 - base, axis=-1), np.linalg.norm(p1 - base, axis=-1))
     reach = np.min(np.minimum(kin.reach_terms(dmax, robot.l1, robot.l2)[0],
                               kin.reach_terms(dmin, robot.l1, robot.l2)[1]), axis=1)
     reach = reach - robot.planning.reach_margin_mm
-    # type-2 index at depth samples, one IK for all modes
-    z = np.linspace(0.0, 1.0, max(int(depth_samples), 2))
-    tips = tip0[:, None, :] + z[None, :, None] * (t - tip0)[:, None, :]      # (K, N, 2)
-    q = pose_for_tip(robot, tips, np.broadcast_to(alpha[:, None], tips.shape[:2]))
-    type2 = np.full(e.shape[0], -np.inf)
-    best = ["" for _ in range(e.shape[0])]
-    if modes:
-        indices = kin.type2_indices(robot, q, [m for m, _ in modes])          # (K, N, modes)
+    names = [m for m, _ in modes]
+    terms = line_terms(robot, sc, fr, names)
+    per_mode = np.full((k_n, len(names)), -np.inf)
+    t2_mode = np.full((k_n, len(names)), -np.inf)
+    if names:
+        q = fr.poses(robot, np.linspace(0.0, 1.0, max(int(depth_samples), 2)))
+        indices = kin.type2_indices(robot, q, names)                               # (K, N, modes)
         rho = robot.platform_rho_mm
-        for j, (mode, sign) in enumerate(modes):
-            idx = indices[..., j]
-            val = (sign * idx - robot.planning.type2_min) * rho
+        for j, (_, sign) in enumerate(modes):
+            val = (sign * indices[..., j] - robot.planning.type2_min) * rho
             val = np.where(np.isnan(val), np.inf, val)            # unreachable: the reach term says so
-            worst = np.min(val, axis=1)
-            better = worst > type2
-            type2 = np.where(better, worst, type2)
-            for k in np.flatnonzero(better):
-                best[k] = mode
-    clear = np.full(e.shape[0], np.inf)
-    for circ in circles:
-        clear = np.minimum(clear, circ.gap_mm(e, np.broadcast_to(t, e.shape)) - clearance_mm)
-    total = np.minimum(np.minimum(reach, type2), clear)
-    total = np.where(ok, total, -np.inf)
-    return EntryScores(total, reach, type2, clear, best)
+            t2_mode[:, j] = np.min(val, axis=1)
+        per_mode = np.minimum(t2_mode, terms.parts_mm)
+    best = np.argmax(per_mode, axis=1) if names else np.zeros(k_n, dtype=int)
+    rows = np.arange(k_n)
+    mode_term = per_mode[rows, best] if names else np.full(k_n, -np.inf)
+    total = np.minimum(np.minimum(np.minimum(reach, mode_term), terms.shaft_mm), terms.skin_mm)
+    total = np.where(fr.ok, total, -np.inf)
+    return EntryScores(total, reach, t2_mode[rows, best] if names else mode_term, terms.shaft_mm, terms.skin_mm,
+                       terms.parts_mm[rows, best] if names else mode_term,
+                       [names[b] if names else "" for b in best], terms)
 
 
 @dataclass(frozen=True)
 class EntryCandidate:
-    """One entry on a segment and its margins (mm).
+    """One entry and its margins (mm).
 
     Attributes
     ----------
     fraction : float
-        Position on the segment, 0 at its first end, 1 at its second.
+        Position on the stretch of skin: 0 at its first end, 1 at its second (along the
+        outline from its first corner, counter-clockwise, for a whole body).
     entry_mm : ndarray, shape (2,)
-    margin_mm, reach_mm, type2_mm, clearance_mm : float
+    margin_mm, reach_mm, type2_mm, clearance_mm, skin_mm, parts_mm : float
         The objective and its parts (see :class:`EntryScores`).
     mode : str
-        Best candidate mode for the type-2 term.
+        Best candidate mode for the mode terms.
     """
 
     fraction: float
@@ -155,6 +165,13 @@ class EntryCandidate:
     type2_mm: float
     clearance_mm: float
     mode: str
+    skin_mm: float = math.inf
+    parts_mm: float = math.inf
+
+    @property
+    def feasible(self) -> bool:
+        """Every rule of the line holds (the margin is >= 0)."""
+        return self.margin_mm >= 0.0
 
     def to_dict(self) -> dict[str, Any]:
         def num(x: float) -> float | None:
@@ -162,7 +179,16 @@ class EntryCandidate:
 
         return {"fraction": self.fraction, "entry_mm": [float(v) for v in self.entry_mm],
                 "margin_mm": num(self.margin_mm), "reach_margin_mm": num(self.reach_mm),
-                "type2_margin_mm": num(self.type2_mm), "clearance_margin_mm": num(self.clearance_mm)}
+                "type2_margin_mm": num(self.type2_mm), "clearance_margin_mm": num(self.clearance_mm),
+                "skin_margin_mm": num(self.skin_mm), "parts_margin_mm": num(self.parts_mm),
+                "feasible": self.feasible}
+
+
+def candidate_at(scores: EntryScores, k: int, fraction: float, entry: np.ndarray) -> EntryCandidate:
+    """Line ``k`` of ``scores`` as a candidate."""
+    return EntryCandidate(float(fraction), np.asarray(entry, dtype=float), float(scores.total_mm[k]),
+                          float(scores.reach_mm[k]), float(scores.type2_mm[k]), float(scores.clearance_mm[k]),
+                          scores.best_mode[k], float(scores.skin_mm[k]), float(scores.parts_mm[k]))
 
 
 @dataclass(frozen=True)
@@ -174,110 +200,127 @@ class EntryChoice:
     chosen : EntryCandidate
     runner_up : EntryCandidate or None
         The best local maximum of the objective in another basin (None when the
-        objective has one maximum on the segment, or for a single entry point).
+        objective has one maximum, or for a single entry point); it may be infeasible
+        (``runner_up.feasible``).
     segment_mm : ndarray, shape (2, 2) or None
-        The entry segment (None for a single entry point).
+        The entry segment (None for a single entry point or the whole body outline).
     evaluations : int
         Objective evaluations (lines) the optimiser used.
+    skin : Skin or None
+        Where the entry was chosen (None for a single entry point).
     """
 
     chosen: EntryCandidate
     runner_up: EntryCandidate | None
     segment_mm: np.ndarray | None
     evaluations: int
+    skin: Skin | None = None
 
 
-def _candidate(robot: Robot, target: np.ndarray, seg: np.ndarray, lam: float, kw: dict[str, Any]) -> EntryCandidate:
-    e = seg[0] + lam * (seg[1] - seg[0])
-    sc = entry_objective(robot, target, e[None], **kw)
-    return EntryCandidate(float(lam), e, float(sc.total_mm[0]), float(sc.reach_mm[0]), float(sc.type2_mm[0]),
-                          float(sc.clearance_mm[0]), sc.best_mode[0])
+def _refine_max(f: Any, centre: np.ndarray, half: np.ndarray, tol: float, points: int = REFINE_POINTS,
+                clip: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+    """Grid refinement of the maximum of f around each ``centre`` (+- ``half``), all at once.
 
-
-def _golden_max(f: Any, lo: np.ndarray, hi: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray, int]:
-    """Golden-section search for the maximum of f on each bracket [lo_k, hi_k] at once.
-
-    ``f`` maps an array of fractions to an array of values. Returns the best fractions,
-    their values and the number of evaluations.
+    Each round evaluates ``points`` evenly spaced parameters in every bracket in one call of
+    ``f`` (an array of parameters to an array of values), keeps the best and shrinks its
+    bracket to one grid step on either side, until the steps are shorter than ``tol``.
+    Returns the best parameters, their values and the number of evaluations.
     """
-    a, b = lo.copy(), hi.copy()
-    x1 = b - _GOLDEN * (b - a)
-    x2 = a + _GOLDEN * (b - a)
-    f1, f2 = f(x1), f(x2)
-    n = 2 * a.size
-    while np.max(b - a) > tol:
-        left = f1 >= f2                          # the maximum is in [a, x2]
-        b = np.where(left, x2, b)
-        a = np.where(left, a, x1)
-        nx1 = np.where(left, b - _GOLDEN * (b - a), x2)
-        nx2 = np.where(left, x1, a + _GOLDEN * (b - a))
-        new = np.where(left, nx1, nx2)
-        fn = f(new)
-        n += a.size
-        f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
-        x1, x2 = nx1, nx2
-    xs = np.stack([x1, x2])
-    fs = np.stack([f1, f2])
-    k = np.argmax(fs, axis=0)
-    cols = np.arange(a.size)
-    return xs[k, cols], fs[k, cols], n
+    c, h = centre.astype(float).copy(), half.astype(float).copy()
+    best_x, best_f = c.copy(), np.full(c.size, -np.inf)
+    n = 0
+    grid = np.linspace(-1.0, 1.0, points)
+    while True:
+        xs = c[:, None] + h[:, None] * grid[None, :]
+        if clip is not None:
+            xs = np.clip(xs, *clip)
+        fx = f(xs.ravel()).reshape(xs.shape)
+        n += xs.size
+        k = np.argmax(fx, axis=1)
+        rows = np.arange(c.size)
+        better = fx[rows, k] > best_f
+        best_x = np.where(better, xs[rows, k], best_x)
+        best_f = np.where(better, fx[rows, k], best_f)
+        step = 2.0 * h / (points - 1)
+        if np.max(step) <= tol:
+            return best_x, best_f, n
+        c, h = best_x, step
 
 
-def choose_entry(robot: Robot, target_mm: Any, segment_mm: Any, *, standoff_mm: float = DEFAULT_STANDOFF_MM,
-                 avoid: Sequence[Any] = (), clearance_mm: float = DEFAULT_CLEARANCE_MM,
-                 modes: Sequence[tuple[str, float]] = (("+++", 1.0),), tol: float = 1e-5) -> EntryChoice:
-    """The entry on a segment that maximises :func:`entry_objective` (the smallest margin).
+def choose_entry(robot: Robot, target_mm: Any, segment_mm: Any = None, *, body: Polygon | Any = None,
+                 standoff_mm: float = DEFAULT_STANDOFF_MM, avoid: Sequence[Any] = (),
+                 clearance_mm: float = DEFAULT_CLEARANCE_MM, scene: Scene | None = None,
+                 modes: Sequence[tuple[str, float]] = (("+++", 1.0),), tol_mm: float = ENTRY_TOL_MM) -> EntryChoice:
+    """The entry on a stretch of skin that maximises :func:`entry_objective` (the smallest margin).
 
-    Method: a bracket scan of ``SCAN_POINTS`` evenly spaced entries finds every local
-    maximum (ends included); each is refined by golden-section search on the bracket of its
-    two neighbours (all brackets at once, vectorised) down to ``tol`` of the segment. The
-    best refined maximum is chosen (never worse than the best scanned entry); the best
-    maximum of another basin is the runner-up.
+    Method: a bracket scan of evenly spaced entries finds every local maximum (ends
+    included; around the outline it wraps); each is refined on the bracket of its two
+    neighbours by grids that shrink fourfold per round (all brackets at once, vectorised)
+    down to ``tol_mm`` of skin. The best refined maximum is chosen (never worse than the
+    best scanned entry); the best maximum of another basin is the runner-up.
 
     Parameters
     ----------
-    segment_mm : array_like, shape (2, 2)
-        The accessible skin: two end points, mm.
+    segment_mm : array_like, shape (2, 2), optional
+        The accessible skin: two end points, mm. With a body it must run along its boundary
+        (entries are moved onto it); None: the whole boundary of ``body``.
+    body : Polygon or points, optional
+        The patient (or give ``scene``).
 
     Raises
     ------
+    InputError
+        A malformed segment, or one that does not run along the body; neither a segment nor a body.
     InsertionError
         The segment has zero length.
     """
-    seg = np.asarray(segment_mm, dtype=float)
-    if seg.shape != (2, 2) or not np.all(np.isfinite(seg)):
-        raise InputError(f"entry segment must be two points ((x1, y1), (x2, y2)) in mm, got {segment_mm!r}")
-    length = float(np.hypot(*(seg[1] - seg[0])))
-    if length < MIN_DEPTH_MM:
-        raise InsertionError(
-            f"the entry segment from ({seg[0, 0]:g}, {seg[0, 1]:g}) to ({seg[1, 0]:g}, {seg[1, 1]:g}) mm has zero "
-            f"length ({length:.3g} mm): give two distinct end points, or a single --entry point")
+    sc = _scene(scene, body, avoid, clearance_mm)
+    skin = Skin(None if segment_mm is None else as_segment(segment_mm), sc.body)
     target = as_point(target_mm, "target")
-    kw: dict[str, Any] = dict(standoff_mm=standoff_mm, avoid=as_keep_outs(avoid), clearance_mm=clearance_mm,
-                              modes=tuple(modes))
+    kw: dict[str, Any] = dict(standoff_mm=standoff_mm, scene=sc, modes=tuple(modes))
+
+    def wrap(lam: np.ndarray) -> np.ndarray:
+        return np.remainder(lam, 1.0) if skin.closed else np.clip(lam, 0.0, 1.0)
 
     def f(lam: np.ndarray) -> np.ndarray:
-        e = seg[0] + np.asarray(lam)[:, None] * (seg[1] - seg[0])
-        return entry_objective(robot, target, e, **kw).total_mm
+        return entry_objective(robot, target, skin.points(wrap(np.asarray(lam))), **kw).total_mm
 
-    grid = np.linspace(0.0, 1.0, SCAN_POINTS)
+    n_scan = SCAN_POINTS_OUTLINE if skin.closed else SCAN_POINTS
+    grid = np.arange(n_scan) / n_scan if skin.closed else np.linspace(0.0, 1.0, n_scan)
     fg = f(grid)
     evals = grid.size
-    # local maxima of the scan (plateaus: their first point), ends included
-    pad = np.concatenate([[-np.inf], fg, [-np.inf]])
-    peaks = [k for k in range(grid.size) if pad[k + 1] >= pad[k] and pad[k + 1] > pad[k + 2]
-             and np.isfinite(fg[k])]
+    # local maxima of the scan (plateaus: their first point); the ends count, the outline wraps
+    if skin.closed:
+        prev, nxt = np.roll(fg, 1), np.roll(fg, -1)
+    else:
+        prev, nxt = np.concatenate([[-np.inf], fg[:-1]]), np.concatenate([fg[1:], [-np.inf]])
+    peaks = [k for k in range(grid.size) if fg[k] >= prev[k] and fg[k] > nxt[k] and np.isfinite(fg[k])]
     if not peaks:
         peaks = [int(np.argmax(fg))]
-    lo = np.array([grid[max(k - 1, 0)] for k in peaks])
-    hi = np.array([grid[min(k + 1, grid.size - 1)] for k in peaks])
-    xs, fs, n = _golden_max(f, lo, hi, tol)
+    step = 1.0 / n_scan if skin.closed else grid[1] - grid[0]
+    xs, fs, n = _refine_max(f, grid[peaks], np.full(len(peaks), step), tol_mm / max(skin.length_mm, 1e-9),
+                            clip=None if skin.closed else (0.0, 1.0))
     evals += n
-    # a refined point never loses to its scan point
-    for j, k in enumerate(peaks):
+    for j, k in enumerate(peaks):             # a refined point never loses to its scan point
         if fg[k] >= fs[j]:
             xs[j], fs[j] = grid[k], fg[k]
+    xs = wrap(xs)
     order = np.argsort(-fs, kind="stable")
-    chosen = _candidate(robot, target, seg, float(xs[order[0]]), kw)
-    runner = _candidate(robot, target, seg, float(xs[order[1]]), kw) if order.size > 1 else None
-    return EntryChoice(chosen, runner, seg, evals + (2 if runner else 1))
+    pick = [float(xs[order[0]])] + ([float(xs[order[1]])] if order.size > 1 else [])
+    pts = skin.points(np.array(pick))
+    scores = entry_objective(robot, target, pts, **kw)
+    chosen = candidate_at(scores, 0, pick[0], pts[0])
+    runner = candidate_at(scores, 1, pick[1], pts[1]) if len(pick) > 1 else None
+    return EntryChoice(chosen, runner, skin.segment, evals + len(pick), skin)
+
+
+def best_on(robot: Robot, target_mm: Any, skins: Sequence[Any], *, scene: Scene, standoff_mm: float,
+            modes: Sequence[tuple[str, float]]) -> EntryChoice:
+    """The best :func:`choose_entry` over several segments (None: the whole outline)."""
+    best: EntryChoice | None = None
+    for seg in skins:
+        ch = choose_entry(robot, target_mm, seg, scene=scene, standoff_mm=standoff_mm, modes=modes)
+        if best is None or ch.chosen.margin_mm > best.chosen.margin_mm:
+            best = ch
+    assert best is not None
+    return best

@@ -1,5 +1,6 @@
-"""Needle geometry: tip and direction of the needle fixed to the platform, insertion lines,
-keep-out circles and the skin line (mm and radians)."""
+"""Needle geometry: tip and direction of the needle fixed to the platform, insertion lines and
+the skin line used without a body (mm and radians). Keep-outs and the body are
+:mod:`needleplan.collision` shapes."""
 
 from __future__ import annotations
 
@@ -10,6 +11,8 @@ from typing import Any
 import numpy as np
 
 from .. import kinematics as kin
+from ..collision.scene import DEFAULT_CLEARANCE_MM
+from ..collision.shapes import KeepOut, as_keep_outs, as_point
 from ..errors import InputError, InsertionError
 from ..path import Path, straight_control_points
 from ..planning import HalfPlaneGuard
@@ -17,18 +20,17 @@ from ..robot import Robot
 
 #: Distance of the pre-insertion tip before the entry point, mm.
 DEFAULT_STANDOFF_MM = 10.0
-#: Clearance the needle shaft keeps from every keep-out circle, mm.
-DEFAULT_CLEARANCE_MM = 2.0
 #: Start pose when none is given: the platform centred on the base, unrotated (mm, mm, rad).
 HOME_POSE = (0.0, 0.0, 0.0)
 #: Largest allowed distance of the tip from the line and of the axis from E, mm.
 LINE_TOLERANCE_MM = 0.01
 #: Phase names, in order (the CSV's ``phase`` column).
-PHASES = ("approach", "insert", "retract")
+PHASES = ("approach", "insert", "dwell", "retract")
 #: Depth samples per line in the entry objective (type-2 index; reach is exact).
 DEPTH_SAMPLES = 41
-#: Entries of the bracket scan on a segment.
+#: Entries of the bracket scan on a segment, and on a whole body outline.
 SCAN_POINTS = 64
+SCAN_POINTS_OUTLINE = 128
 #: Shortest insertion accepted, mm.
 MIN_DEPTH_MM = 1e-3
 
@@ -108,74 +110,8 @@ def line_errors(robot: Robot, poses: Any, entry_mm: Any, direction: Any) -> tupl
 
 
 # ---------------------------------------------------------------------------------------
-# Inputs: points, keep-out circles, the insertion line
+# The insertion line
 # ---------------------------------------------------------------------------------------
-def as_point(value: Any, what: str) -> np.ndarray:
-    """A point (x_mm, y_mm) as a float array, shape (2,) (InputError naming ``what``)."""
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"{what} must be (x_mm, y_mm), got {value!r}") from None
-    if a.shape != (2,) or not np.all(np.isfinite(a)):
-        raise InputError(f"{what} must be two finite numbers (x_mm, y_mm), got {value!r}")
-    return a
-
-
-def segment_distance(c: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance of points c from segments a-b (broadcast over leading axes), mm."""
-    ab = b - a
-    den = np.maximum(np.sum(ab * ab, axis=-1), 1e-300)
-    s = np.clip(np.sum((c - a) * ab, axis=-1) / den, 0.0, 1.0)
-    return np.linalg.norm(a + s[..., None] * ab - c, axis=-1)
-
-
-@dataclass(frozen=True)
-class KeepOut:
-    """A circular structure the needle must miss.
-
-    Attributes
-    ----------
-    centre_mm : (x, y)
-    radius_mm : float, > 0
-    """
-
-    centre_mm: tuple[float, float]
-    radius_mm: float
-
-    def __post_init__(self) -> None:
-        c = as_point(self.centre_mm, "keep-out centre")
-        r = self.radius_mm
-        if isinstance(r, bool) or not isinstance(r, int | float | np.integer | np.floating) or \
-                not math.isfinite(float(r)) or float(r) <= 0.0:
-            raise InputError(f"keep-out radius must be a finite number > 0 mm, got {r!r}")
-        object.__setattr__(self, "centre_mm", (float(c[0]), float(c[1])))
-        object.__setattr__(self, "radius_mm", float(r))
-
-    def gap_mm(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Distance from the circle to the segments a-b (shape (..., 2) each), mm; < 0 inside."""
-        return segment_distance(np.asarray(self.centre_mm), a, b) - self.radius_mm
-
-    def describe(self, index: int) -> str:
-        """``"circle 2 (centre (10, 40) mm, radius 8 mm)"`` (index 0-based in, 1-based out)."""
-        return (f"circle {index + 1} (centre ({self.centre_mm[0]:g}, {self.centre_mm[1]:g}) mm, "
-                f"radius {self.radius_mm:g} mm)")
-
-
-def as_keep_outs(avoid: Any) -> tuple[KeepOut, ...]:
-    """Keep-out circles from KeepOut or (x_mm, y_mm, radius_mm) items (InputError otherwise)."""
-    out = []
-    for i, a in enumerate(avoid):
-        if isinstance(a, KeepOut):
-            out.append(a)
-            continue
-        try:
-            x, y, r = a
-        except (TypeError, ValueError):
-            raise InputError(f"avoid[{i}] must be a KeepOut or (x_mm, y_mm, radius_mm), got {a!r}") from None
-        out.append(KeepOut((x, y), r))
-    return tuple(out)
-
-
 @dataclass(frozen=True)
 class InsertionLine:
     """The line of one insertion, with its poses.
@@ -270,3 +206,9 @@ def as_standoff(value: Any) -> float:
             not math.isfinite(float(value)) or float(value) < 0.0:
         raise InputError(f"standoff must be a finite number >= 0 mm, got {value!r}")
     return float(value)
+
+
+__all__ = ["DEFAULT_CLEARANCE_MM", "DEFAULT_STANDOFF_MM", "DEPTH_SAMPLES", "HOME_POSE", "LINE_TOLERANCE_MM",
+           "MIN_DEPTH_MM", "PHASES", "SCAN_POINTS", "SCAN_POINTS_OUTLINE", "InsertionLine", "KeepOut", "as_keep_outs",
+           "as_point", "as_standoff", "insertion_line", "line_errors", "needle_direction", "pose_for_tip",
+           "skin_half_plane", "tip_position"]

@@ -20,7 +20,11 @@ knot span (the end points excluded: they are checked before any optimisation):
 * step: each derivative control point ``3 (Q[j+1] - Q[j])`` has |d(x, y)| <= h_xy and
   rho |d phi| <= h_rot (numbers at solve time). This bounds how far the platform points
   travel between collocation points, so the margins between them follow from the
-  margins at them (see :mod:`needleplan.planning.path_check`).
+  margins at them (see :mod:`needleplan.planning.path_check`);
+* collision slots (optional, ``slots`` per collocation point, :mod:`needleplan.collision.formulas`):
+  ``n . X - c >= lower`` for a vertex X of the robot (an elbow or a platform point) and a
+  line that separates it from an obstacle, all given at solve time (unused slots have
+  ``lower = -inf``).
 
 No NaN can reach the solver: square roots are of ``max(., eps)`` or of sums of squares
 plus eps, and no division is by a quantity that can vanish.
@@ -48,6 +52,7 @@ import numpy as np
 
 from .. import kinematics as kin
 from ..cache import BuildOnce
+from ..collision.formulas import SLOT_WIDTH, slot_residual
 from ..path import DEGREE, basis_matrix, clamped_knots
 from ..robot import Robot
 from .guards import HalfPlaneGuard
@@ -136,13 +141,16 @@ class PathNLP:
     ----------
     robot : Robot
     size : NLPSize
+    slots : int
+        Collision slots per collocation point (0: none).
     """
 
-    def __init__(self, robot: Robot, size: NLPSize = NLPSize()) -> None:
+    def __init__(self, robot: Robot, size: NLPSize = NLPSize(), slots: int = 0) -> None:
         import casadi as ca
 
         self.robot = robot
         self.size = size
+        self.slots = int(slots)
         self._lock = threading.Lock()
         ops = _casadi_ops()
         n = size.n_ctrl
@@ -154,6 +162,8 @@ class PathNLP:
         par = ca.SX.sym("p", N_PARAMS)
         start, goal, sigma, t2sign = par[0:3], par[3:6], par[6:9], par[9]
         plane_n, plane_c, guard_pt = par[10:12], par[12], par[13:15]
+        n_slot_par = size.collocation_u().size * self.slots * SLOT_WIDTH
+        slot_par = ca.SX.sym("s", n_slot_par)
         rows = [start.T] + [z[3 * j: 3 * j + 3].T for j in range(n - 2)] + [goal.T]
         q = ca.vertcat(*rows)             # (n, 3)
 
@@ -166,6 +176,7 @@ class PathNLP:
         g_guard: list[Any] = []
         g_t2: list[Any] = []
         g_joint: list[Any] = []
+        g_slot: list[Any] = []
         cost_joint: Any = 0
         cost_clear: Any = 0
         l1, l2 = robot.l1, robot.l2
@@ -183,7 +194,7 @@ class PathNLP:
         for k, (x, y, phi) in enumerate(points):
             constrained = 0 < k < len(points) - 1
             cphi, sphi = ops.cos(phi), ops.sin(phi)
-            u_dist, e_vec, dirs = [], [], []
+            u_dist, e_vec, dirs, elbows = [], [], [], []
             for i in range(3):
                 px, py = kin.platform_point(x, y, cphi, sphi, robot.platform_xy[i, 0], robot.platform_xy[i, 1])
                 tx, ty = px - robot.base_xy[i, 0], py - robot.base_xy[i, 1]
@@ -195,6 +206,7 @@ class PathNLP:
                 if not constrained:
                     continue
                 mx, my = robot.base_xy[i, 0] + l1[i] * ux, robot.base_xy[i, 1] + l1[i] * uy
+                elbows.append((mx, my))
                 u_dist.append(((px - mx) / l2[i], (py - my) / l2[i]))
                 e_vec.append((px - x, py - y))
                 g_reach.append(d_sq)
@@ -210,6 +222,10 @@ class PathNLP:
                 idx = kin.type2_determinant(u_dist, e_vec, rho)
                 g_t2.append(t2sign * idx)
                 cost_clear += (W_TYPE2 / W_REACH) * _soft_hinge_sq(t_soft - t2sign * idx, 0.02, ops)
+                for j in range(self.slots):
+                    off = ((k - 1) * self.slots + j) * SLOT_WIDTH
+                    sp = [slot_par[off + w] for w in range(SLOT_WIDTH)]
+                    g_slot.append(slot_residual(sp, elbows, x, y, cphi, sphi))
             if prev_dir is not None:
                 for i in range(3):
                     cost_joint += (l1[i] ** 2) * ((dirs[i][0] - prev_dir[i][0]) ** 2 + (dirs[i][1] - prev_dir[i][1]) ** 2)
@@ -230,10 +246,12 @@ class PathNLP:
             + W_JOINT * cost_joint + W_REACH * cost_clear
         g_step_xy = dq[:, 0] ** 2 + dq[:, 1] ** 2
         g_step_rot = dq[:, 2] ** 2
-        g = ca.vertcat(*g_reach, *g_t2, *g_joint, g_step_xy, g_step_rot, *g_guard)
+        g = ca.vertcat(*g_reach, *g_t2, *g_joint, g_step_xy, g_step_rot, *g_guard, *g_slot)
         self._n_joint = len(g_joint)
         self._n_guard = len(g_guard)
         self._n_step = n - 1
+        self._n_slot_par = n_slot_par
+        par = ca.vertcat(par, slot_par)
         opts: dict[str, Any] = {
             "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
             # tol is on the scaled KKT error: 1e-4 ends one iteration earlier than 1e-6 with the
@@ -251,9 +269,11 @@ class PathNLP:
     # -----------------------------------------------------------------------------------
     def bounds(self, reach_margin_mm: float, reach_buffer_mm: float, type2_min: float,
                type2_buffer: float, joint_buffer_rad: float, step_xy_mm: float,
-               step_rot_mm: float, guard: bool = False) -> tuple[np.ndarray, np.ndarray]:
+               step_rot_mm: float, guard: bool = False,
+               slot_lower: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Constraint bounds (lbg, ubg) for given margins; buffers taper to 0 at the ends
-        (the end points themselves are fixed and checked separately)."""
+        (the end points themselves are fixed and checked separately). ``slot_lower``: the
+        collision slots' lower bounds, shape (C * slots,) (None: every slot off)."""
         r = self.robot
         u_c = self.size.collocation_u()
         taper = np.minimum(1.0, np.minimum(u_c, self.size.spans - u_c))    # 0 at ends, 1 a span in
@@ -274,16 +294,20 @@ class PathNLP:
         # guard n . P >= c: off (-inf) unless a guard is given
         lbg.append(reach_buffer_mm * taper if guard else np.full(self._n_guard, -np.inf))
         ubg.append(np.full(self._n_guard, np.inf))
+        n_slot = self._n_slot_par // SLOT_WIDTH
+        lbg.append(np.full(n_slot, -np.inf) if slot_lower is None else np.asarray(slot_lower, dtype=float))
+        ubg.append(np.full(n_slot, np.inf))
         return np.concatenate(lbg), np.concatenate(ubg)
 
     def solve(self, start: np.ndarray, goal: np.ndarray, sigma: np.ndarray, type2_sign: float,
               initial_control_points: np.ndarray, bounds: tuple[np.ndarray, np.ndarray],
-              guard: HalfPlaneGuard | None = None) -> NLPSolution:
+              guard: HalfPlaneGuard | None = None, slot_params: np.ndarray | None = None) -> NLPSolution:
         """Solve from an initial guess (shape (n_ctrl, 3); its end rows are ignored).
 
-        ``guard`` is kept when the bounds were made with ``guard=True`` (ignored otherwise).
+        ``guard`` is kept when the bounds were made with ``guard=True`` (ignored otherwise);
+        ``slot_params`` are the collision slots' numbers, shape (C * slots * 9,).
         """
-        par = self._parameters(start, goal, sigma, type2_sign, guard)
+        par = self._parameters(start, goal, sigma, type2_sign, guard, slot_params)
         x0 = np.asarray(initial_control_points, dtype=float)[1:-1].ravel()
         lbg, ubg = bounds
         t0 = time.perf_counter()
@@ -320,24 +344,25 @@ class PathNLP:
         joint = W_JOINT * float(np.sum(self.robot.l1 ** 2 * chord_sq)) / (self.size.collocation_u().size + 1)
         return length + joint
 
-    @staticmethod
-    def _parameters(start: np.ndarray, goal: np.ndarray, sigma: np.ndarray, type2_sign: float,
-                    guard: HalfPlaneGuard | None) -> np.ndarray:
+    def _parameters(self, start: np.ndarray, goal: np.ndarray, sigma: np.ndarray, type2_sign: float,
+                    guard: HalfPlaneGuard | None, slot_params: np.ndarray | None = None) -> np.ndarray:
         g = (0.0, 0.0, 0.0, 0.0, 0.0) if guard is None else (*guard.normal, guard.offset_mm, *guard.point_mm)
-        return np.concatenate([start, goal, sigma, [type2_sign], g])
+        slots = np.zeros(self._n_slot_par) if slot_params is None else np.asarray(slot_params, dtype=float).ravel()
+        return np.concatenate([start, goal, sigma, [type2_sign], g, slots])
 
     def evaluate(self, control_points: np.ndarray, start: np.ndarray, goal: np.ndarray,
                  sigma: np.ndarray, type2_sign: float,
-                 guard: HalfPlaneGuard | None = None) -> tuple[np.ndarray, float]:
+                 guard: HalfPlaneGuard | None = None,
+                 slot_params: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         """Constraint values and cost at given control points (for tests and diagnosis)."""
-        par = self._parameters(start, goal, sigma, type2_sign, guard)
+        par = self._parameters(start, goal, sigma, type2_sign, guard, slot_params)
         g, f = self._g_fun(np.asarray(control_points, dtype=float)[1:-1].ravel(), par)
         return np.asarray(g).ravel(), float(f)
 
 
-_NLPS: BuildOnce[tuple[Robot, NLPSize], PathNLP] = BuildOnce(lambda key: PathNLP(*key))
+_NLPS: BuildOnce[tuple[Robot, NLPSize, int], PathNLP] = BuildOnce(lambda key: PathNLP(*key))
 
 
-def get_nlp(robot: Robot, size: NLPSize = NLPSize()) -> PathNLP:
-    """The cached NLP for (robot, size); built on first use (thread-safe)."""
-    return _NLPS.get((robot, size))
+def get_nlp(robot: Robot, size: NLPSize = NLPSize(), slots: int = 0) -> PathNLP:
+    """The cached NLP for (robot, size, collision slots); built on first use (thread-safe)."""
+    return _NLPS.get((robot, size, int(slots)))

@@ -26,7 +26,15 @@ import numpy as np
 
 from .. import kinematics as kin
 from ..cache import BuildOnce
-from ..errors import InputError, MarginError, PlanningFailedError, Violation
+from ..collision import PathObstacles
+from ..errors import (
+    CollisionError,
+    InputError,
+    MarginError,
+    PlanningFailedError,
+    VerificationError,
+    Violation,
+)
 from ..kinematics import Pose, PoseLike
 from ..path import Path
 from ..robot import Robot
@@ -51,6 +59,8 @@ from .result import Attempt, PlanResult
 
 #: Buffer growth factors of the re-solves after a dense check fails.
 RESOLVE_GROWTH = (3.0, 10.0)
+#: With obstacles: the first re-solves only move the collision slots to the last solution.
+OBSTACLE_GROWTH = (1.0, 1.0, 3.0, 10.0)
 
 
 class Planner:
@@ -77,6 +87,12 @@ class Planner:
         """The cached path NLP (built on first use)."""
         return get_nlp(self.robot, self.options.size)
 
+    def nlp_for(self, obstacles: PathObstacles | None) -> PathNLP:
+        """The cached path NLP with the collision slots ``obstacles`` need (built on first use)."""
+        if obstacles is None:
+            return self.nlp
+        return get_nlp(self.robot, self.options.size, obstacles.slots_per_point)
+
     def diagnose(self, start: np.ndarray, goal: np.ndarray) -> EndsDiagnosis:
         """The modes in which both ends are feasible, and why the others are not (raises
         for an end that no mode can serve: out of reach or inside a reach margin)."""
@@ -88,7 +104,8 @@ class Planner:
 
     # -----------------------------------------------------------------------------------
     def plan(self, start: PoseLike, goal: PoseLike, mode: str | None = None, *,
-             initial_path: Path | None = None, guard: HalfPlaneGuard | None = None) -> PlanResult:
+             initial_path: Path | None = None, guard: HalfPlaneGuard | None = None,
+             obstacles: PathObstacles | None = None) -> PlanResult:
         """Plan, time and verify a motion from ``start`` to ``goal``.
 
         Parameters
@@ -103,6 +120,10 @@ class Planner:
             Keep a platform point on one side of a line over the whole motion (e.g. the
             needle tip outside the skin on the way to an insertion); both ends must already
             be on that side.
+        obstacles : PathObstacles, optional
+            Obstacles the whole robot keeps clear of (e.g.
+            :class:`needleplan.collision.SceneRules`): constraints of the path NLP,
+            certified at every point of the path and checked again on the timed samples.
 
         Returns
         -------
@@ -139,10 +160,13 @@ class Planner:
             if not diag.feasible:
                 raise mode_refusal(diag, None, [])
             candidates = list(diag.feasible)
+        if obstacles is not None:
+            candidates = _clear_ends(self.robot, obstacles, s, g, candidates)
         if float(np.max(np.abs(g - s))) < 1e-12:
             still = max(candidates, key=lambda c: abs(c.index))
-            return self._finish(s, g, still, np.tile(s, (self.options.size.n_ctrl, 1)), 0.0, {}, [], None, t0)
-        nlp = self.nlp
+            return self._finish(s, g, still, np.tile(s, (self.options.size.n_ctrl, 1)), 0.0, {}, [], None, t0,
+                                obstacles)
+        nlp = self.nlp_for(obstacles)
         order = sorted(((nlp.cost_lower_bound(s, g, c.mode), c) for c in candidates), key=lambda x: x[0])
         attempts: list[Attempt] = []
         mode_costs: dict[str, float] = {}
@@ -152,13 +176,13 @@ class Planner:
                 attempts.append(Attempt(side.mode, "-", False, "skipped", lb, 0, 0.0,
                                         f"lower bound {lb:.1f} >= best objective {best[0].cost:.1f}"))
                 continue
-            sol = self._solve_mode(s, g, side, initial_path, attempts, guard)
+            sol = self._solve_mode(s, g, side, initial_path, attempts, guard, obstacles)
             if sol is None:
                 continue
             mode_costs[side.mode] = sol.cost
             if best is not None and sol.cost >= best[0].cost:
                 continue
-            checked = self._checked(s, g, side, sol, attempts, guard)
+            checked = self._checked(s, g, side, sol, attempts, guard, obstacles)
             if checked is not None:
                 best = (checked[0], side, checked[1])
                 mode_costs[side.mode] = checked[0].cost
@@ -168,11 +192,12 @@ class Planner:
             raise PlanningFailedError(f"no feasible path found in working mode(s) "
                                       f"{', '.join(c.mode for c in candidates)}; tried: {tried}")
         sol, side, chk = best
-        return self._finish(s, g, side, sol.control_points, sol.cost, mode_costs, attempts, chk, t0)
+        return self._finish(s, g, side, sol.control_points, sol.cost, mode_costs, attempts, chk, t0, obstacles)
 
     # -----------------------------------------------------------------------------------
     def _bounds(self, start: np.ndarray, goal: np.ndarray, grow: float, guess: np.ndarray | None,
-                guard: HalfPlaneGuard | None) -> tuple[np.ndarray, np.ndarray]:
+                guard: HalfPlaneGuard | None, slot_lower: np.ndarray | None = None,
+                nlp: PathNLP | None = None) -> tuple[np.ndarray, np.ndarray]:
         """NLP constraint bounds: margins plus buffers, and a step bound per knot span
         (``step_factor`` times the straight line's, or the guess's, whichever is larger)."""
         opt = self.options
@@ -184,21 +209,32 @@ class Planner:
         if guess is not None:
             gxy, grot = Path(guess).derivative_bounds(self.robot.platform_rho_mm)
             step_xy, step_rot = max(step_xy, opt.step_factor * gxy), max(step_rot, opt.step_factor * grot)
-        return self.nlp.bounds(self.robot.planning.reach_margin_mm, opt.reach_buffer_mm * grow,
-                               self.robot.planning.type2_min, opt.type2_buffer * grow,
-                               math.radians(opt.joint_buffer_deg) * grow, step_xy, step_rot,
-                               guard=guard is not None)
+        return (nlp or self.nlp).bounds(self.robot.planning.reach_margin_mm, opt.reach_buffer_mm * grow,
+                                        self.robot.planning.type2_min, opt.type2_buffer * grow,
+                                        math.radians(opt.joint_buffer_deg) * grow, step_xy, step_rot,
+                                        guard=guard is not None, slot_lower=slot_lower)
+
+    def _slots(self, obstacles: PathObstacles | None, control_points: np.ndarray, mode: str,
+               grow: float) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Collision slot parameters and lower bounds along a path (None without obstacles)."""
+        if obstacles is None:
+            return None, None
+        return obstacles.slot_values(self.robot, control_points, self.options.size.collocation_u(), mode,
+                                     self.options.reach_buffer_mm * grow)
 
     def _solve_mode(self, start: np.ndarray, goal: np.ndarray, side: ModeSide, initial: Path | None,
-                    attempts: list[Attempt], guard: HalfPlaneGuard | None) -> NLPSolution | None:
+                    attempts: list[Attempt], guard: HalfPlaneGuard | None,
+                    obstacles: PathObstacles | None = None) -> NLPSolution | None:
         """The first converged NLP solution over the initial guesses (not yet densely checked)."""
         sigma = kin.parse_mode(side.mode)
         opt = self.options
         guesses = initial_guesses(self.robot, start, goal, side.mode, side.sign, opt.size.n_ctrl,
                                   self._hubs.get((side.mode, side.sign)), opt.max_hubs, initial)
+        nlp = self.nlp_for(obstacles)
         for name, guess in guesses:
-            sol = self.nlp.solve(start, goal, sigma, side.sign, guess, self._bounds(start, goal, 1.0, guess, guard),
-                                 guard)
+            sp, sl = self._slots(obstacles, guess, side.mode, 1.0)
+            sol = nlp.solve(start, goal, sigma, side.sign, guess,
+                            self._bounds(start, goal, 1.0, guess, guard, sl, nlp), guard, sp)
             attempts.append(Attempt(side.mode, name, sol.success, sol.status, sol.cost, sol.iterations,
                                     sol.solve_ms, "" if sol.success else f"constraint violation {sol.max_violation:.3g}"))
             if sol.success:
@@ -206,19 +242,26 @@ class Planner:
         return None
 
     def _checked(self, start: np.ndarray, goal: np.ndarray, side: ModeSide, sol: NLPSolution,
-                 attempts: list[Attempt], guard: HalfPlaneGuard | None) -> tuple[NLPSolution, PathCheck] | None:
-        """Dense check of a solution; on failure re-solve from it with larger buffers."""
+                 attempts: list[Attempt], guard: HalfPlaneGuard | None,
+                 obstacles: PathObstacles | None = None) -> tuple[NLPSolution, PathCheck] | None:
+        """Dense check of a solution; on failure re-solve from it with larger buffers (and
+        the collision slots moved to it)."""
         sigma = kin.parse_mode(side.mode)
-        for grow in (*RESOLVE_GROWTH, None):
+        nlp = self.nlp_for(obstacles)
+        for grow in (*(RESOLVE_GROWTH if obstacles is None else OBSTACLE_GROWTH), None):
             chk = check_path(self.robot, Path(sol.control_points), side.mode, side.sign, guard=guard)
-            if chk.ok:
+            why = chk.violations[0].message if not chk.ok else ""
+            if chk.ok and obstacles is not None:
+                hits = obstacles.path_violations(self.robot, Path(sol.control_points), side.mode)
+                why = hits[0].message if hits else ""
+            if not why:
                 return sol, chk
             if grow is None:
                 return None
-            attempts.append(Attempt(side.mode, "dense check", False, "rejected", sol.cost, 0, 0.0,
-                                    chk.violations[0].message))
-            sol = self.nlp.solve(start, goal, sigma, side.sign, sol.control_points,
-                                 self._bounds(start, goal, grow, None, guard), guard)
+            attempts.append(Attempt(side.mode, "dense check", False, "rejected", sol.cost, 0, 0.0, why))
+            sp, sl = self._slots(obstacles, sol.control_points, side.mode, grow)
+            sol = nlp.solve(start, goal, sigma, side.sign, sol.control_points,
+                            self._bounds(start, goal, grow, None, guard, sl, nlp), guard, sp)
             attempts.append(Attempt(side.mode, f"previous with {grow:g}x buffers", sol.success, sol.status,
                                     sol.cost, sol.iterations, sol.solve_ms, ""))
             if not sol.success:
@@ -227,7 +270,7 @@ class Planner:
 
     def _finish(self, s: np.ndarray, g: np.ndarray, side: ModeSide, control_points: np.ndarray, cost: float,
                 mode_costs: dict[str, float], attempts: list[Attempt], chk: PathCheck | None,
-                t0: float) -> PlanResult:
+                t0: float, obstacles: PathObstacles | None = None) -> PlanResult:
         """Time, verify and package a checked path."""
         robot = self.robot
         path = Path(control_points)
@@ -238,6 +281,11 @@ class Planner:
         timing = time_parameterize(robot, path, side.mode, check_rate_hz=self.options.verify_rate_hz,
                                    minimum_time=self.options.minimum_time)
         report = check_samples(robot, timing.samples, mode=side.mode, start=s, goal=g)
+        if obstacles is not None:
+            hits = obstacles.sample_violations(robot, timing.samples, side.mode)
+            if hits:
+                raise VerificationError("the planned motion fails the obstacle check: "
+                                        + " ".join(v.message for v in hits), tuple(hits))
         return PlanResult(
             robot=robot, start=Pose(*s), goal=Pose(*g), mode=side.mode, path=path, trajectory=timing.trajectory,
             cost=cost, mode_costs=mode_costs,
@@ -257,6 +305,21 @@ def _check_guard_ends(guard: HalfPlaneGuard, s: np.ndarray, g: np.ndarray) -> No
             raise MarginError(msg, (Violation("guard", msg, None, -side, "mm"),))
 
 
+def _clear_ends(robot: Robot, obstacles: PathObstacles, s: np.ndarray, g: np.ndarray,
+                candidates: list[ModeSide]) -> list[ModeSide]:
+    """The candidate modes whose end poses keep clear of the obstacles (raises when none do)."""
+    clear, why = [], []
+    for side in candidates:
+        v = obstacles.end_violations(robot, s, g, side.mode)
+        if v:
+            why += v
+        else:
+            clear.append(side)
+    if not clear:
+        raise CollisionError("; ".join(x.message for x in why), tuple(why))
+    return clear
+
+
 _PLANNERS: BuildOnce[tuple[Robot, PlanOptions], Planner] = BuildOnce(lambda key: Planner(*key))
 
 
@@ -267,7 +330,7 @@ def get_planner(robot: Robot, options: PlanOptions | None = None) -> Planner:
 
 def plan(robot: Robot, start: PoseLike, goal: PoseLike, mode: str | None = None, *,
          options: PlanOptions | None = None, initial_path: Path | None = None,
-         guard: HalfPlaneGuard | None = None) -> PlanResult:
+         guard: HalfPlaneGuard | None = None, obstacles: PathObstacles | None = None) -> PlanResult:
     """Plan, time and verify a motion (see :meth:`Planner.plan`); mm and radians.
 
     >>> import needleplan as npl
@@ -276,4 +339,5 @@ def plan(robot: Robot, start: PoseLike, goal: PoseLike, mode: str | None = None,
     """
     if not isinstance(robot, Robot):
         raise InputError(f"robot must be a needleplan.Robot, got {type(robot).__name__}")
-    return get_planner(robot, options).plan(start, goal, mode, initial_path=initial_path, guard=guard)
+    return get_planner(robot, options).plan(start, goal, mode, initial_path=initial_path, guard=guard,
+                                            obstacles=obstacles)
