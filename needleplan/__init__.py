@@ -18,8 +18,10 @@ from typing import TYPE_CHECKING, Any
 __version__ = "0.1.0"
 
 if TYPE_CHECKING:
+    from .collision import PathObstacles, Polygon, Scene, SceneRules
     from .errors import (
         AssemblyError,
+        CollisionError,
         InfeasibleError,
         InputError,
         InsertionError,
@@ -48,7 +50,17 @@ if TYPE_CHECKING:
         type2_index,
         velocity_conditioning,
     )
-    from .needle import EntryCandidate, EntryChoice, InsertionResult, KeepOut, plan_insertion
+    from .needle import (
+        Closest,
+        Dwell,
+        EntryCandidate,
+        EntryChoice,
+        InsertionResult,
+        KeepOut,
+        plan_insertion,
+    )
+    from .needle.session import SessionResult, SessionTarget, plan_session
+    from .needle.session_file import SessionSpec, read_session
     from .path import Path
     from .planning import (
         Attempt,
@@ -82,13 +94,17 @@ if TYPE_CHECKING:
 
 # public name -> module that defines it (the same names as the block above)
 _EXPORTS = {
-    **dict.fromkeys(("AssemblyError", "InfeasibleError", "InputError", "InsertionError", "MarginError",
+    **dict.fromkeys(("PathObstacles", "Polygon", "Scene", "SceneRules"), "collision"),
+    **dict.fromkeys(("AssemblyError", "CollisionError", "InfeasibleError", "InputError", "InsertionError", "MarginError",
                      "NeedlePlanError", "NoFeasibleModeError", "PlanningFailedError", "RobotFileError",
                      "SingularityError", "UnreachableError", "VerificationError", "Violation"), "errors"),
     **dict.fromkeys(("read_trajectory_csv", "write_csv", "write_trajectory_json"), "io"),
     **dict.fromkeys(("MODES", "Assembly", "IKResult", "Pose", "PoseLike", "fk", "ik", "jacobians", "joint_angles",
                      "reach_margins", "type2_index", "velocity_conditioning"), "kinematics"),
-    **dict.fromkeys(("EntryCandidate", "EntryChoice", "InsertionResult", "KeepOut", "plan_insertion"), "needle"),
+    **dict.fromkeys(("Closest", "Dwell", "EntryCandidate", "EntryChoice", "InsertionResult", "KeepOut",
+                     "plan_insertion"), "needle"),
+    **dict.fromkeys(("SessionResult", "SessionTarget", "plan_session"), "needle.session"),
+    **dict.fromkeys(("SessionSpec", "read_session"), "needle.session_file"),
     "Path": "path",
     **dict.fromkeys(("Attempt", "HalfPlaneGuard", "NLPSize", "PathCheck", "Planner", "PlanOptions", "PlanResult",
                      "check_path", "plan"), "planning"),
@@ -101,7 +117,9 @@ _EXPORTS = {
 }
 
 __all__ = [
-    "Assembly", "AssemblyError", "Attempt", "Candidate", "EntryCandidate", "EntryChoice",
+    "Assembly", "AssemblyError", "Attempt", "Candidate", "Closest", "CollisionError", "Dwell", "EntryCandidate",
+    "EntryChoice", "PathObstacles", "Polygon", "Scene", "SceneRules", "SessionResult", "SessionSpec", "SessionTarget",
+    "plan_session", "read_session",
     "ExtraCoordinate", "Generator", "HalfPlaneGuard", "IKResult", "InfeasibleError", "InputError",
     "InsertionError", "InsertionResult", "JointLimits", "KeepOut", "Limits", "MODES", "MarginError",
     "NLPSize", "Needle", "NeedlePlanError", "NoFeasibleModeError", "NoProposal", "Path",

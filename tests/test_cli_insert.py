@@ -14,9 +14,14 @@ from needleplan.io import STANDARD_COLUMNS, read_trajectory_csv
 from needleplan.robot import Robot
 from needleplan.verification import verify
 
-JSON_KEYS = {"status", "entry_mm", "target_mm", "depth_mm", "mode", "duration_s", "phase_durations_s",
-             "max_line_error_mm", "min_reach_margin_mm", "min_type2_index", "min_clearance_mm"}
+JSON_KEYS = {"status", "entry_mm", "target_mm", "depth_mm", "mode", "duration_s", "phase_durations_s", "phases",
+             "max_line_error_mm", "min_reach_margin_mm", "min_type2_index", "min_clearance_mm", "closest", "dwell_s"}
 BASE = ["insert", "--target", "10,40"]
+REPO = Path(__file__).resolve().parents[1]
+NEEDLE_ROBOT = str(REPO / "examples" / "data" / "needle_robot.toml")
+BODY = "-70,-250:70,-250:120,-265:160,-300:170,-350:150,-410:90,-455:0,-470:-90,-455:-150,-410:-170,-350:-160,-300:-120,-265"
+PATIENT = ["--robot", NEEDLE_ROBOT, "--body", BODY, "--avoid", "0,-300,4",
+           "--avoid-polygon", "-75,-262:-45,-262:-40,-300:-70,-310"]
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -27,38 +32,51 @@ def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
 
 @pytest.fixture(scope="module")
 def outputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """One full run with every output (module-scoped: planned once)."""
+    """One full run with every output (module-scoped: planned once): a body, two keep-outs, the
+    entry chosen on the body's outline, a dwell and the retraction."""
     d = tmp_path_factory.mktemp("insert")
     files = {k: d / n for k, n in (("csv", "ins.csv"), ("json", "traj.json"), ("joints", "j.png"),
-                                  ("margins", "m.png"), ("path", "p.png"))}
-    code = cli.main(BASE + ["--entry-segment", "-40,0:40,-10", "--avoid", "0,20,5", "--retract",
-                            "--from", "-10,5,-5", "--rate", "100", "--out", str(files["csv"]),
-                            "--trajectory-json", str(files["json"]), "--plot-joints", str(files["joints"]),
-                            "--plot-margins", str(files["margins"]), "--plot-path", str(files["path"])])
+                                  ("margins", "m.png"), ("path", "p.png"), ("stdout", "out.txt"))}
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = cli.main(["insert", "--target", "20,-285", *PATIENT, "--retract", "--dwell", "1.5",
+                         "--rate", "100", "--out", str(files["csv"]),
+                         "--trajectory-json", str(files["json"]), "--plot-joints", str(files["joints"]),
+                         "--plot-margins", str(files["margins"]), "--plot-path", str(files["path"])])
     assert code == 0
+    files["stdout"].write_text(buf.getvalue())
     return files
 
 
-def test_csv_columns_and_phases(outputs: dict[str, Path], robot: Robot) -> None:
+def test_csv_columns_and_phases(outputs: dict[str, Path]) -> None:
+    robot = Robot.from_toml(NEEDLE_ROBOT)
     header = outputs["csv"].read_text().splitlines()[0].split(",")
     assert header == list(STANDARD_COLUMNS) + ["tip_x_mm", "tip_y_mm", "needle_deg", "phase"]
     s = read_trajectory_csv(outputs["csv"])
     ph = s.extra["phase"]
-    assert set(ph.tolist()) == {"approach", "insert", "retract"}
-    assert ph[0] == "approach" and ph[-1] == "retract"
-    assert np.allclose(s.poses[0], (-10.0, 5.0, math.radians(-5.0)))
+    changes = [str(ph[0])] + [str(ph[k]) for k in range(1, len(ph)) if ph[k] != ph[k - 1]]
+    assert changes == ["approach", "insert", "dwell", "retract"]
+    assert np.allclose(s.poses[0], (0.0, 0.0, 0.0))
+    dwell = np.flatnonzero(ph == "dwell")
+    assert s.t_s[dwell[-1]] - s.t_s[dwell[0] - 1] == pytest.approx(1.5, abs=1e-9)
+    assert np.ptp(s.poses[np.concatenate([[dwell[0] - 1], dwell])], axis=0).max() < 1e-9      # still
     # the file on its own passes the verifier (finite-difference jerk, given velocity/acceleration)
     rep = verify(robot, s, start=s.poses[0], goal=s.poses[-1])
     assert rep.ok, rep.reasons
 
 
-def test_csv_tip_on_the_line_and_speed_limit(outputs: dict[str, Path], robot: Robot) -> None:
+def test_csv_tip_on_the_line_and_speed_limit(outputs: dict[str, Path]) -> None:
+    robot = Robot.from_toml(NEEDLE_ROBOT)
     s = read_trajectory_csv(outputs["csv"])
-    tip = np.column_stack([s.poses[:, 0], s.poses[:, 1]])      # default needle: the tip is the centre
+    c, sn = np.cos(s.poses[:, 2]), np.sin(s.poses[:, 2])
+    tx, ty = robot.needle.tip_mm
+    tip = np.column_stack([s.poses[:, 0] + c * tx - sn * ty, s.poses[:, 1] + sn * tx + c * ty])
     assert np.allclose(tip, np.column_stack([s.extra["tip_x_mm"], s.extra["tip_y_mm"]]), atol=1e-9)
     on = s.extra["phase"] != "approach"
-    target = np.array([10.0, 40.0])
-    # the entry is where the tip crosses... recover it: the line through T along the needle direction
+    target = np.array([20.0, -285.0])
     a = np.radians(s.extra["needle_deg"][on])
     assert np.ptp(a) < 1e-9                                     # fixed orientation along the line
     d = np.array([math.cos(a[0]), math.sin(a[0])])
@@ -67,13 +85,25 @@ def test_csv_tip_on_the_line_and_speed_limit(outputs: dict[str, Path], robot: Ro
     k = np.flatnonzero(s.extra["phase"] == "insert")
     speed = np.linalg.norm(np.diff(tip[k[0] - 1:k[-1] + 1], axis=0), axis=1) / np.diff(s.t_s[k[0] - 1:k[-1] + 1])
     assert np.max(speed) <= robot.needle.insertion_speed_mm_s
+    # the tip enters the body (below y = -250 here) only on the line, never during the approach
+    app = s.extra["phase"] == "approach"
+    assert np.max(tip[app, 1]) > -250 and np.min(tip[app, 1]) > -250.0 - 1e-9
 
 
-def test_plots_and_json_written(outputs: dict[str, Path]) -> None:
+def test_plots_json_and_summary_written(outputs: dict[str, Path]) -> None:
     for k in ("joints", "margins", "path"):
         assert outputs[k].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     doc = json.loads(outputs["json"].read_text())
     assert doc["joint_names"] == ["theta1", "theta2", "theta3"] and len(doc["points"]) > 100
+    names = [p["name"] for p in doc["phases"]]
+    assert names == ["approach", "insert", "dwell", "retract"]
+    assert doc["phases"][0]["start_s"] == 0.0 and doc["phases"][-1]["end_s"] == pytest.approx(doc["duration_s"])
+    for a, b in zip(doc["phases"][:-1], doc["phases"][1:], strict=True):
+        assert a["end_s"] == b["start_s"]
+    text = outputs["stdout"].read_text()
+    assert "phases: approach 0.000-" in text and "dwell" in text and "closest approach:" in text
+    assert "entry chosen on the body's outline" in text and "NOT guarded" not in text
+    assert "only through the entry" in text
 
 
 def test_json_summary(capsys: pytest.CaptureFixture[str]) -> None:
@@ -90,16 +120,34 @@ def test_json_summary(capsys: pytest.CaptureFixture[str]) -> None:
     assert doc["standoff_mm"] == 5.0
 
 
-def test_text_summary(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = run(capsys, *BASE, "--entry-segment", "-40,0:40,-10", "--avoid", "0,20,5", "--mode", "auto")
-    assert code == 0
-    assert "insertion: entry (40.00, -10.00) mm -> target (10.00, 40.00) mm" in out
-    assert "keep-out clearance" in out and "runner-up region" in out
+def test_the_readmes_old_example_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    # the platform (centred on the default needle's tip) covers the keep-out at the start
+    code, out, err = run(capsys, "insert", "--target", "-25,70", "--entry-segment", "-80,-30:80,-30", "--avoid",
+                         "0,25,5")
+    assert code == 3 and "the platform enters keep-out circle 1" in err and "NOT guarded" not in out + err
+    # without the keep-out: the start has the needle tip inside the patient
+    code, out, err = run(capsys, "insert", "--target", "-25,70", "--entry-segment", "-80,-30:80,-30")
+    assert code == 3 and "needle tip 30.00 mm beyond the skin line" in err
+
+
+def test_a_part_in_the_body_is_refused_with_the_modes(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = run(capsys, "insert", "--target", "-30,-330", *PATIENT, "--mode", "+++", "--json")
+    assert code == 3
+    assert "leg 2 elbow (its links of radius 12 mm) enters the body by" in err
+    assert "working modes in which every part stays out: +-+" in err
+    assert json.loads(out)["status"] == "refused"
 
 
 @pytest.mark.parametrize("argv, text", [
-    (["--entry", "0,0", "--entry-segment", "1,2:3,4"], "exactly one of"),
-    ([], "exactly one of"),
+    (["--entry", "0,0", "--entry-segment", "1,2:3,4"], "at most one of"),
+    ([], "give --entry X,Y or --entry-segment"),
+    (["--body", "0,0:1,0"], "at least 3 points"),
+    (["--body", "0,0:10,0:0,10:10,10"], "crosses itself"),
+    (["--body", "-50,-10:50,-10:0,60", "--entry", "0,5"], "must lie on the skin within 0.5 mm"),
+    (["--body", "-50,-10:50,-10:0,60", "--entry-segment", "-50,-10:10,30"], "does not run along"),
+    (["--entry", "0,0", "--avoid-polygon", "1,2:3,4"], "at least 3 points"),
+    (["--entry", "0,0", "--dwell", "-1"], "must be >= 0"),
+    (["--entry", "0,0", "--dwell", "5000"], "at most 3600 s"),
     (["--entry", "0,x"], "'x' is not a number"),
     (["--entry", "0,nan"], "not a finite number"),
     (["--entry", "0,0,0"], "expected 2 numbers"),

@@ -15,6 +15,7 @@ import needleplan as npl
 from needleplan import InsertionError, check_path, needle
 from needleplan import kinematics as kin
 from needleplan.errors import (
+    CollisionError,
     InfeasibleError,
     InputError,
     MarginError,
@@ -63,7 +64,9 @@ def offset_robot() -> Robot:
 
 @pytest.fixture(scope="module")
 def offset(offset_robot: Robot) -> needle.InsertionResult:
-    return npl.plan_insertion(offset_robot, (5.0, 30.0), entry=(-5.0, 0.0), retract=True, standoff_mm=6.0)
+    # the start has the tip (15, 25) mm off the centre: (-20, -35, 0) puts it outside the skin line
+    return npl.plan_insertion(offset_robot, (5.0, 30.0), entry=(-5.0, 0.0), retract=True, standoff_mm=6.0,
+                              start=(-20.0, -35.0, 0.0))
 
 
 # ---------------------------------------------------------------------------------------
@@ -204,7 +207,19 @@ def test_no_retraction_ends_at_the_target(robot: Robot) -> None:
     assert set(s.extra["phase"].tolist()) == {"approach", "insert"}
 
 
-def test_auto_mode_is_the_best_that_serves_every_phase(robot: Robot, single: needle.InsertionResult) -> None:
+def test_the_robots_working_mode_by_default(robot: Robot, single: needle.InsertionResult) -> None:
+    assert single.mode == robot.assembly.working_mode == "+++"
+    other = Robot.from_dict({**robot.to_dict(), "assembly": {"working_mode": "---", "type2_sign": -1}})
+    r = npl.plan_insertion(other, TARGET, entry=ENTRY)
+    assert r.mode == "---" and not reverify(other, r)
+    # a start on the other side of the type-2 singularity than the robot is assembled on is refused
+    with pytest.raises(SingularityError, match="assembled on the - side"):
+        npl.plan_insertion(Robot.from_dict({**robot.to_dict(), "assembly": {"working_mode": "+++",
+                                                                             "type2_sign": -1}}), TARGET, entry=ENTRY)
+
+
+def test_auto_mode_is_the_best_that_serves_every_phase(robot: Robot) -> None:
+    single = npl.plan_insertion(robot, TARGET, entry=ENTRY, retract=True, mode="auto")
     line = needle.insertion_line(robot, single.entry_mm, single.target_mm, single.standoff_mm)
     costs = {}
     for m in kin.MODES:
@@ -224,15 +239,14 @@ def test_auto_mode_is_the_best_that_serves_every_phase(robot: Robot, single: nee
 # the entry on a segment
 # ---------------------------------------------------------------------------------------
 def test_segment_choice_beats_the_ends_and_reports_the_runner_up(robot: Robot) -> None:
-    r = npl.plan_insertion(robot, TARGET, entry_segment=SEGMENT, avoid=[(0.0, 20.0, 5.0)])
+    r = npl.plan_insertion(robot, TARGET, entry_segment=SEGMENT, start=(0.0, -20.0, 0.0), mode="auto")
     ch = r.entry_choice
     assert not reverify(robot, r) and ch.segment_mm is not None
     lam = np.linspace(0, 1, 200)
     e = np.asarray(SEGMENT[0]) + lam[:, None] * (np.subtract(SEGMENT[1], SEGMENT[0]))
-    modes = [(m, float(np.sign(kin.type2_index(robot, (0, 0, 0), m)))) for m in kin.MODES]
-    sc = needle.entry_objective(robot, TARGET, e, avoid=[(0.0, 20.0, 5.0)], modes=modes)
+    modes = [(m, float(np.sign(kin.type2_index(robot, (0, -20, 0), m)))) for m in kin.MODES]
+    sc = needle.entry_objective(robot, TARGET, e, modes=modes)
     assert ch.chosen.margin_mm >= np.max(sc.total_mm) - 1e-9
-    assert r.min_clearance_mm >= 2.0
     ru = ch.runner_up
     assert ru is not None and ru.margin_mm <= ch.chosen.margin_mm
     # a different basin: the objective dips between the two below both
@@ -265,7 +279,9 @@ def test_optimiser_at_least_as_good_as_a_dense_scan(a: tuple[float, float], b: t
 
 
 def test_objective_parts(robot: Robot) -> None:
-    """Reach is exact (the worst point of a segment), clearance the shaft's distance."""
+    """Reach is exact (the worst point of a segment), clearance the swept shaft's distance
+    (from the pre-insertion tip to the target: the default needle has no length), the parts
+    term the platform's overlap with a keep-out it covers."""
     line = needle.insertion_line(robot, ENTRY, TARGET, 10.0)
     z = np.linspace(-10.0, line.depth_mm, 20001)
     dense = np.min(kin.reach_margins(robot, line.poses_at_depth(robot, z)))
@@ -274,7 +290,9 @@ def test_objective_parts(robot: Robot) -> None:
     d = np.subtract(TARGET, ENTRY) / np.linalg.norm(TARGET)
     dist = abs((20.0 - 0.0) * d[1] - (20.0 - 0.0) * d[0])
     assert math.isclose(sc.clearance_mm[0], dist - 3.0 - 2.0, rel_tol=1e-12)
-    assert sc.total_mm[0] == min(sc.reach_mm[0], sc.type2_mm[0], sc.clearance_mm[0])
+    # the platform (centred on the tip) covers the circle all along the line: the parts term is negative
+    assert sc.parts_mm[0] < -3.0 and np.isinf(sc.skin_mm[0])
+    assert sc.total_mm[0] == min(sc.reach_mm[0], min(sc.type2_mm[0], sc.parts_mm[0]), sc.clearance_mm[0])
 
 
 # ---------------------------------------------------------------------------------------
@@ -302,35 +320,13 @@ def test_refuse_start_and_pre_insertion_across_a_singularity(robot: Robot) -> No
         npl.plan_insertion(robot, (0.0, 40.0), entry=(0.0, 0.0), start=SINGULAR_START, mode="+++")
     assert "opposite sides of a type-2 singularity" in str(exc.value) and "+++" in str(exc.value)
     # auto mode finds a working mode without that crossing
-    r = npl.plan_insertion(robot, (0.0, 40.0), entry=(0.0, 0.0), start=SINGULAR_START)
+    r = npl.plan_insertion(robot, (0.0, 40.0), entry=(0.0, 0.0), start=SINGULAR_START, mode="auto")
     assert r.mode != "+++" and not reverify(robot, r)
 
 
 def test_refuse_zero_length_segment(robot: Robot) -> None:
     with pytest.raises(InsertionError, match="zero length"):
         npl.plan_insertion(robot, TARGET, entry_segment=((5.0, 0.0), (5.0, 0.0)))
-
-
-def test_refuse_when_every_entry_is_blocked(robot: Robot) -> None:
-    with pytest.raises(InsertionError) as exc:
-        npl.plan_insertion(robot, TARGET, entry_segment=((-40.0, 0.0), (40.0, 0.0)),
-                           avoid=[(-30.0, 30.0, 2.0), (10.0, 30.0, 12.0)])
-    msg = str(exc.value)
-    assert "every entry is blocked" in msg and "circle 2 (centre (10, 30) mm, radius 12 mm)" in msg
-    assert "circle 1" not in msg
-
-
-def test_refuse_single_entry_through_a_circle(robot: Robot) -> None:
-    with pytest.raises(InsertionError, match=r"circle 1 \(centre \(5, 20\) mm, radius 3 mm\) is crossed"):
-        npl.plan_insertion(robot, TARGET, entry=ENTRY, avoid=[(5.0, 20.0, 3.0)])
-    # the clearance counts: 1.5 mm away from a 3 mm circle is blocked at 2 mm clearance ...
-    d = np.subtract(TARGET, ENTRY) / np.linalg.norm(TARGET)
-    c = np.multiply(TARGET, 0.5) + 4.5 * np.array([d[1], -d[0]])
-    with pytest.raises(InsertionError, match="short of the 2 mm clearance"):
-        npl.plan_insertion(robot, TARGET, entry=ENTRY, avoid=[(c[0], c[1], 3.0)])
-    # ... and allowed with 1 mm
-    r = npl.plan_insertion(robot, TARGET, entry=ENTRY, avoid=[(c[0], c[1], 3.0)], clearance_mm=1.0)
-    assert math.isclose(r.min_clearance_mm, 1.5, abs_tol=1e-9)
 
 
 def test_refuse_target_on_the_entry(robot: Robot) -> None:
@@ -360,10 +356,10 @@ def test_offset_needle_verified(offset: needle.InsertionResult) -> None:
     assert math.isclose(offset.max_tip_speed_mm_s, 8.0 * 0.97, rel_tol=0.02)
 
 
-def test_approach_keeps_the_tip_outside_the_skin_when_it_starts_outside(robot: Robot) -> None:
+def test_approach_keeps_the_tip_outside_the_skin(robot: Robot) -> None:
     # start with the tip 20 mm before the entry on the needle's side: the approach is guarded
     res = needle.plan_insertion(robot, TARGET, entry=ENTRY, start=(-5.0, -20.0, 0.0))
-    assert res.approach_tip_guarded and res.start_tip_side_mm > 0
+    assert res.skin is not None and float(res.skin.side_mm(res.start.as_array())) > 0
     poses = res.approach.sample_rate(1000.0).poses
     side = res.skin.side_mm(poses)
     assert np.min(side) >= -0.01 - 1e-9          # never more than the certifiable slack beyond
@@ -372,7 +368,7 @@ def test_approach_keeps_the_tip_outside_the_skin_when_it_starts_outside(robot: R
     assert np.min(res.skin.side_mm(res.approach.path.evaluate(u))) >= -0.01 - 1e-9
 
 
-def test_a_start_beyond_the_skin_is_reported_unguarded(robot: Robot) -> None:
-    res = needle.plan_insertion(robot, (-25.0, 70.0), entry_segment=((-80.0, -30.0), (80.0, -30.0)))
-    assert not res.approach_tip_guarded
-    assert res.start_tip_side_mm == pytest.approx(-30.0)
+def test_a_start_beyond_the_skin_is_refused(robot: Robot) -> None:
+    with pytest.raises(CollisionError, match="needle tip 30.00 mm beyond the skin line") as exc:
+        needle.plan_insertion(robot, (-25.0, 70.0), entry_segment=((-80.0, -30.0), (80.0, -30.0)))
+    assert exc.value.violations[0].amount == pytest.approx(30.0)

@@ -152,18 +152,33 @@ def blocked_refusal(robot: Robot, line: InsertionLine, scene: Scene, prefix: str
 # ---------------------------------------------------------------------------------------
 # Collisions: which part meets which obstacle, where, in which modes every part stays out
 # ---------------------------------------------------------------------------------------
+def _hits(robot: Robot, scene: Scene, m: np.ndarray, phase: str) -> list[tuple[int, int, float, str, int]]:
+    """The broken rules of margins (9, O): ``(part, obstacle, amount, sentence, leg)``, worst
+    first; a leg whose two links enter an obstacle by the same amount is named by its elbow."""
+    from ..collision.parts import DISTAL, PROXIMAL
+
+    out = []
+    for i, o in zip(*np.nonzero(m < -1e-9), strict=True):
+        i, o = int(i), int(o)
+        if i in DISTAL and abs(m[i, o] - m[i - 3, o]) < 1e-6:
+            continue                                        # said with its proximal link: the elbow
+        what = describe_margin(robot, scene, i, o, float(m[i, o]), phase)
+        leg = i % 3 + 1 if i < 6 else 0
+        if i in PROXIMAL and abs(m[i, o] - m[i + 3, o]) < 1e-6:
+            what = (f"leg {leg} elbow (its links of radius {robot.collision.link_radius_mm:g} mm) enters "
+                    f"{scene.obstacle_name(o)} by {-float(m[i, o]):.2f} mm")
+        out.append((i, o, -float(m[i, o]), what, leg))
+    return sorted(out, key=lambda h: -h[2])
+
+
 def start_collisions(robot: Robot, scene: Scene, start: np.ndarray, mode: str) -> list[Violation]:
     """The approach rules the start pose breaks in ``mode`` (a part in the body or a
     keep-out, the needle in the body)."""
     if scene.empty:
         return []
     m = pose_margins(robot, scene, np.asarray(start, dtype=float)[None], mode, "approach")[0]
-    out = []
-    for i, o in zip(*np.nonzero(m < -1e-9), strict=True):
-        what = describe_margin(robot, scene, int(i), int(o), float(m[i, o]), "approach")
-        out.append(Violation("collision", f"at the start pose {fmt_pose(start)} {what} in working mode {mode}", None,
-                             -float(m[i, o]), "mm"))
-    return out
+    return [Violation("collision", f"at the start pose {fmt_pose(start)} {what} in working mode {mode}",
+                      leg or None, amount, "mm") for _, _, amount, what, leg in _hits(robot, scene, m, "approach")]
 
 
 def line_collision(robot: Robot, scene: Scene, line: InsertionLine, mode: str, prefix: str = "",
@@ -177,16 +192,14 @@ def line_collision(robot: Robot, scene: Scene, line: InsertionLine, mode: str, p
     m[:, SHAFT] = np.inf                  # the shaft's rules are the skin and keep-out checks
     if not np.any(m < 0):
         return None
-    parts, viol = [], []
-    for i, o in zip(*np.nonzero(np.min(m, axis=0) < 0), strict=True):
-        k = int(np.argmin(m[:, i, o]))
-        what = describe_margin(robot, scene, int(i), int(o), float(m[k, i, o]), "line")
-        parts.append(f"{what} at depth {_depth_txt(float(z[k]))}")
-        viol.append(Violation("collision", parts[-1], None, -float(m[k, i, o]), "mm"))
-    order = np.argsort([-v.amount for v in viol])
-    parts = [parts[j] for j in order]
-    return CollisionError(f"{prefix}on the insertion line in working mode {mode}: " + "; ".join(parts),
-                          tuple(viol[j] for j in order))
+    worst = np.argmin(m, axis=0)                                           # (9, O) depth index
+    low = np.min(m, axis=0)
+    viol = []
+    for i, o, amount, what, leg in _hits(robot, scene, low, "line"):
+        said = f"{what} at depth {_depth_txt(float(z[worst[i, o]]))}"
+        viol.append(Violation("collision", said, leg or None, amount, "mm"))
+    return CollisionError(f"{prefix}on the insertion line in working mode {mode}: "
+                          + "; ".join(v.message for v in viol), tuple(viol))
 
 
 def modes_clear(robot: Robot, scene: Scene, start: np.ndarray, target: np.ndarray | None = None,

@@ -34,7 +34,16 @@ from ..samples import Samples
 from .geometry import DEFAULT_CLEARANCE_MM, DEFAULT_STANDOFF_MM, HOME_POSE, as_point, as_standoff
 from .result import InsertionResult
 from .reverse import reversed_plan
-from .stages import Prepared, assemble, number_in, prepare, resolve_mode, start_sides
+from .stages import (
+    Prepared,
+    assemble,
+    check_entry,
+    check_skin,
+    number_in,
+    prepare,
+    resolve_mode,
+    start_sides,
+)
 from .task import MAX_DWELL_S
 
 ORDERS = ("given", "fastest")
@@ -332,6 +341,11 @@ def plan_session(robot: Robot, targets: Sequence[Any], *, body: Any = None, avoi
         raise InputError("without a body every target needs an entry or the session a stretch of skin")
     s_mm = as_standoff(standoff_mm)
     dwell = number_in(dwell_s, "dwell_s", 0.0, MAX_DWELL_S)
+    for t in tgts:
+        if t.entry_mm is not None:
+            check_entry(scene, t.entry_mm)
+    for seg in skins:
+        check_skin(scene, seg)
     q0 = np.array(HOME_POSE) if start is None else normalise_ends(start, start)[0]
     fixed, _ = resolve_mode(robot, mode, q0)
     sides = start_sides(robot, scene, q0, fixed)

@@ -56,7 +56,7 @@ from .geometry import (
 from .line_rules import LineFrames, describe_skin, line_terms
 from .refusals import refuse_best_entry
 from .result import Closest, Dwell, InsertionResult, concatenate_phases
-from .skin import snap_entry
+from .skin import Skin, as_segment, snap_entry
 
 #: Rule margins above this are not computed exactly in the task's summary, mm; the summary's
 #: samples are this far apart in platform travel (rotation scaled by this radius), mm.
@@ -323,6 +323,18 @@ class Prepared:
         return self.skin.relaxed(max(0.0, END_SLACK_MM - ends))
 
 
+def check_entry(scene: Scene, entry: Any) -> np.ndarray:
+    """A given entry, moved onto the body's boundary when there is a body (InputError when it
+    lies farther from it than the tolerance)."""
+    return snap_entry(scene.body, entry) if scene.body is not None else as_point(entry, "entry")
+
+
+def check_skin(scene: Scene, segment: Any) -> None:
+    """Refuse (InputError) an entry segment that is malformed or does not run along the body."""
+    if segment is not None:
+        Skin(as_segment(segment), scene.body)
+
+
 def start_sides(robot: Robot, scene: Scene, q0: np.ndarray, fixed: str | None) -> list[ModeSide]:
     """The candidate modes at the start whose every part is clear of the scene (raises when
     none is, with the modes in which every part is)."""
@@ -341,7 +353,7 @@ def prepare(robot: Robot, target: np.ndarray, entry: Any, segment: Any, scene: S
     breaks a rule, and find the modes that serve the start and the line."""
     pairs = [(c.mode, c.sign) for c in sides]
     if entry is not None:
-        e = snap_entry(scene.body, entry) if scene.body is not None else as_point(entry, "entry")
+        e = check_entry(scene, entry)
         sc = entry_objective(robot, target, e[None], standoff_mm=standoff_mm, scene=scene, modes=pairs)
         choice = EntryChoice(candidate_at(sc, 0, 0.0, e), None, None, 1)
         prefix = ""

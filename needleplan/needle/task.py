@@ -21,7 +21,7 @@ from .geometry import (
     as_standoff,
 )
 from .result import InsertionResult
-from .stages import assemble, number_in, prepare, resolve_mode, start_sides
+from .stages import assemble, check_entry, check_skin, number_in, prepare, resolve_mode, start_sides
 
 #: Longest dwell accepted, s.
 MAX_DWELL_S = 3600.0
@@ -111,6 +111,9 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
     dwell = number_in(dwell_s, "dwell_s", 0.0, MAX_DWELL_S)
     if not (isinstance(verify_rate_hz, int | float) and np.isfinite(verify_rate_hz) and verify_rate_hz > 0):
         raise InputError(f"verify_rate_hz must be a finite number > 0, got {verify_rate_hz!r}")
+    if entry is not None:
+        check_entry(scene, entry)
+    check_skin(scene, entry_segment)
     q0 = np.array(HOME_POSE) if start is None else normalise_ends(start, start)[0]
     fixed, _ = resolve_mode(robot, mode, q0)
     sides = start_sides(robot, scene, q0, fixed)
