@@ -32,10 +32,12 @@ EXPECTED: dict[str, tuple[list[str], list[str]]] = {
                        ["sequence.csv", "sequence.json"]),
     "05_batch.py": (["20 random goals", " planned, ", " refused", "plan time: median", " ms",
                      "refused x", "UnreachableError"], ["batch.csv"]),
-    "06_single_insertion.py": (["insertion from entry", "pre-insertion pose", "working mode", "retract",
-                                "verified: True", "wrote "], ["insertion.csv", "insertion.json", "insertion.png"]),
-    "07_brachytherapy_targets.py": (["skin segment", "runner-up", "session", "wrote target1..4"],
-                                    [f"target{k}.{e}" for k in range(1, 5) for e in ("csv", "json", "png")]),
+    "06_single_insertion.py": (["needle: tip", "entry chosen on the body's outline", "dwell", "closest approach:",
+                                "verified: True", "refused:", "leg 2 elbow", "with mode auto", "wrote "],
+                               ["insertion.csv", "insertion.json", "insertion.png"]),
+    "07_brachytherapy_targets.py": (["order fastest", "the given order would take", "targets in order:",
+                                     "wrote target1..6"],
+                                    [f"target{k}.csv" for k in range(1, 7)] + ["session.csv", "session.png"]),
 }
 
 
@@ -111,3 +113,21 @@ def test_default_output_folder_is_a_new_temporary_folder(tmp_path: Path) -> None
         for p in written.parent.iterdir():
             p.unlink()
         written.parent.rmdir()
+
+
+def test_brachytherapy_session_files(tmp_path: Path) -> None:
+    """The combined CSV is one verified trajectory whose ``target`` column follows the printed
+    order, and each target's CSV is its part of it."""
+    proc = _run(EXAMPLES / "07_brachytherapy_targets.py", tmp_path, [str(tmp_path / "o")], env_out=None)
+    assert proc.returncode == 0, proc.stderr
+    robot = Robot.from_toml(EXAMPLES / "data" / "needle_robot.toml")
+    combined = read_trajectory_csv(tmp_path / "o" / "session.csv")
+    rep = verify(robot, combined, mode=robot.assembly.working_mode)
+    assert rep.ok, rep.reasons
+    order = proc.stdout.split("targets in order: ")[1].split()[0:6]
+    col = combined.extra["target"]
+    seen = [str(col[0])] + [str(col[k]) for k in range(1, len(col)) if col[k] != col[k - 1]]
+    assert seen == [o.strip(",") for o in order]
+    for k in range(1, 7):
+        part = read_trajectory_csv(tmp_path / "o" / f"target{k}.csv")
+        assert verify(robot, part, mode=robot.assembly.working_mode).ok

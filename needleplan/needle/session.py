@@ -40,6 +40,7 @@ from .stages import (
     check_entry,
     check_skin,
     number_in,
+    plan_around,
     prepare,
     resolve_mode,
     start_sides,
@@ -283,7 +284,7 @@ def fastest_order(cost0: np.ndarray, cost: np.ndarray) -> tuple[list[int], float
 
 def _plan(planner: Planner, a: np.ndarray, prep: Prepared, mode: str) -> PlanResult | None:
     try:
-        return planner.plan(a, prep.line.pre_pose, mode, guard=prep.guard(a), obstacles=prep.rules())
+        return plan_around(planner, a, prep.line.pre_pose, mode, prep.guard(a), prep.rules())
     except InfeasibleError:
         return None
 
@@ -392,8 +393,7 @@ def plan_session(robot: Robot, targets: Sequence[Any], *, body: Any = None, avoi
             approach = _plan(planner, at, preps[j], m)
         if approach is None:
             try:
-                approach = planner.plan(at, preps[j].line.pre_pose, m, guard=preps[j].guard(at),
-                                        obstacles=preps[j].rules())
+                approach = plan_around(planner, at, preps[j].line.pre_pose, m, preps[j].guard(at), preps[j].rules())
             except InfeasibleError as exc:
                 raise _named(exc, tgts[j].name) from None
         res = assemble(robot, preps[j], at, approach, retract=True, dwell_s=dwell, verify_rate_hz=verify_rate_hz,

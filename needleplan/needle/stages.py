@@ -13,18 +13,21 @@ import numpy as np
 
 from .. import kinematics as kin
 from ..collision import PART_NAMES, Scene, SceneRules, certify_path, contact, pose_margins
+from ..collision.detours import detour_guesses
 from ..collision.parts import SHAFT
 from ..errors import (
     CollisionError,
     InputError,
     MarginError,
     NoFeasibleModeError,
+    PlanningFailedError,
     SingularityError,
     VerificationError,
     Violation,
 )
 from ..kinematics import MODES, Pose
-from ..planning import HalfPlaneGuard, ModeSide, PlanResult, check_path, normalise_ends
+from ..path import Path
+from ..planning import HalfPlaneGuard, ModeSide, Planner, PlanResult, check_path, normalise_ends
 from ..planning.diagnosis import (
     END_SLACK_MM,
     mode_violations,
@@ -333,6 +336,25 @@ def check_skin(scene: Scene, segment: Any) -> None:
     """Refuse (InputError) an entry segment that is malformed or does not run along the body."""
     if segment is not None:
         Skin(as_segment(segment), scene.body)
+
+
+def plan_around(planner: Planner, start: np.ndarray, goal: np.ndarray, mode: str, guard: HalfPlaneGuard | None,
+                rules: SceneRules | None) -> PlanResult:
+    """:meth:`Planner.plan` with the scene's rules; when it fails, again from paths bent around
+    the obstacles (:func:`needleplan.collision.detours.detour_guesses`), best first."""
+    try:
+        return planner.plan(start, goal, mode, guard=guard, obstacles=rules)
+    except PlanningFailedError as exc:
+        if rules is None:
+            raise
+        first = exc
+    for ctrl in detour_guesses(planner.robot, rules.scene, start, goal, mode, planner.options.size.n_ctrl,
+                               rules.phase):
+        try:
+            return planner.plan(start, goal, mode, initial_path=Path(ctrl), guard=guard, obstacles=rules)
+        except PlanningFailedError:
+            continue
+    raise first
 
 
 def start_sides(robot: Robot, scene: Scene, q0: np.ndarray, fixed: str | None) -> list[ModeSide]:

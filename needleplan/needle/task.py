@@ -21,7 +21,16 @@ from .geometry import (
     as_standoff,
 )
 from .result import InsertionResult
-from .stages import assemble, check_entry, check_skin, number_in, prepare, resolve_mode, start_sides
+from .stages import (
+    assemble,
+    check_entry,
+    check_skin,
+    number_in,
+    plan_around,
+    prepare,
+    resolve_mode,
+    start_sides,
+)
 
 #: Longest dwell accepted, s.
 MAX_DWELL_S = 3600.0
@@ -135,7 +144,7 @@ def best_approach(planner: Planner, q0: np.ndarray, line: InsertionLine, line_ok
         return planner.plan(q0, line.pre_pose, None, guard=guard)
     for m in line_ok:
         try:
-            r = planner.plan(q0, line.pre_pose, m, guard=guard, obstacles=rules)
+            r = plan_around(planner, q0, line.pre_pose, m, guard, rules)
         except (PlanningFailedError, CollisionError) as exc:
             failures.append(f"{m}: {exc}")
             continue
