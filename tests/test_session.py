@@ -18,7 +18,7 @@ import needleplan as npl
 from needleplan import cli
 from needleplan.errors import InputError
 from needleplan.io import read_trajectory_csv
-from needleplan.needle.session import fastest_order
+from needleplan.needle.ordering import approach_lower_bound_s, fastest_order, lazy_fastest_order
 from needleplan.verification.scene_checks import check_scene
 
 REPO = Path(__file__).resolve().parents[1]
@@ -68,17 +68,20 @@ def test_the_file_is_read(spec: npl.SessionSpec) -> None:
 
 
 def test_fastest_is_exact_over_every_order(fastest: npl.SessionResult, given_order: npl.SessionResult) -> None:
-    assert fastest.approach_s is not None and fastest.order_kind == "fastest"
-    m = fastest.approach_s
+    assert fastest.approach_s is not None and fastest.approach_bound_s is not None
+    m, lb = fastest.approach_s, fastest.approach_bound_s
     n = len(fastest.targets)
+    known = np.isfinite(m) & ~np.isnan(m)
+    assert np.all(lb[known] <= m[known] + 1e-9)                      # the bounds are bounds
+    mixed = np.where(np.isnan(m), lb, m)                               # what every order costs at least
 
-    def approach_time(p: tuple[int, ...]) -> float:
-        return float(m[0, p[0]] + sum(m[a + 1, b] for a, b in itertools.pairwise(p)))
+    def approach_time(p: tuple[int, ...], c: np.ndarray) -> float:
+        return float(c[0, p[0]] + sum(c[a + 1, b] for a, b in itertools.pairwise(p)))
 
-    best = min(approach_time(p) for p in itertools.permutations(range(n)))
     executed = sum(r.phase_durations_s["approach"] for r in fastest.insertions)
-    assert executed == pytest.approx(best, rel=1e-9)
-    assert approach_time(fastest.order) == pytest.approx(best, rel=1e-9)
+    assert approach_time(fastest.order, m) == pytest.approx(executed, rel=1e-9)
+    assert all(approach_time(p, mixed) >= executed - 1e-9 for p in itertools.permutations(range(n)))
+    assert np.isnan(m).sum() > 0                                       # some approaches were never planned
     # the rest of every task does not depend on the order
     rest = {t.name: r.duration_s - r.phase_durations_s["approach"] for t, r in zip(fastest.targets,
                                                                                 fastest.insertions, strict=True)}
@@ -87,6 +90,32 @@ def test_fastest_is_exact_over_every_order(fastest: npl.SessionResult, given_ord
     assert rest == pytest.approx(rest_given, rel=1e-9)
     assert fastest.duration_s <= given_order.duration_s + 1e-9
     assert given_order.order == tuple(range(n))
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(2, 6), seed=st.integers(0, 10_000))
+def test_the_lazy_search_finds_the_exact_order(n: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    true0, true = rng.uniform(1, 5, n), rng.uniform(1, 5, (n, n))
+    np.fill_diagonal(true, np.inf)
+    asked: list[tuple[int, int]] = []
+
+    def exact(i: int, j: int) -> float:
+        asked.append((i, j))
+        return float(true0[j] if i < 0 else true[i, j])
+
+    order, total, seen = lazy_fastest_order(true0 * rng.uniform(0.3, 1, n), true * rng.uniform(0.3, 1, (n, n)), exact)
+    assert total == pytest.approx(fastest_order(true0, true)[1], rel=1e-12)
+    assert len(set(asked)) == len(asked)                               # never asked twice
+
+
+def test_lower_bounds_of_approach_times(robot: npl.Robot) -> None:
+    rng = np.random.default_rng(2)
+    for _ in range(6):
+        a = npl.Pose(*rng.uniform([-40, -40, -0.3], [40, 40, 0.3]))
+        b = npl.Pose(*rng.uniform([-40, -40, -0.3], [40, 40, 0.3]))
+        r = npl.plan(robot, a, b, "+++")
+        assert approach_lower_bound_s(robot, a.as_array(), b.as_array(), "+++") <= r.duration_s + 1e-9
 
 
 def test_one_mode_and_each_approach_from_the_last_retraction(fastest: npl.SessionResult) -> None:
@@ -114,11 +143,11 @@ def test_one_mode_and_each_approach_from_the_last_retraction(fastest: npl.Sessio
 
 
 def test_the_way_back_is_the_same_motion_reversed(fastest: npl.SessionResult) -> None:
-    """Approaches between targets are planned once for both directions: some run backwards."""
+    """Approaches between targets are planned once for both directions."""
     m = fastest.approach_s
     assert m is not None
-    n = len(fastest.targets)
-    assert np.allclose(m[1:][~np.eye(n, dtype=bool)], m[1:].T[~np.eye(n, dtype=bool)])
+    both = ~np.isnan(m[1:]) & ~np.isnan(m[1:].T) & ~np.eye(len(fastest.targets), dtype=bool)
+    assert np.allclose(m[1:][both], m[1:].T[both])
 
 
 def test_bad_sessions_are_input_errors(spec: npl.SessionSpec) -> None:

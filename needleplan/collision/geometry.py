@@ -126,6 +126,24 @@ def convex_distance(a_v: np.ndarray, b_v: np.ndarray) -> tuple[np.ndarray, np.nd
     return sd, pa, pb, normal
 
 
+def convex_sd(a_v: np.ndarray, b_v: np.ndarray) -> np.ndarray:
+    """The signed distance of :func:`convex_distance` alone (no witness points, no normal),
+    shape (...), mm."""
+    lead = np.broadcast_shapes(a_v.shape[:-2], b_v.shape[:-2])
+    ax, ay = np.broadcast_to(a_v[..., 0], lead + a_v.shape[-2:-1]), np.broadcast_to(a_v[..., 1], lead + a_v.shape[-2:-1])
+    bx, by = np.broadcast_to(b_v[..., 0], lead + b_v.shape[-2:-1]), np.broadcast_to(b_v[..., 1], lead + b_v.shape[-2:-1])
+    d_ab, _, bex, bey = _vertex_edge(ax, ay, bx, by)
+    d_ba, _, aex, aey = _vertex_edge(bx, by, ax, ay)
+    sd = np.sqrt(np.minimum(np.min(d_ab, axis=(-2, -1)), np.min(d_ba, axis=(-2, -1))))
+    maybe = (sd <= 1e-9) | _inside(ax[..., 0], ay[..., 0], bx, by, bex, bey) | \
+        _inside(bx[..., 0], by[..., 0], ax, ay, aex, aey) | _edges_cross(ax, ay, aex, aey, bx, by, bex, bey)
+    idx = np.nonzero(maybe)
+    if idx[0].size:
+        least, _, finite = _sat(ax[idx], ay[idx], bx[idx], by[idx], aex[idx], aey[idx], bex[idx], bey[idx])
+        sd[idx] = np.where(finite & (least > OVERLAP_EPS_MM), -least, sd[idx])
+    return sd
+
+
 def _inside(px: np.ndarray, py: np.ndarray, qx: np.ndarray, qy: np.ndarray, ex: np.ndarray,
             ey: np.ndarray) -> np.ndarray:
     """Points p (...) strictly inside the convex cores q (..., m) with edges e (left of every

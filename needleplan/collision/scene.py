@@ -33,7 +33,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..robot import Robot
-from .geometry import convex_distance
+from .geometry import convex_distance, convex_sd
 from .parts import HOLDER, N_PARTS, PART_NAMES, PLATFORM, SHAFT, part_cores, part_radii
 from .shapes import KeepOut, Obstacle, Polygon, as_keep_outs, as_polygon
 
@@ -186,7 +186,8 @@ def as_scene(body: Any = None, avoid: Any = (), clearance_mm: float = DEFAULT_CL
 # Margins of the rules at many poses
 # ---------------------------------------------------------------------------------------
 def piece_margins(robot: Robot, scene: Scene, cores: np.ndarray, phase: str, cap_mm: float = math.inf,
-                  relax_mm: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  relax_mm: np.ndarray | None = None,
+                  normals: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Margins of every rule against every convex piece, for part cores (K, 9, 3, 2).
 
     Pairs whose bounding circles are at least ``cap_mm`` beyond their rule get that lower
@@ -197,7 +198,8 @@ def piece_margins(robot: Robot, scene: Scene, cores: np.ndarray, phase: str, cap
     margin : ndarray, shape (K, 9, P), mm
         ``inf`` where no rule applies; NaN at poses where a leg is out of reach.
     normal : ndarray, shape (K, 9, P, 2)
-        For exact pairs, the direction in which the part leaves the piece (else zeros).
+        For exact pairs, the direction in which the part leaves the piece (else zeros; all
+        zeros with ``normals=False``, which is faster).
     bound : ndarray, shape (9, P)
         What each pair's core distance must reach: the radii plus the rule (relaxed), mm.
     """
@@ -222,10 +224,12 @@ def piece_margins(robot: Robot, scene: Scene, cores: np.ndarray, phase: str, cap
     val[good] = np.where(applies[None], lower, np.inf)
     kg, i, j = np.nonzero(applies[None] & (lower < cap_mm))
     k = good[kg]
-    if k.size:
+    if k.size and normals:
         sd, _, _, nrm = convex_distance(cores[k, i], pcs.vertices[j])
         val[k, i, j] = sd - bound[i, j]
         normal[k, i, j] = nrm
+    elif k.size:
+        val[k, i, j] = convex_sd(cores[k, i], pcs.vertices[j]) - bound[i, j]
     return val, normal, bound
 
 
@@ -247,7 +251,7 @@ def core_margins(robot: Robot, scene: Scene, cores: np.ndarray, phase: str, cap_
         ``inf`` where no rule applies; NaN where a core is NaN (a leg out of reach).
     """
     n_obs = len(scene.obstacles)
-    val = piece_margins(robot, scene, cores, phase, cap_mm, relax_mm)[0]
+    val = piece_margins(robot, scene, cores, phase, cap_mm, relax_mm, normals=False)[0]
     owner = scene.pieces.owner
     out = np.empty((cores.shape[0], N_PARTS, n_obs))
     for o in range(n_obs):

@@ -29,6 +29,20 @@ from .skin import Skin, as_segment
 ENTRY_TOL_MM = 0.05
 #: Entries per bracket and round of that refinement.
 REFINE_POINTS = 9
+#: Lines that miss the reach margin by more than this are scored by it alone, mm.
+REACH_SKIP_MM = 25.0
+
+
+def _scatter(part: LineTerms, rows: np.ndarray, k_n: int, n_modes: int) -> LineTerms:
+    """The terms of lines ``rows`` placed among ``k_n`` lines (+inf: not evaluated)."""
+    def put(a: np.ndarray, shape: tuple[int, ...], fill: float) -> np.ndarray:
+        out = np.full(shape, fill, dtype=a.dtype)
+        out[rows] = a
+        return out
+
+    return LineTerms(put(part.exit_mm, (k_n,), np.inf), put(part.behind_mm, (k_n,), np.inf),
+                     put(part.holder_mm, (k_n,), np.inf), put(part.shaft_mm, (k_n,), np.inf),
+                     put(part.parts_mm, (k_n, n_modes), np.inf), put(part.parts_worst, (k_n, n_modes, 2), 0))
 
 
 # ---------------------------------------------------------------------------------------
@@ -43,7 +57,8 @@ class EntryScores:
     ----------
     total_mm : ndarray, shape (K,)
         The objective: the smallest of the terms below (the mode terms of the best mode);
-        -inf for a line of zero depth.
+        -inf for a line of zero depth. For a line that misses the reach margin by more than
+        :data:`REACH_SKIP_MM` only the reach term is evaluated (the others are +inf).
     reach_mm : ndarray, shape (K,)
         Smallest reach margin of any leg anywhere on the line minus ``reach_margin_mm``
         (exact: a platform point moves on a straight segment).
@@ -120,18 +135,21 @@ def entry_objective(robot: Robot, target_mm: Any, entries_mm: Any, *,
                               kin.reach_terms(dmin, robot.l1, robot.l2)[1]), axis=1)
     reach = reach - robot.planning.reach_margin_mm
     names = [m for m, _ in modes]
-    terms = line_terms(robot, sc, fr, names)
-    per_mode = np.full((k_n, len(names)), -np.inf)
-    t2_mode = np.full((k_n, len(names)), -np.inf)
-    if names:
-        q = fr.poses(robot, np.linspace(0.0, 1.0, max(int(depth_samples), 2)))
-        indices = kin.type2_indices(robot, q, names)                               # (K, N, modes)
+    # lines far out of reach: the reach term decides, the others are not evaluated (+inf)
+    act = np.flatnonzero(fr.ok & (reach >= -REACH_SKIP_MM))
+    sub = LineFrames.of(robot, t, fr.entry[act], fr.standoff_mm)
+    part = line_terms(robot, sc, sub, names)
+    terms = _scatter(part, act, k_n, len(names))
+    t2_mode = np.full((k_n, len(names)), np.inf)
+    if names and act.size:
+        q = sub.poses(robot, np.linspace(0.0, 1.0, max(int(depth_samples), 2)))
+        indices = kin.type2_indices(robot, q, names)                               # (A, N, modes)
         rho = robot.platform_rho_mm
         for j, (_, sign) in enumerate(modes):
             val = (sign * indices[..., j] - robot.planning.type2_min) * rho
             val = np.where(np.isnan(val), np.inf, val)            # unreachable: the reach term says so
-            t2_mode[:, j] = np.min(val, axis=1)
-        per_mode = np.minimum(t2_mode, terms.parts_mm)
+            t2_mode[act, j] = np.min(val, axis=1)
+    per_mode = np.minimum(t2_mode, terms.parts_mm) if names else np.full((k_n, 0), -np.inf)
     best = np.argmax(per_mode, axis=1) if names else np.zeros(k_n, dtype=int)
     rows = np.arange(k_n)
     mode_term = per_mode[rows, best] if names else np.full(k_n, -np.inf)

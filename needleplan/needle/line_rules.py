@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..collision import Scene, pose_margins
-from ..collision.geometry import convex_distance, cross, points_in_polygon
+from ..collision.geometry import convex_sd, cross, points_in_polygon
 from ..collision.parts import HOLDER, SHAFT
 from ..robot import Robot
 from .geometry import MIN_DEPTH_MM, pose_for_tip
@@ -125,7 +125,7 @@ def segment_margins(scene: Scene, a: np.ndarray, b: np.ndarray, obstacles: Seque
     if sel.size == 0:
         return out
     core = np.stack([a, b, b], axis=1)                                       # (K, 3, 2)
-    sd = convex_distance(core[:, None], pcs.vertices[sel][None])[0] - pcs.radius[sel][None]
+    sd = convex_sd(core[:, None], pcs.vertices[sel][None]) - pcs.radius[sel][None]
     owner = pcs.owner[sel]
     for col, o in enumerate(obs):
         out[:, col] = np.min(sd[:, owner == o], axis=1)
@@ -179,19 +179,19 @@ def line_terms(robot: Robot, scene: Scene, fr: LineFrames, modes: Sequence[str],
         behind = inside_length(body, fr.holder_pre, fr.entry)
         behind_mm = np.where(behind > 1e-6, -behind, np.inf)
     keep = list(range(first_keep_out, len(scene.obstacles)))
-    if scene.obstacles:         # the holder moves on a segment: its rules exactly, the body's among the skin's
+    if scene.obstacles and k_n:         # the holder moves on a segment: its rules exactly, the body's among the skin's
         hold = segment_margins(scene, fr.holder_pre, fr.holder_final, range(len(scene.obstacles))) \
             - robot.needle.holder_clearance_mm
         if scene.body is not None:
             holder_mm = hold[:, 0]
         hold_keep = np.min(hold[:, first_keep_out:], axis=1) if keep else inf
     shaft_mm = inf.copy()
-    if keep:
+    if keep and k_n:
         shaft_mm = np.min(segment_margins(scene, fr.holder_pre, np.broadcast_to(fr.target, fr.entry.shape), keep),
                           axis=1) - scene.clearance_mm
     parts = np.full((k_n, len(modes)), np.inf)
     worst = np.zeros((k_n, len(modes), 2), dtype=int)
-    if scene.obstacles:
+    if scene.obstacles and k_n:
         q = fr.poses(robot, np.linspace(0.0, 1.0, max(int(samples), 2))).reshape(-1, 3)
         for j, mode in enumerate(modes):
             m = pose_margins(robot, scene, q, mode, "line", cap_mm=PART_CAP_MM)      # (K N, 9, O)

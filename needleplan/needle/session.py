@@ -5,9 +5,10 @@ was retracted (a brachytherapy template, a biopsy series); mm, radians, seconds.
 or on the body's outline), keeps one working mode throughout (the robot's, a given one, or
 with ``mode="auto"`` the mode in which every target's line keeps the largest smallest
 margin), orders the targets (``"given"``, or ``"fastest"``: the order with the least total
-time, found exactly over every order by dynamic programming on the approach times between
-every pair of pre-insertion poses, up to :data:`MAX_FASTEST` targets) and plans, times and
-verifies every task: approach, insertion, dwell and retraction.
+time, found exactly over every order, up to :data:`MAX_FASTEST` targets, by dynamic
+programming on the approach times between the pre-insertion poses, planning only those that
+their lower bounds do not rule out: :mod:`.ordering`) and plans, times and verifies every
+task: approach, insertion, dwell and retraction.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from ..planning import ModeSide, Planner, PlanOptions, PlanResult, get_planner, 
 from ..robot import Robot
 from ..samples import Samples
 from .geometry import DEFAULT_CLEARANCE_MM, DEFAULT_STANDOFF_MM, HOME_POSE, as_point, as_standoff
+from .ordering import approach_lower_bound_s, lazy_fastest_order
 from .result import InsertionResult
 from .reverse import reversed_plan
 from .stages import (
@@ -124,8 +126,12 @@ class SessionResult:
         The tasks in that order; each starts where the previous one ended.
     approach_s : ndarray, shape (n + 1, n), or None
         For ``"fastest"``: the approach time from the start (row 0) and from every target's
-        pre-insertion pose (row i + 1) to every target's, s (given order; inf: none planned).
+        pre-insertion pose (row i + 1) to every target's, s (given order; inf: none could be
+        planned; NaN: not planned, its lower bound ruled it out).
     plan_ms : float
+    approach_bound_s : ndarray, shape (n + 1, n), or None
+        The lower bounds of those times that ordered the search
+        (:func:`needleplan.needle.ordering.approach_lower_bound_s`).
     """
 
     robot: Robot
@@ -136,6 +142,7 @@ class SessionResult:
     insertions: tuple[InsertionResult, ...]
     approach_s: np.ndarray | None
     plan_ms: float
+    approach_bound_s: np.ndarray | None = None
     _cache: dict[float, Samples] = field(default_factory=dict, repr=False)
 
     @property
@@ -239,49 +246,6 @@ def _named(exc: InfeasibleError, name: str) -> InfeasibleError:
     return type(exc)(f"{name}: {exc}", exc.violations)
 
 
-def fastest_order(cost0: np.ndarray, cost: np.ndarray) -> tuple[list[int], float]:
-    """The order of visiting every target once with the least total cost (Held-Karp).
-
-    Parameters
-    ----------
-    cost0 : ndarray, shape (n,)
-        Cost of going from the start to each target.
-    cost : ndarray, shape (n, n)
-        Cost from target i to target j (inf: impossible).
-
-    Returns
-    -------
-    order, total : list of int, float (inf when no order is possible)
-    """
-    n = cost0.size
-    full = (1 << n) - 1
-    best = np.full((1 << n, n), np.inf)
-    back = np.full((1 << n, n), -1, dtype=int)
-    for j in range(n):
-        best[1 << j, j] = cost0[j]
-    for mask in range(1, full + 1):
-        for j in range(n):
-            if not mask & (1 << j) or not np.isfinite(best[mask, j]):
-                continue
-            for k in range(n):
-                if mask & (1 << k):
-                    continue
-                m2 = mask | (1 << k)
-                c = best[mask, j] + cost[j, k]
-                if c < best[m2, k]:
-                    best[m2, k], back[m2, k] = c, j
-    last = int(np.argmin(best[full]))
-    total = float(best[full, last])
-    if not np.isfinite(total):
-        return list(range(n)), math.inf
-    order, mask = [last], full
-    while back[mask, order[-1]] >= 0:
-        prev = int(back[mask, order[-1]])
-        mask &= ~(1 << order[-1])
-        order.append(prev)
-    return order[::-1], total
-
-
 def _plan(planner: Planner, a: np.ndarray, prep: Prepared, mode: str) -> PlanResult | None:
     try:
         return plan_around(planner, a, prep.line.pre_pose, mode, prep.guard(a), prep.rules())
@@ -360,26 +324,29 @@ def plan_session(robot: Robot, targets: Sequence[Any], *, body: Any = None, avoi
     planner = get_planner(robot, options)
     plans: dict[tuple[int, int], PlanResult | None] = {}
     backwards: dict[tuple[int, int], PlanResult] = {}
-    matrix = None
+    matrix = bounds = None
     idx = list(range(len(tgts)))
     if order == "fastest" and len(tgts) > 1:
         n = len(tgts)
-        matrix = np.full((n + 1, n), np.inf)
-        for j in range(n):
-            plans[(-1, j)] = _plan(planner, q0, preps[j], m)
-            for i in range(j):
-                plans[(i, j)] = _plan(planner, preps[i].line.pre_pose, preps[j], m)
+        pre = [p.line.pre_pose for p in preps]
+        b0 = np.array([approach_lower_bound_s(robot, q0, pre[j], m) for j in range(n)])
+        b = np.array([[approach_lower_bound_s(robot, pre[i], pre[j], m) for j in range(n)] for i in range(n)])
+        bounds = np.vstack([b0, b])
+
+        def exact(i: int, j: int) -> float:
+            if (i, j) in backwards:
+                return backwards[(i, j)].duration_s
+            if (i, j) not in plans:
+                p = _plan(planner, q0 if i < 0 else pre[i], preps[j], m)
+                plans[(i, j)] = p
                 # with a body the rules of an approach do not depend on its direction: the way
                 # back is the same motion run backwards (a skin line differs per target)
-                if preps[i].skin is not None or preps[j].skin is not None:
-                    plans[(j, i)] = _plan(planner, preps[j].line.pre_pose, preps[i], m)
-        for (i, j), p in list(plans.items()):
-            if p is not None:
-                matrix[i + 1, j] = p.duration_s
-                if i >= 0 and (j, i) not in plans:
-                    matrix[j + 1, i] = p.duration_s
+                if p is not None and i >= 0 and preps[i].skin is None and preps[j].skin is None:
                     backwards[(j, i)] = p
-        idx, total = fastest_order(matrix[0], matrix[1:])
+            p = plans[(i, j)]
+            return math.inf if p is None else p.duration_s
+
+        idx, total, matrix = lazy_fastest_order(b0, b, exact)
         if not math.isfinite(total):
             raise PlanningFailedError("no order of the targets has every approach planned")
     results: list[InsertionResult] = []
@@ -402,7 +369,7 @@ def plan_session(robot: Robot, targets: Sequence[Any], *, body: Any = None, avoi
         theta = res.samples(verify_rate_hz).theta_rad[-1]
         at, prev = preps[j].line.pre_pose, j
     return SessionResult(robot, m, tuple(idx), order, tuple(tgts[j] for j in idx), tuple(results), matrix,
-                         (time.perf_counter() - t_start) * 1e3)
+                         (time.perf_counter() - t_start) * 1e3, bounds)
 
 
 def _choose_mode(robot: Robot, tgts: Sequence[SessionTarget], skins: Sequence[Any], scene: Any, q0: np.ndarray,
@@ -426,5 +393,4 @@ def _choose_mode(robot: Robot, tgts: Sequence[SessionTarget], skins: Sequence[An
     return (None if best is None else best[1]), why
 
 
-__all__ = ["MAX_FASTEST", "ORDERS", "SessionResult", "SessionTarget", "as_targets", "fastest_order",
-           "plan_session"]
+__all__ = ["MAX_FASTEST", "ORDERS", "SessionResult", "SessionTarget", "as_targets", "plan_session"]
