@@ -12,7 +12,7 @@ from ..collision import Scene
 from ..errors import CollisionError, InfeasibleError, InsertionError, MarginError, Violation
 from ..robot import Robot
 from .diagnosis import blocked_refusal, line_collision, line_refusal, modes_clear, with_modes
-from .entry import EntryChoice, entry_objective
+from .entry import REACH_SKIP_MM, EntryChoice, entry_objective
 from .geometry import insertion_line
 from .line_rules import LineFrames, describe_skin, segment_margins
 
@@ -35,7 +35,8 @@ def refuse_best_entry(robot: Robot, target: np.ndarray, scene: Scene, choice: En
     sc = entry_objective(robot, target, e, standoff_mm=standoff_mm, scene=scene, modes=pairs)
     what = f"no entry on {skin.describe()} serves target ({target[0]:g}, {target[1]:g}) mm"
     first = 1 if scene.body is not None else 0
-    if scene.keep_outs and np.max(sc.clearance_mm) < 0:
+    scored = sc.reach_mm >= -REACH_SKIP_MM                 # the lines whose every term was evaluated
+    if scene.keep_outs and scored.any() and np.max(sc.clearance_mm[scored]) < 0:
         fr = LineFrames.of(robot, target, e, standoff_mm)
         parts = []
         for i, c in enumerate(scene.keep_outs):
@@ -46,7 +47,7 @@ def refuse_best_entry(robot: Robot, target: np.ndarray, scene: Scene, choice: En
                 ks = np.flatnonzero(blocked)
                 parts.append(f"{c.describe(i)} blocks the entries from {100 * lam[ks[0]]:.0f}% to {100 * lam[ks[-1]]:.0f}% "
                              f"of the skin (short of the {scene.clearance_mm:g} mm clearance by up to {-np.min(d):.2f} mm)")
-        kbest = int(np.argmax(sc.clearance_mm))
+        kbest = int(np.argmax(np.where(scored, sc.clearance_mm, -np.inf)))
         raise InsertionError(f"{what}: every entry is blocked by a keep-out: " + "; ".join(parts)
                              + f"; the least blocked entry ({e[kbest, 0]:.2f}, {e[kbest, 1]:.2f}) mm still misses the "
                              f"clearance by {-sc.clearance_mm[kbest]:.2f} mm",
