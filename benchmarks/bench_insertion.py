@@ -70,7 +70,6 @@ def measure(repeats: int = 15) -> dict[str, object]:
     """Cold and warm times (ms) of each case, with the approach/rest split, and the baseline."""
     robot = npl.Robot.default()
     segment = ((-40.0, 0.0), (40.0, -10.0))
-    avoid = [(0.0, 20.0, 5.0)]
     modes = [(m, float(np.sign(kin.type2_index(robot, (0, 0, 0), m)))) for m in kin.MODES]
     cases: list[tuple[str, Callable[[], Any]]] = [
         ("single", lambda: npl.plan_insertion(robot, (10.0, 40.0), entry=(0.0, 0.0), retract=True)),

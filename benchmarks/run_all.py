@@ -81,7 +81,9 @@ ROWS = (
     "Connected-but-not-straight pairs, median time",
     "CLI wall time",
     "Insertion plan, single entry, warm median",
-    "Insertion plan, entry segment + keep-out, warm median",
+    "Insertion plan, entry segment, warm median",
+    "Insertion plan, body + two keep-outs, warm median",
+    "Session of 6 targets, order fastest, warm median",
     "Peak memory, CLI plan process",
     "Peak memory, benchmark process",
 )
@@ -316,17 +318,27 @@ def cli_rows(c: dict[str, Any]) -> list[Row]:
 
 
 def insertion_rows(f: dict[str, Any]) -> list[Row]:
-    single, seg = f["cases"]["single"], f["cases"]["segment"]
+    single, seg, body = f["cases"]["single"], f["cases"]["segment"], f["cases"]["body + two keep-outs"]
+    ses = f["session"]
     goal = f"≤ {bench_insertion.GOAL_MS:g} ms"
     return [
         Row(f"{label('Insertion plan, single entry, warm median')}: target (10, 40) mm via entry (0, 0), approach + insertion + retraction, "
             f"median of {f['repeats']}", f"{single['median_ms']:.1f} ms (approach {single['approach_ms']:.0f})",
             goal, f"plan() of the approach alone: {f['baseline_approach_ms']:.1f} ms; "
             f"{f['ratio_to_baseline']:.1f}× its time", status(single["median_ms"], bench_insertion.GOAL_MS)),
-        Row(f"{label('Insertion plan, entry segment + keep-out, warm median')}: entry chosen on (-40, 0)-(40, -10) mm, one keep-out circle",
+        Row(f"{label('Insertion plan, entry segment, warm median')}: entry chosen on (-40, 0)-(40, -10) mm, from (0, -20, 0)",
             f"{seg['median_ms']:.1f} ms (approach {seg['approach_ms']:.0f})", goal,
             f"{seg['median_ms'] / f['baseline_approach_ms']:.1f}× the approach alone",
             status(seg["median_ms"], bench_insertion.GOAL_MS)),
+        Row(f"{label('Insertion plan, body + two keep-outs, warm median')}: examples/data robot (150 mm needle), body, a "
+            "keep-out circle and polygon, the entry chosen on the whole outline, retraction",
+            f"{body['median_ms']:.1f} ms (approach {body['approach_ms']:.0f})", f"≤ {bench_insertion.BODY_GOAL_MS:g} ms",
+            f"{body['median_ms'] / f['baseline_approach_ms']:.1f}× the plain approach above",
+            status(body["median_ms"], bench_insertion.BODY_GOAL_MS)),
+        Row(f"{label('Session of 6 targets, order fastest, warm median')}: examples/data/brachytherapy.toml, median of "
+            f"{ses['repeats']}", f"{ses['median_ms']:.0f} ms", f"≤ {bench_insertion.SESSION_GOAL_MS:g} ms",
+            f"the given order: {ses['given_median_ms']:.0f} ms; motion {ses['duration_s']:.1f} s against "
+            f"{ses['given_duration_s']:.1f} s", status(ses["median_ms"], bench_insertion.SESSION_GOAL_MS)),
     ]
 
 
@@ -511,8 +523,9 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
                                                        "Connected-but-not-straight pairs, median time"), pairs)
     section("TOPP-RA ratio", labels("Duration / TOPP-RA optimum, median", "Duration / TOPP-RA optimum, max"), topp)
     section("minimum-time option", labels("Option minimum_time=True"), option)
-    section("insertion", labels("Insertion plan, single entry, warm median",
-                                "Insertion plan, entry segment + keep-out, warm median"), ins)
+    section("insertion", labels("Insertion plan, single entry, warm median", "Insertion plan, entry segment, warm median",
+                                "Insertion plan, body + two keep-outs, warm median",
+                                "Session of 6 targets, order fastest, warm median"), ins)
     # after every timing of plan(): its many plans would disturb them
     section("time law", labels("Time law, one limit raised", "Time law, jerk limit 100 times", "Time law branch"),
             timing)

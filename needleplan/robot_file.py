@@ -106,14 +106,19 @@ def read_robot_file(path: str | Path) -> Robot:
     RobotFileError
         A key is unknown, missing or has a bad value; the message names it.
     """
-    text = read_text_file(path, "robot file")
+    return robot_from_tables(read_toml_file(path, "robot file"))
+
+
+def read_toml_file(path: str | Path, what: str) -> dict[str, Any]:
+    """The tables of a TOML file read by :func:`read_text_file` (InputError: unreadable, not
+    TOML, nested too deeply)."""
+    text = read_text_file(path, what)
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"robot file {path} is not valid TOML: {exc}") from None
+        raise InputError(f"{what} {path} is not valid TOML: {exc}") from None
     except RecursionError:
-        raise InputError(f"robot file {path} nests too deeply") from None
-    return robot_from_tables(data)
+        raise InputError(f"{what} {path} nests too deeply") from None
 
 
 def robot_from_tables(data: Mapping[str, Any]) -> Robot:

@@ -35,8 +35,9 @@ def _requests() -> list[tuple[tuple[float, float, float], tuple[float, float, fl
 REQUESTS = _requests()
 INSERTIONS = [
     dict(target=(10.0, 40.0), entry=(0.0, 0.0)),
-    dict(target=(-20.0, 30.0), entry_segment=((-50.0, -10.0), (10.0, -20.0)), avoid=[(-15.0, 10.0, 4.0)]),
-    dict(target=(25.0, 20.0), entry=(15.0, -15.0), retract=True, start=(-10.0, 5.0, -0.1)),
+    dict(target=(-20.0, 30.0), entry_segment=((-50.0, -10.0), (10.0, -20.0)), avoid=[(-300.0, 200.0, 4.0)],
+         start=(0.0, -30.0, 0.0)),
+    dict(target=(25.0, 20.0), entry=(15.0, -15.0), retract=True, start=(10.0, -30.0, -0.1)),
     dict(target=(0.0, 50.0), entry_segment=((-30.0, 0.0), (30.0, 0.0)), retract=True),
 ]
 

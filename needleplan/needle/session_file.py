@@ -37,7 +37,6 @@ Unknown tables or keys, missing ones and bad values are refused with the key nam
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -46,7 +45,7 @@ from ..collision import KeepOut, Obstacle, Polygon, as_polygon
 from ..errors import InputError
 from ..kinematics import Pose
 from ..robot import Robot
-from ..robot_file import read_text_file
+from ..robot_file import read_toml_file
 from .session import ORDERS, SessionResult, SessionTarget, plan_session
 
 TABLES: dict[str, set[str]] = {
@@ -213,13 +212,7 @@ def read_session(path: str | Path) -> SessionSpec:
     InputError
         Missing, unreadable or invalid TOML; a key unknown, missing or with a bad value.
     """
-    text = read_text_file(path, "session file")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"session file {path} is not valid TOML: {exc}") from None
-    except RecursionError:
-        raise InputError(f"session file {path} nests too deeply") from None
+    data = read_toml_file(path, "session file")
     try:
         return session_from_tables(data, Path(path).parent)
     except InputError as exc:
