@@ -28,11 +28,11 @@ OTHERS = [
     (Pose.from_deg(10, 80, 0), Pose.from_deg(-70, -40, 10), "+++"),
     (Pose.from_deg(20, -30, 5), Pose.from_deg(-20, 30, -5), "-+-"),
 ]
-INSERT = dict(target=(10.0, 40.0), entry_segment=((-40.0, 0.0), (40.0, -10.0)), avoid=[(0.0, 20.0, 5.0)],
-              retract=True, start=Pose.from_deg(-10, 5, -5))
+INSERT = dict(target=(10.0, 40.0), entry_segment=((-40.0, 0.0), (40.0, -10.0)), avoid=[(-300.0, 200.0, 5.0)],
+              retract=True, start=Pose.from_deg(-10, -20, -5))
 PLAN_ARGS = ["--from", "-30,10,-10", "--to", "50,40,20", "--rate", "100"]
-INSERT_ARGS = ["--target", "10,40", "--entry-segment", "-40,0:40,-10", "--avoid", "0,20,5", "--retract",
-               "--from", "-10,5,-5", "--rate", "100"]
+INSERT_ARGS = ["--target", "10,40", "--entry-segment", "-40,0:40,-10", "--avoid", "-300,200,5", "--retract",
+               "--from", "-10,-20,-5", "--rate", "100"]
 
 
 def plan_text(robot: Robot, start: Pose, goal: Pose, mode: str | None = None) -> str:
