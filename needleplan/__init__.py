@@ -19,8 +19,10 @@ __version__ = "0.1.0"
 
 if TYPE_CHECKING:
     from .batch import plan_many
+    from .collision import PathObstacles, Polygon, Scene, SceneRules
     from .errors import (
         AssemblyError,
+        CollisionError,
         InfeasibleError,
         InputError,
         InsertionError,
@@ -58,7 +60,17 @@ if TYPE_CHECKING:
         velocity_conditioning,
     )
     from .motion import Motion, retime, stop
-    from .needle import EntryCandidate, EntryChoice, InsertionResult, KeepOut, plan_insertion
+    from .needle import (
+        Closest,
+        Dwell,
+        EntryCandidate,
+        EntryChoice,
+        InsertionResult,
+        KeepOut,
+        plan_insertion,
+    )
+    from .needle.session import SessionResult, SessionTarget, plan_session
+    from .needle.session_file import SessionSpec, read_session
     from .path import Path
     from .plan_file import load_plan, save_plan
     from .planning import (
@@ -95,7 +107,9 @@ if TYPE_CHECKING:
 
 # public name -> module that defines it (the same names as the block above)
 _EXPORTS = {
-    **dict.fromkeys(("AssemblyError", "InfeasibleError", "InputError", "InsertionError", "MarginError",
+    **dict.fromkeys(("PathObstacles", "Polygon", "Scene", "SceneRules"), "collision"),
+    **dict.fromkeys(("PathObstacles", "Polygon", "Scene", "SceneRules"), "collision"),
+    **dict.fromkeys(("AssemblyError", "CollisionError", "InfeasibleError", "InputError", "InsertionError", "MarginError",
                      "NeedlePlanError", "NoFeasibleModeError", "PlanningFailedError", "RobotFileError",
                      "SingularityError", "UnreachableError", "VerificationError", "Violation"), "errors"),
     "plan_many": "batch",
@@ -104,7 +118,10 @@ _EXPORTS = {
     "render_animation": "plots.animation",
     **dict.fromkeys(("MODES", "Assembly", "IKResult", "JointState", "Pose", "PoseLike", "fk", "ik", "jacobians", "joint_angles",
                      "reach_margins", "type2_index", "velocity_conditioning"), "kinematics"),
-    **dict.fromkeys(("EntryCandidate", "EntryChoice", "InsertionResult", "KeepOut", "plan_insertion"), "needle"),
+    **dict.fromkeys(("Closest", "Dwell", "EntryCandidate", "EntryChoice", "InsertionResult", "KeepOut",
+                     "plan_insertion"), "needle"),
+    **dict.fromkeys(("SessionResult", "SessionTarget", "plan_session"), "needle.session"),
+    **dict.fromkeys(("SessionSpec", "read_session"), "needle.session_file"),
     "Path": "path",
     **dict.fromkeys(("Motion", "retime", "stop"), "motion"),
     **dict.fromkeys(("load_plan", "save_plan"), "plan_file"),
@@ -119,7 +136,9 @@ _EXPORTS = {
 }
 
 __all__ = [
-    "Assembly", "AssemblyConfig", "AssemblyError", "Attempt", "Candidate", "CollisionModel", "EntryCandidate", "EntryChoice",
+    "Assembly", "AssemblyConfig", "AssemblyError", "Attempt", "Candidate", "Closest", "CollisionError",
+    "CollisionModel", "Dwell", "EntryCandidate", "EntryChoice", "PathObstacles", "Polygon", "Scene", "SceneRules",
+    "SessionResult", "SessionSpec", "SessionTarget", "plan_session", "read_session",
     "ExtraCoordinate", "Generator", "HalfPlaneGuard", "IKResult", "InfeasibleError", "InputError",
     "InsertionError", "InsertionResult", "JointLimits", "JointState", "KeepOut", "Limits", "MODES", "MarginError",
     "Motion", "NLPSize", "Needle", "NeedlePlanError", "NoFeasibleModeError", "NoProposal", "OutputSet", "Path",

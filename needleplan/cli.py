@@ -26,7 +26,7 @@ from contextlib import contextmanager
 from typing import Any
 
 #: Subcommands in the order ``--help`` lists them; each module defines register() and run().
-COMMANDS = ("ik", "fk", "workspace", "plan", "retime", "stop", "insert", "verify", "batch")
+COMMANDS = ("ik", "fk", "workspace", "plan", "retime", "stop", "insert", "session", "verify", "batch")
 
 EXIT_OK, EXIT_INPUT, EXIT_INFEASIBLE, EXIT_INTERNAL = 0, 2, 3, 1
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143

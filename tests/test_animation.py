@@ -79,12 +79,12 @@ def test_the_smallest_margins_so_far(seed: npl.PlanResult) -> None:
 
 def test_insertion_animation_from_the_command_line(tmp_path: Path) -> None:
     gif = tmp_path / "i.gif"
-    rc = main(["insert", "--target", "10,40", "--entry-segment", "-40,0:40,-10", "--avoid", "0,20,5", "--retract",
+    rc = main(["insert", "--target", "0,50", "--entry-segment", "-30,0:30,0", "--avoid", "-300,200,4", "--retract",
                "--animate", str(gif), "--animate-fps", "4", "--animate-size", "300x200"])
     assert rc == 0
     im = Image.open(gif)
     assert im.size == (300, 200) and im.info["duration"] == 250
-    res = npl.plan_insertion(ROBOT, target=(10, 40), entry_segment=((-40, 0), (40, -10)), avoid=[(0, 20, 5)],
+    res = npl.plan_insertion(ROBOT, target=(0, 50), entry_segment=((-30, 0), (30, 0)), avoid=[(-300, 200, 4)],
                              retract=True)
     assert im.n_frames == len(sample_times(res.duration_s, 4.0))
 

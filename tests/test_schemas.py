@@ -73,7 +73,7 @@ CASES = {
     "plan refused": (["plan", "--from", "0,0,0", "--to", "400,0,0"], 3, "refused"),
     "plan invalid": (["plan", "--from", "0,0", "--to", "1,2,3"], 2, "invalid"),
     "plan usage": (["plan", "--to", "1,2,3"], 2, "invalid"),
-    "insert ok": (["insert", "--target", "10,40", "--entry-segment", "-40,0:40,-10", "--avoid", "0,20,5"], 0, "ok"),
+    "insert ok": (["insert", "--target", "0,50", "--entry-segment", "-30,0:30,0", "--avoid", "-300,200,4"], 0, "ok"),
     "insert refused": (["insert", "--target", "400,0", "--entry", "390,-10"], 3, "refused"),
     "insert invalid": (["insert", "--target", "10,40"], 2, "invalid"),
 }

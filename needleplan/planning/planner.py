@@ -26,7 +26,15 @@ import numpy as np
 
 from .. import kinematics as kin
 from ..cache import BuildOnce
-from ..errors import InputError, MarginError, PlanningFailedError, Violation
+from ..collision import PathObstacles
+from ..errors import (
+    CollisionError,
+    InputError,
+    MarginError,
+    PlanningFailedError,
+    VerificationError,
+    Violation,
+)
 from ..kinematics import JointState, Pose, PoseLike
 from ..path import Path
 from ..robot import Robot
@@ -56,6 +64,8 @@ from .start import Start, resolve_start
 LOCAL_TIGHTENINGS = 3
 LOCAL_WIDTH_SPANS = 0.6
 RESOLVE_GROWTH = (3.0, 10.0)
+#: With obstacles: the first re-solves only move the collision slots to the last solution.
+OBSTACLE_GROWTH = (1.0, 1.0, 3.0, 10.0)
 
 
 class Planner:
@@ -82,6 +92,12 @@ class Planner:
         """The cached path NLP (built on first use)."""
         return get_nlp(self.robot, self.options.size)
 
+    def nlp_for(self, obstacles: PathObstacles | None) -> PathNLP:
+        """The cached path NLP with the collision slots ``obstacles`` need (built on first use)."""
+        if obstacles is None:
+            return self.nlp
+        return get_nlp(self.robot, self.options.size, obstacles.slots_per_point)
+
     def diagnose(self, start: np.ndarray, goal: np.ndarray, *, start_theta: np.ndarray | None = None,
                  recover: bool = False) -> EndsDiagnosis:
         """The modes in which both ends are feasible, and why the others are not (raises
@@ -100,7 +116,8 @@ class Planner:
 
     # -----------------------------------------------------------------------------------
     def plan(self, start: PoseLike | JointState, goal: PoseLike, mode: str | None = None, *,
-             initial_path: Path | None = None, guard: HalfPlaneGuard | None = None) -> PlanResult:
+             initial_path: Path | None = None, guard: HalfPlaneGuard | None = None,
+             obstacles: PathObstacles | None = None) -> PlanResult:
         """Plan, time and verify a motion from ``start`` to ``goal``.
 
         Parameters
@@ -121,6 +138,9 @@ class Planner:
             Keep a platform point on one side of a line over the whole motion (e.g. the
             needle tip outside the skin on the way to an insertion); both ends must already
             be on that side.
+        obstacles : PathObstacles, optional
+            Parts of the robot that must keep clear of obstacles over the whole motion (a
+            body, keep-outs; :mod:`needleplan.collision`); both ends must already be clear.
 
         Returns
         -------
@@ -141,6 +161,8 @@ class Planner:
             start is not on the robot's type-2 side.
         NoFeasibleModeError
             ``mode`` is auto and no working mode is feasible at both ends.
+        CollisionError
+            An end pose puts a part into an obstacle in every candidate mode.
         PlanningFailedError
             The optimiser found no feasible path (the message lists what was tried).
         """
@@ -164,13 +186,15 @@ class Planner:
             if not diag.feasible:
                 raise mode_refusal(diag, None, [])
             candidates = list(diag.feasible)
+        if obstacles is not None:
+            candidates = _clear_ends(self.robot, obstacles, s, g, candidates)
         req = _Request(s, g, first, {c.mode: floors_at(self.robot, s, c.mode, recover) for c in candidates},
                        {c.mode: _continuous(self.robot, s, c.mode, first) for c in candidates}, guard,
-                       Deadline(self.options.deadline_s, t0))
+                       Deadline(self.options.deadline_s, t0), obstacles)
         if float(np.max(np.abs(g - s))) < 1e-12:
             still = max(candidates, key=lambda c: abs(c.index))
             return self._finish(req, still, np.tile(s, (self.options.size.n_ctrl, 1)), 0.0, {}, [], None, t0)
-        nlp = self.nlp
+        nlp = self.nlp_for(obstacles)
         order = sorted(((nlp.cost_lower_bound(s, g, c.mode), c) for c in candidates), key=lambda x: x[0])
         attempts: list[Attempt] = []
         mode_costs: dict[str, float] = {}
@@ -202,7 +226,7 @@ class Planner:
     # -----------------------------------------------------------------------------------
     def _bounds(self, req: _Request, mode: str, grow: float, guess: np.ndarray | None,
                 ramp_spans: float = RAMP_SPANS, local: tuple[np.ndarray, np.ndarray] | None = None,
-                ) -> tuple[np.ndarray, np.ndarray]:
+                slot_lower: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """NLP constraint bounds: margins plus buffers (from the start's floors when it
         recovers), and a step bound per knot span (``step_factor`` times the straight
         line's, or the guess's, whichever is larger)."""
@@ -217,14 +241,22 @@ class Planner:
             gxy, grot = Path(guess).derivative_bounds(self.robot.platform_rho_mm)
             step_xy, step_rot = max(step_xy, opt.step_factor * gxy), max(step_rot, opt.step_factor * grot)
         f = req.floors[mode]
-        return self.nlp.bounds(self.robot.planning.reach_margin_mm, opt.reach_buffer_mm * grow,
-                               self.robot.planning.type2_min, opt.type2_buffer * grow,
-                               math.radians(opt.joint_buffer_deg) * grow, step_xy, step_rot,
-                               guard=req.guard is not None, start_theta_rad=req.theta0[mode],
-                               reach_floor_mm=f.reach_mm if req.recovering(mode) else None,
-                               type2_floor=f.type2 if req.recovering(mode) else None, ramp_spans=ramp_spans,
-                               extra_reach_mm=None if local is None else local[0],
-                               extra_type2=None if local is None else local[1])
+        return self.nlp_for(req.obstacles).bounds(
+            self.robot.planning.reach_margin_mm, opt.reach_buffer_mm * grow, self.robot.planning.type2_min,
+            opt.type2_buffer * grow, math.radians(opt.joint_buffer_deg) * grow, step_xy, step_rot,
+            guard=req.guard is not None, start_theta_rad=req.theta0[mode],
+            reach_floor_mm=f.reach_mm if req.recovering(mode) else None,
+            type2_floor=f.type2 if req.recovering(mode) else None, ramp_spans=ramp_spans,
+            extra_reach_mm=None if local is None else local[0], extra_type2=None if local is None else local[1],
+            slot_lower=slot_lower)
+
+    def _slots(self, obstacles: PathObstacles | None, control_points: np.ndarray, mode: str,
+               grow: float) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Collision slot parameters and lower bounds along a path (None without obstacles)."""
+        if obstacles is None:
+            return None, None
+        return obstacles.slot_values(self.robot, control_points, self.options.size.collocation_u(), mode,
+                                     self.options.reach_buffer_mm * grow)
 
     def _solve_mode(self, req: _Request, side: ModeSide, initial: Path | None,
                     attempts: list[Attempt]) -> NLPSolution | None:
@@ -233,10 +265,13 @@ class Planner:
         opt = self.options
         guesses = initial_guesses(self.robot, req.start, req.goal, side.mode, side.sign, opt.size.n_ctrl,
                                   self._hubs.get((side.mode, side.sign)), opt.max_hubs, initial)
+        nlp = self.nlp_for(req.obstacles)
         for name, guess in guesses:
             req.deadline.check(f"the NLP in {side.mode} from {name}", attempts)
-            sol = self.nlp.solve(req.start, req.goal, sigma, side.sign, guess,
-                                 self._bounds(req, side.mode, 1.0, guess), req.guard, req.theta0[side.mode])
+            sp, sl = self._slots(req.obstacles, guess, side.mode, 1.0)
+            sol = nlp.solve(req.start, req.goal, sigma, side.sign, guess,
+                            self._bounds(req, side.mode, 1.0, guess, slot_lower=sl), req.guard,
+                            req.theta0[side.mode], sp)
             attempts.append(Attempt(side.mode, name, sol.success, sol.status, sol.cost, sol.iterations,
                                     sol.solve_ms, "" if sol.success else f"constraint violation {sol.max_violation:.3g}"))
             if sol.success:
@@ -251,25 +286,32 @@ class Planner:
                  attempts: list[Attempt]) -> tuple[NLPSolution, PathCheck] | None:
         """Dense check of a solution; where it fails, tighten the NLP there (a local buffer
         around each failure) and solve again from it, a few times; then with larger buffers
-        everywhere (and, recovering from a start inside a margin, a shorter ramp)."""
+        everywhere (and, recovering from a start inside a margin, a shorter ramp). With
+        obstacles, the collision slots move to each new solution."""
         sigma = kin.parse_mode(side.mode)
         opt = self.options
+        nlp = self.nlp_for(req.obstacles)
         u_c = opt.size.collocation_u()
         local = (np.zeros(u_c.size), np.zeros(u_c.size))
         ramp = RAMP_SPANS
-        steps: list[tuple[str, float]] = [("local", 1.0)] * LOCAL_TIGHTENINGS + [("global", g) for g in RESOLVE_GROWTH]
+        growth = RESOLVE_GROWTH if req.obstacles is None else OBSTACLE_GROWTH
+        steps: list[tuple[str, float]] = [("local", 1.0)] * LOCAL_TIGHTENINGS + [("global", g) for g in growth]
         for kind, grow in (*steps, ("last", 0.0)):
             req.deadline.check(f"the dense check in {side.mode}", attempts)
             chk = self._check(req, side, sol.control_points)
-            if chk.ok:
+            why, where = (chk.violations[0].message, chk.worst_u) if not chk.ok else ("", math.nan)
+            if chk.ok and req.obstacles is not None:
+                hits = req.obstacles.path_violations(self.robot, Path(sol.control_points), side.mode)
+                why = hits[0].message if hits else ""
+            if not why:
                 return sol, chk
             if kind == "last":
                 return None
             attempts.append(Attempt(side.mode, "dense check", False, "rejected", sol.cost, 0, 0.0,
-                                    f"{chk.violations[0].message} at u = {chk.worst_u:.2f}"))
+                                    f"{why} at u = {where:.2f}" if math.isfinite(where) else why))
             if req.recovering(side.mode) and math.isfinite(chk.worst_u):
                 ramp = max(min(ramp, chk.worst_u) / 2.0, 0.25)
-            if kind == "local":
+            if kind == "local" and not chk.ok:
                 for v, u in zip(chk.violations, chk.where_u, strict=True):
                     bump = np.exp(-(((u_c - u) / LOCAL_WIDTH_SPANS) ** 2))
                     if not (math.isfinite(v.amount) and math.isfinite(u)):    # e.g. out of reach
@@ -285,9 +327,10 @@ class Planner:
                 name = f"previous, tightened at u = {chk.worst_u:.2f}"
             else:
                 name = f"previous with {grow:g}x buffers"
-            sol = self.nlp.solve(req.start, req.goal, sigma, side.sign, sol.control_points,
-                                 self._bounds(req, side.mode, grow, None, ramp, local), req.guard,
-                                 req.theta0[side.mode])
+            sp, sl = self._slots(req.obstacles, sol.control_points, side.mode, grow)
+            sol = nlp.solve(req.start, req.goal, sigma, side.sign, sol.control_points,
+                            self._bounds(req, side.mode, grow, None, ramp, local, sl), req.guard,
+                            req.theta0[side.mode], sp)
             attempts.append(Attempt(side.mode, name, sol.success, sol.status, sol.cost, sol.iterations,
                                     sol.solve_ms, ""))
             if not sol.success:
@@ -314,6 +357,11 @@ class Planner:
                                limits_scaling=opt.scaling, recover_start=req.recovering(side.mode),
                                type2_side=robot.assembly.type2_sign if own else None,
                                start_theta_rad=req.first.theta_rad)
+        if req.obstacles is not None:
+            hits = req.obstacles.sample_violations(robot, timing.samples, side.mode)
+            if hits:
+                raise VerificationError("the planned motion fails the obstacle check: "
+                                        + " ".join(v.message for v in hits), tuple(hits))
         return PlanResult(
             robot=robot, start=Pose(*req.start), goal=Pose(*req.goal), mode=side.mode, path=path,
             trajectory=timing.trajectory, cost=cost, mode_costs=mode_costs,
@@ -346,13 +394,14 @@ class Deadline:
 
 class _Request:
     """One plan request, resolved: the ends, the start's continuous joint angles and floors
-    per candidate mode, the guard."""
+    per candidate mode, the guard, the deadline and the obstacles."""
 
     def __init__(self, start: np.ndarray, goal: np.ndarray, first: Start, floors: dict[str, Floors],
-                 theta0: dict[str, np.ndarray], guard: HalfPlaneGuard | None, deadline: Deadline) -> None:
+                 theta0: dict[str, np.ndarray], guard: HalfPlaneGuard | None, deadline: Deadline,
+                 obstacles: PathObstacles | None = None) -> None:
         self.start, self.goal, self.first = start, goal, first
         self.floors, self.theta0, self.guard = floors, theta0, guard
-        self.deadline = deadline
+        self.deadline, self.obstacles = deadline, obstacles
 
     def recovering(self, mode: str) -> bool:
         """True when the start lies inside a margin in ``mode`` (the recovery rule applies)."""
@@ -375,6 +424,21 @@ def _check_guard_ends(guard: HalfPlaneGuard, s: np.ndarray, g: np.ndarray) -> No
             raise MarginError(msg, (Violation("guard", msg, None, -side, "mm"),))
 
 
+def _clear_ends(robot: Robot, obstacles: PathObstacles, s: np.ndarray, g: np.ndarray,
+                candidates: list[ModeSide]) -> list[ModeSide]:
+    """The candidate modes whose end poses keep clear of the obstacles (raises when none do)."""
+    clear, why = [], []
+    for side in candidates:
+        v = obstacles.end_violations(robot, s, g, side.mode)
+        if v:
+            why += v
+        else:
+            clear.append(side)
+    if not clear:
+        raise CollisionError("; ".join(x.message for x in why), tuple(why))
+    return clear
+
+
 _PLANNERS: BuildOnce[tuple[Robot, PlanOptions], Planner] = BuildOnce(lambda key: Planner(*key))
 
 
@@ -385,7 +449,7 @@ def get_planner(robot: Robot, options: PlanOptions | None = None) -> Planner:
 
 def plan(robot: Robot, start: PoseLike | JointState, goal: PoseLike, mode: str | None = None, *,
          options: PlanOptions | None = None, initial_path: Path | None = None,
-         guard: HalfPlaneGuard | None = None) -> PlanResult:
+         guard: HalfPlaneGuard | None = None, obstacles: PathObstacles | None = None) -> PlanResult:
     """Plan, time and verify a motion (see :meth:`Planner.plan`); mm and radians.
 
     >>> import needleplan as npl
@@ -394,4 +458,5 @@ def plan(robot: Robot, start: PoseLike | JointState, goal: PoseLike, mode: str |
     """
     if not isinstance(robot, Robot):
         raise InputError(f"robot must be a needleplan.Robot, got {type(robot).__name__}")
-    return get_planner(robot, options).plan(start, goal, mode, initial_path=initial_path, guard=guard)
+    return get_planner(robot, options).plan(start, goal, mode, initial_path=initial_path, guard=guard,
+                                            obstacles=obstacles)
