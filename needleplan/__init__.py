@@ -82,6 +82,7 @@ if TYPE_CHECKING:
         PlanOptions,
         PlanResult,
         check_path,
+        get_planner,
         plan,
     )
     from .plots.animation import render_animation
@@ -126,7 +127,7 @@ _EXPORTS = {
     **dict.fromkeys(("Motion", "retime", "stop"), "motion"),
     **dict.fromkeys(("load_plan", "save_plan"), "plan_file"),
     **dict.fromkeys(("Attempt", "HalfPlaneGuard", "NLPSize", "PathCheck", "Planner", "PlanOptions", "PlanResult",
-                     "check_path", "plan"), "planning"),
+                     "check_path", "get_planner", "plan"), "planning"),
     **dict.fromkeys(("AssemblyConfig", "CollisionModel", "JointLimits", "Needle", "PlanningMargins", "Robot"), "robot"),
     "Samples": "samples",
     **dict.fromkeys(("Candidate", "ExtraCoordinate", "Generator", "Limits", "NoProposal", "Proposal", "Reparam",
@@ -146,7 +147,7 @@ __all__ = [
     "Pose", "PoseLike", "Proposal", "Reparam", "ReversedTrajectory", "Robot", "RobotFileError",
     "Samples", "Scaling", "SingularityError", "TimeLaw", "Timing", "Tolerances", "Trajectory",
     "UnreachableError", "VerificationError", "VerificationReport", "Violation", "WorkspaceResult",
-    "check_path", "fk", "ik", "jacobians", "joint_angles", "load_plan", "orientation_workspace", "plan",
+    "check_path", "fk", "get_planner", "ik", "jacobians", "joint_angles", "load_plan", "orientation_workspace", "plan",
     "plan_insertion", "plan_many", "reach_margins", "read_trajectory_csv", "render_animation", "retime",
     "save_plan", "stop", "time_parameterize", "trajectory_message", "type2_index", "velocity_conditioning",
     "verify", "workspace", "write_csv", "write_rosbag", "write_trajectory_json",

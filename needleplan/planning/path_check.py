@@ -31,6 +31,8 @@ from .guards import HalfPlaneGuard
 MIN_SAMPLES, MAX_SAMPLES = 64, 200_000
 #: Intervals either side whose changes bound an interval's change of the type-2 index.
 LOCAL_RATE = 4
+#: Travel from the start sampled finely when the path recovers from a start inside a margin, mm.
+RECOVERY_FINE_MM = 2.0
 
 
 @dataclass(frozen=True)
@@ -70,19 +72,26 @@ def check_path(robot: Robot, path: Path, mode: str, type2_sign: float,
     ``start_theta_rad``: the start's continuous joint angles, from which the joint ranges
     are checked (default: in (-pi, pi]). ``recover``: the path starts inside a margin and
     must keep the recovery rule (:func:`needleplan.verification.required_floor`) instead."""
-    if recover:     # the rule allows the start's value less a slack: samples that fine
-        travel_per_sample_mm = min(travel_per_sample_mm, RECOVERY_SLACK_MM)
     vxy, vrot = path.derivative_bounds(robot.platform_rho_mm)
     r_max = float(np.max(np.linalg.norm(robot.platform_xy, axis=1)))
     speed = vxy + vrot * r_max / robot.platform_rho_mm               # mm per unit u, bound
     n = int(min(max(math.ceil(path.spans * speed / travel_per_sample_mm), MIN_SAMPLES), MAX_SAMPLES))
     u = np.linspace(0.0, path.spans, n + 1)
-    step = speed * path.spans / n                                     # mm per sample, bound
+    if recover:
+        # the rule allows the start's value less a slack (0.01 mm, 1e-4 of the type-2
+        # index): near the start, samples fine enough that the bound between them stays
+        # within it (the first RECOVERY_FINE_MM of travel)
+        fine = RECOVERY_SLACK_MM / 5.0
+        u_fine = min(RECOVERY_FINE_MM / max(speed, 1e-12), float(path.spans))
+        k = int(min(max(math.ceil(u_fine * speed / fine), 1), MAX_SAMPLES))
+        u = np.unique(np.concatenate([np.linspace(0.0, u_fine, k + 1), u[u > u_fine]]))
+    du = np.diff(u)
+    step = speed * du                                                 # mm per interval, bound
     q = path.evaluate(u)
     u_mid = 0.5 * (u[1:] + u[:-1])
     margins = kin.reach_margins(robot, q)                             # (G, 3)
     need = robot.planning.reach_margin_mm
-    interval = 0.5 * (margins[1:] + margins[:-1] - step)
+    interval = 0.5 * (margins[1:] + margins[:-1] - step[:, None])
     # what each interval must keep: the smaller requirement of its two ends
     req = required_floor(margins, need, RECOVERY_SLACK_MM) if recover else np.full_like(margins, need)
     req_i = np.minimum(req[1:], req[:-1])
@@ -131,7 +140,7 @@ def check_path(robot: Robot, path: Path, mode: str, type2_sign: float,
                                       f"{math.degrees(over):.4f} deg", i + 1, math.degrees(over), "deg"), float(u[k])))
     if guard is not None:
         # the point moves at most |dp| + |point| |dphi| per unit u: the same interval bound
-        point_step = (vxy + vrot * float(np.hypot(*guard.point_mm)) / robot.platform_rho_mm) * path.spans / n
+        point_step = (vxy + vrot * float(np.hypot(*guard.point_mm)) / robot.platform_rho_mm) * du
         side = guard.side_mm(q)
         worst_side = 0.5 * (side[1:] + side[:-1] - point_step)
         k = int(np.argmin(worst_side)) if worst_side.size else 0
@@ -141,7 +150,7 @@ def check_path(robot: Robot, path: Path, mode: str, type2_sign: float,
                                   None, -worst, "mm"), float(u_mid[k]) if worst_side.size else 0.0))
     worst_u = bad[0][1] if bad else math.nan
     return PathCheck(not bad, np.min(margins, axis=0), float(np.min(np.abs(idx))), tuple(v for v, _ in bad),
-                     n + 1, worst_u, tuple(u for _, u in bad))
+                     int(u.size), worst_u, tuple(w for _, w in bad))
 
 
 def _sliding_max(x: np.ndarray, half: int) -> np.ndarray:

@@ -68,15 +68,23 @@ W_TYPE2 = 2000.0
 TYPE2_SOFT = 0.3
 
 EPS_SQRT = 1e-9
+#: IPOPT's iteration limit: a converging solve takes a few dozen, so more only lengthens the
+#: failures that the next initial guess replaces (benchmarks/tail.py measures the spread).
+MAX_ITER = 150
 N_PARAMS = 18
 #: A limited joint stays this far inside half a turn from its start (the atan2 row wraps there).
 HALF_TURN_GUARD_RAD = 0.05
 
 
+#: Extra collocation points near each end (as fractions of a knot span from it): a path that
+#: starts close to a margin may dip between the fixed end and the first regular point.
+END_POINTS = (0.1, 0.25)
+
+
 @dataclass(frozen=True)
 class NLPSize:
     """Discretisation: ``n_ctrl`` control points, ``colloc_per_span`` collocation points per
-    knot span."""
+    knot span (and ``END_POINTS`` more near each end)."""
 
     n_ctrl: int = 10
     colloc_per_span: int = 2
@@ -85,10 +93,16 @@ class NLPSize:
     def spans(self) -> int:
         return self.n_ctrl - DEGREE
 
+    def is_end_point(self, u: float) -> bool:
+        """Whether collocation parameter ``u`` is one of the extra points near an end."""
+        return any(abs(u - e) < 1e-12 or abs(u - (self.spans - e)) < 1e-12 for e in END_POINTS)
+
     def collocation_u(self) -> np.ndarray:
-        """Collocation parameters, shape (C,), end points excluded."""
+        """Collocation parameters, shape (C,), increasing, end points excluded."""
         m = self.spans * self.colloc_per_span
-        return np.linspace(0.0, self.spans, m + 1)[1:-1]
+        regular = np.linspace(0.0, self.spans, m + 1)[1:-1]
+        near = np.array(END_POINTS, dtype=float)
+        return np.unique(np.concatenate([near, regular, self.spans - near]))
 
 
 @dataclass(frozen=True)
@@ -193,9 +207,13 @@ class PathNLP:
         # the constraints over the collocation points only (the ends are fixed).
         points = [(start[0], start[1], start[2])] + [(c[k, 0], c[k, 1], c[k, 2]) for k in range(ncol)] \
             + [(goal[0], goal[1], goal[2])]
+        # the extra end points constrain only: the objective sees the regular points, so that
+        # they do not reshape the path
+        extra = {k + 1 for k in range(ncol) if size.is_end_point(float(u_c[k]))}
         prev_dir: list[tuple[Any, Any]] | None = None
         for k, (x, y, phi) in enumerate(points):
             constrained = 0 < k < len(points) - 1
+            counts = k not in extra
             cphi, sphi = ops.cos(phi), ops.sin(phi)
             u_dist, e_vec, dirs, elbows = [], [], [], []
             for i in range(3):
@@ -215,7 +233,8 @@ class PathNLP:
                 g_reach.append(d_sq)
                 d = ops.sqrt(d_sq + EPS_SQRT)
                 outer, inner = kin.reach_terms(d, l1[i], l2[i], ops)
-                cost_clear += _soft_hinge_sq(m_soft - outer, 1.0, ops) + _soft_hinge_sq(m_soft - inner, 1.0, ops)
+                if counts:
+                    cost_clear += _soft_hinge_sq(m_soft - outer, 1.0, ops) + _soft_hinge_sq(m_soft - inner, 1.0, ops)
                 if limited[i]:
                     cm, sm = ref_c[i], ref_s[i]
                     g_joint.append(ops.atan2(cm * uy - sm * ux, cm * ux + sm * uy))
@@ -224,11 +243,14 @@ class PathNLP:
                 g_guard.append(plane_n[0] * gx + plane_n[1] * gy - plane_c)
                 idx = kin.type2_determinant(u_dist, e_vec, rho)
                 g_t2.append(t2sign * idx)
-                cost_clear += (W_TYPE2 / W_REACH) * _soft_hinge_sq(t_soft - t2sign * idx, 0.02, ops)
+                if counts:
+                    cost_clear += (W_TYPE2 / W_REACH) * _soft_hinge_sq(t_soft - t2sign * idx, 0.02, ops)
                 for j in range(self.slots):
                     off = ((k - 1) * self.slots + j) * SLOT_WIDTH
                     sp = [slot_par[off + w] for w in range(SLOT_WIDTH)]
                     g_slot.append(slot_residual(sp, elbows, x, y, cphi, sphi))
+            if not counts:
+                continue
             if prev_dir is not None:
                 for i in range(3):
                     cost_joint += (l1[i] ** 2) * ((dirs[i][0] - prev_dir[i][0]) ** 2 + (dirs[i][1] - prev_dir[i][1]) ** 2)
@@ -260,7 +282,7 @@ class PathNLP:
             "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
             # tol is on the scaled KKT error: 1e-4 ends one iteration earlier than 1e-6 with the
             # same objective to 1e-10 here; feasibility keeps its own, tight tolerance
-            "ipopt.max_iter": 250, "ipopt.tol": 1e-4, "ipopt.constr_viol_tol": 1e-7,
+            "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-4, "ipopt.constr_viol_tol": 1e-7,
             "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
             # monotone barrier from a small mu: the initial guesses are good (often feasible),
             # so there is little to gain from starting far inside (fewer iterations than
@@ -295,13 +317,16 @@ class PathNLP:
         ramp = np.minimum(1.0, u_c / ramp_spans)[:, None]                    # (C, 1): 0 at the start
         more_r = np.zeros(u_c.size) if extra_reach_mm is None else np.asarray(extra_reach_mm, dtype=float)
         more_t = np.zeros(u_c.size) if extra_type2 is None else np.asarray(extra_type2, dtype=float)
-        m = np.broadcast_to((reach_margin_mm + (reach_buffer_mm + more_r) * taper)[:, None], (u_c.size, 3))
+        # a local buffer reaches its full size a quarter span from an end (the regular buffers
+        # a span): where the dense check failed near an end, it must bite there
+        steep = np.minimum(1.0, 4.0 * np.minimum(u_c, self.size.spans - u_c))
+        m = np.broadcast_to((reach_margin_mm + reach_buffer_mm * taper + more_r * steep)[:, None], (u_c.size, 3))
         if reach_floor_mm is not None:
             floor = np.minimum(np.asarray(reach_floor_mm, dtype=float)[None, :], m)
             m = floor + (m - floor) * ramp
         inner, outer = kin.reach_radii(r.l1[None, :], r.l2[None, :], m)   # (C, 3)
         lo, hi = inner ** 2, np.maximum(outer, 0.0) ** 2
-        t2 = type2_min + (type2_buffer + more_t) * taper
+        t2 = type2_min + type2_buffer * taper + more_t * steep
         if type2_floor is not None:
             t2f = min(type2_floor, type2_min)
             t2 = t2f + (t2 - t2f) * ramp[:, 0]
@@ -379,7 +404,8 @@ class PathNLP:
         length = W_LENGTH * float(np.sum(((goal - start) * w) ** 2)) / float(np.sum(den))
         th = kin.joint_angles(self.robot, np.stack([start, goal]), mode)
         chord_sq = 2.0 - 2.0 * np.cos(th[1] - th[0])       # |u(goal) - u(start)|**2
-        joint = W_JOINT * float(np.sum(self.robot.l1 ** 2 * chord_sq)) / (self.size.collocation_u().size + 1)
+        regular = sum(not self.size.is_end_point(float(u)) for u in self.size.collocation_u())
+        joint = W_JOINT * float(np.sum(self.robot.l1 ** 2 * chord_sq)) / (regular + 1)
         return length + joint
 
     def _parameters(self, start: np.ndarray, goal: np.ndarray, sigma: np.ndarray, type2_sign: float,

@@ -35,11 +35,12 @@ from ..errors import (
     VerificationError,
     Violation,
 )
-from ..kinematics import JointState, Pose, PoseLike
+from ..kinematics import MODES, JointState, Pose, PoseLike
 from ..path import Path
 from ..robot import Robot
 from ..timing import time_parameterize
 from ..verification import check_samples
+from . import roadmap
 from .diagnosis import (
     EndsDiagnosis,
     ModeSide,
@@ -91,6 +92,16 @@ class Planner:
     def nlp(self) -> PathNLP:
         """The cached path NLP (built on first use)."""
         return get_nlp(self.robot, self.options.size)
+
+    def warm_up(self, modes: tuple[str, ...] = MODES) -> None:
+        """Build now what plans would build on first use: the path NLP, and per working mode
+        and type-2 side the feasibility grid and the detour hubs (a planner in service pays
+        this once, at start-up, instead of in its first plans)."""
+        _ = self.nlp
+        for mode in modes:
+            for sign in (1.0, -1.0):
+                roadmap.cached_grid(self.robot, mode, sign)
+                self._hubs.get((mode, sign))
 
     def nlp_for(self, obstacles: PathObstacles | None) -> PathNLP:
         """The cached path NLP with the collision slots ``obstacles`` need (built on first use)."""
