@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -35,7 +35,7 @@ from .kinematics import (
     parse_mode,
     platform_point,
     proximal_direction,
-    reach_margin,
+    reach_radii,
     type2_determinant,
 )
 from .robot import Robot
@@ -54,8 +54,8 @@ MAX_GRID_POINTS = 1001 * 1001
 #: Smallest grid step, mm (a cell's area must not underflow).
 MIN_GRID_STEP_MM = 1e-3
 
-# Orientations per block of the vectorised loop: small blocks keep temporaries in cache.
-_PHI_BLOCK = 1
+# Grid rows per block of the vectorised loop: small blocks keep temporaries in cache.
+_ROW_BLOCK = 128
 
 
 def inclusive_range(start: float, stop: float, step: float, what: str = "range",
@@ -260,29 +260,65 @@ def _leg_offsets(robot: Robot, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     return ex - robot.base_xy[:, 0], ey - robot.base_xy[:, 1], ex, ey
 
 
-def _margin_field(robot: Robot, x: np.ndarray, y: np.ndarray, phi: np.ndarray) -> np.ndarray:
-    """Smallest leg margin, shape (nphi, ny, nx), mm.
+class _ReachFields(NamedTuple):
+    margin: np.ndarray       # (nphi, ny, nx) smallest leg margin, mm
+    reachable: np.ndarray    # (nphi, ny, nx) margin > 0
+    count: np.ndarray        # (ny, nx) orientations reachable
+    first: np.ndarray        # (ny, nx) index of the first reachable orientation (0 where none)
+    last: np.ndarray         # (ny, nx) index of the last reachable orientation (0 where none)
+
+
+def _reach_fields(robot: Robot, x: np.ndarray, y: np.ndarray, phi: np.ndarray) -> _ReachFields:
+    """The smallest leg margin on the grid and what the orientation map needs of it.
 
     ``P_i - B_i = (x + ox_i(phi), y + oy_i(phi))``: the squared distance separates into an
-    x part (nphi, 3, nx) and a y part (nphi, 3, ny), added by broadcasting per block.
+    x part (nphi, 3, nx) and a y part (nphi, 3, ny), added by broadcasting per block of
+    ``_ROW_BLOCK`` rows (small blocks keep the temporaries in cache, and the counts and
+    first and last reachable orientations are updated while a block is there). Legs of
+    equal link lengths share one evaluation: their smallest margin is ``min(l1 + l2 -
+    max d, min d - |l1 - l2|)``, and since the square root and the subtractions are
+    monotone in floating point, it equals the smallest of the legs' own margins exactly,
+    with two square roots per cell instead of one per leg.
     """
     ox, oy, _, _ = _leg_offsets(robot, phi)
     tx_sq = np.square(x[None, None, :] + ox[:, :, None])
     ty_sq = np.square(y[None, None, :] + oy[:, :, None])
+    groups: dict[tuple[float, float], list[int]] = {}
+    for i in range(3):
+        groups.setdefault((float(robot.l1[i]), float(robot.l2[i])), []).append(i)
     out = np.empty((phi.size, y.size, x.size))
-    d = np.empty((_PHI_BLOCK, y.size, x.size))
-    for k0 in range(0, phi.size, _PHI_BLOCK):
-        k1 = min(k0 + _PHI_BLOCK, phi.size)
-        blk, dk = out[k0:k1], d[: k1 - k0]
-        for i in range(3):
-            np.add(ty_sq[k0:k1, i, :, None], tx_sq[k0:k1, i, None, :], out=dk)
-            np.sqrt(dk, out=dk)
-            m = reach_margin(dk, robot.l1[i], robot.l2[i])
-            if i == 0:
-                blk[...] = m
-            else:
-                np.minimum(blk, m, out=blk)
-    return out
+    reachable = np.empty(out.shape, dtype=bool)
+    count, first, last = (np.zeros((y.size, x.size), dtype=np.int32) for _ in range(3))
+    rows = min(_ROW_BLOCK, y.size)
+    hi_b, lo_b, d_b = (np.empty((rows, x.size)) for _ in range(3))
+    new_b = np.empty((rows, x.size), dtype=bool)
+    for k in range(phi.size):
+        for r0 in range(0, y.size, rows):
+            r1 = min(r0 + rows, y.size)
+            hi, lo, d, blk = hi_b[: r1 - r0], lo_b[: r1 - r0], d_b[: r1 - r0], out[k, r0:r1]
+            for g, ((l1, l2), legs) in enumerate(groups.items()):
+                # hi and lo: the largest and the smallest d**2 of the group's legs
+                np.add(ty_sq[k, legs[0], r0:r1, None], tx_sq[k, legs[0], None, :], out=hi)
+                if len(legs) == 1:
+                    lo[...] = hi
+                for j, i in enumerate(legs[1:]):
+                    np.add(ty_sq[k, i, r0:r1, None], tx_sq[k, i, None, :], out=d)
+                    np.minimum(hi if j == 0 else lo, d, out=lo)
+                    np.maximum(hi, d, out=hi)
+                # reach_terms(d) = (l1 + l2 - d, d - |l1 - l2|), in place
+                inner_r, outer_r = reach_radii(l1, l2, 0.0)
+                np.subtract(outer_r, np.sqrt(hi, out=hi), out=hi)
+                np.subtract(np.sqrt(lo, out=lo), inner_r, out=lo)
+                np.minimum(hi, lo, out=blk if g == 0 else d)
+                if g > 0:
+                    np.minimum(blk, d, out=blk)
+            r = np.greater(blk, 0.0, out=reachable[k, r0:r1])
+            c = count[r0:r1]
+            new = np.logical_and(r, c == 0, out=new_b[: r1 - r0])
+            np.copyto(first[r0:r1], k, where=new)            # orientations ascending
+            np.copyto(last[r0:r1], k, where=r)
+            np.add(c, r, out=c)
+    return _ReachFields(out, reachable, count.astype(np.intp), first.astype(np.intp), last.astype(np.intp))
 
 
 def _type2_field(robot: Robot, x: np.ndarray, y: np.ndarray, phi: np.ndarray, mode: str,
@@ -359,20 +395,15 @@ def workspace(robot: Robot, phi_rad: float | Sequence[float] | np.ndarray = 0.0,
             "use a coarser grid or fewer orientations"
         )
     y = x.copy()
-    margin = _margin_field(robot, x, y, phi)
-    reachable = margin > 0.0
+    margin, reachable, count, first, last = _reach_fields(robot, x, y, phi)
     cell = step * step
     area = np.count_nonzero(reachable, axis=(1, 2)) * cell
-    count = np.count_nonzero(reachable, axis=0)
     anyr = count > 0
-    first = np.argmax(reachable, axis=0)                        # phi sorted ascending
-    last = phi.size - 1 - np.argmax(reachable[::-1], axis=0)
-    by_abs = np.argsort(-np.abs(phi), kind="stable")
-    largest = by_abs[np.argmax(reachable[by_abs], axis=0)]
     nan = np.float64(np.nan)
     phi_min = np.where(anyr, phi[first], nan)
     phi_max = np.where(anyr, phi[last], nan)
-    max_abs = np.where(anyr, np.abs(phi[largest]), nan)
+    # the largest |phi| of a set of orientations is that of its smallest or its largest
+    max_abs = np.where(anyr, np.maximum(np.abs(phi[first]), np.abs(phi[last])), nan)
 
     t2 = free = free_area = None
     t2_min = sgn = None

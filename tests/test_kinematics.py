@@ -149,6 +149,37 @@ def test_vectorised_ik_equals_one_at_a_time(robot: Robot) -> None:
     assert np.isnan(batch.theta_rad).any() and np.isfinite(batch.theta_rad).any()   # both kinds
 
 
+def test_ik_across_blocks_equals_leg_ik_per_leg(robot: Robot) -> None:
+    """ik works in blocks of poses: across block edges it gives exactly what leg_ik gives on
+    each leg's platform-point offsets (the same formulas, element by element)."""
+    rng = np.random.default_rng(11)
+    n = 2 * 4096 + 37
+    q = np.column_stack([rng.uniform(-220, 220, n), rng.uniform(-220, 220, n), rng.uniform(-3, 3, n)])
+    sol = kin.ik(robot, q)
+    t = kin.platform_points(robot, q) - robot.base_xy
+    th_p, th_m, psi_p, d, m = kin.leg_ik(t[..., 0], t[..., 1], robot.l1, robot.l2)
+    np.testing.assert_array_equal(sol.theta_rad, np.stack([th_p, th_m], axis=-1))
+    np.testing.assert_array_equal(sol.psi_rad, np.stack([psi_p, -psi_p], axis=-1))
+    np.testing.assert_array_equal(sol.distance_mm, d)
+    np.testing.assert_array_equal(sol.margin_mm, m)
+    np.testing.assert_array_equal(sol.reachable, m > 0)
+    assert sol.reachable.any() and not sol.reachable.all()
+
+
+def test_leg_ik_writes_into_out(robot: Robot) -> None:
+    rng = np.random.default_rng(12)
+    tx, ty = rng.uniform(-300, 300, 50), rng.uniform(-300, 300, 50)
+    want = kin.leg_ik(tx, ty, np.asarray(170.0), np.asarray(130.0))
+    big = np.full((5, 50, 2), -7.0)
+    outs = tuple(big[k, :, 1] for k in range(5))
+    got = kin.leg_ik(tx, ty, np.asarray(170.0), np.asarray(130.0), out=outs)
+    for w, g, o in zip(want, got, outs, strict=True):
+        np.testing.assert_array_equal(g, w)
+        assert np.shares_memory(g, o)
+    np.testing.assert_array_equal(big[:, :, 1], np.stack(want))
+    assert np.all(big[:, :, 0] == -7.0)                    # nothing written beside the views
+
+
 def test_joint_angles_pick_the_branches(robot: Robot) -> None:
     q = Pose.from_deg(60, 60, 30)
     sol = kin.ik(robot, q)

@@ -46,6 +46,16 @@ def odd_robot() -> npl.Robot:
     )
 
 
+def paired_robot() -> npl.Robot:
+    """Legs 1 and 3 alike, leg 2 not: the margin field groups legs of equal link lengths."""
+    return npl.Robot(
+        base_points_mm=((240.0, -160.0), (-260.0, -130.0), (10.0, 280.0)),
+        platform_points_mm=((110.0, -70.0), (-115.0, -60.0), (0.0, 125.0)),
+        proximal_mm=(170.0, 160.0, 170.0),
+        distal_mm=(130.0, 140.0, 130.0),
+    )
+
+
 def flat_poses(res: WorkspaceResult, k: int) -> np.ndarray:
     """Poses of every cell of orientation k, shape (ny, nx, 3)."""
     xx, yy = np.meshgrid(res.x_mm, res.y_mm)
@@ -163,7 +173,7 @@ def test_three_fold_rotational_symmetry() -> None:
 # ---------------------------------------------------------------------------------------
 # fields against direct kinematics
 # ---------------------------------------------------------------------------------------
-@pytest.mark.parametrize("robot", [SEED, odd_robot()], ids=["seed", "odd"])
+@pytest.mark.parametrize("robot", [SEED, odd_robot(), paired_robot()], ids=["seed", "odd", "paired"])
 def test_margin_field_matches_ik_at_random_cells(robot: npl.Robot) -> None:
     phis = np.radians([-60.0, -7.0, 0.0, 45.0])
     res = workspace(robot, phis, grid=(-190, 190, 1.0))

@@ -70,7 +70,9 @@ class IKResult:
         return np.take_along_axis(self.theta_rad, np.broadcast_to(idx[:, None], self.theta_rad.shape[:-1] + (1,)), axis=-1)[..., 0]
 
 
-def leg_ik(tx: np.ndarray, ty: np.ndarray, l1: np.ndarray, l2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def leg_ik(tx: np.ndarray, ty: np.ndarray, l1: np.ndarray, l2: np.ndarray, *,
+           out: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """2R inverse kinematics of legs, both branches (the coursework report's IK.m, vectorised).
 
     Parameters
@@ -79,6 +81,8 @@ def leg_ik(tx: np.ndarray, ty: np.ndarray, l1: np.ndarray, l2: np.ndarray) -> tu
         P_i - B_i, mm.
     l1, l2 : ndarray broadcastable to S
         Link lengths, mm.
+    out : five ndarrays of shape S, optional
+        Where to write the results (views into larger arrays are fine), as numpy's ``out``.
 
     Returns
     -------
@@ -87,9 +91,13 @@ def leg_ik(tx: np.ndarray, ty: np.ndarray, l1: np.ndarray, l2: np.ndarray) -> tu
     d : ndarray, shape S, mm.
     margin : ndarray, shape S, mm.
     """
+    o: tuple[Any, ...] = (None,) * 5 if out is None else out
     d_sq = tx * tx + ty * ty
-    d = np.sqrt(d_sq)
+    d = np.sqrt(d_sq, out=o[3])
     margin = reach_margin(d, l1, l2)
+    if o[4] is not None:
+        o[4][...] = margin
+        margin = o[4]
     cpsi = elbow_cosine(d_sq, l1, l2)
     with np.errstate(invalid="ignore"):
         spsi = np.sqrt(1.0 - cpsi * cpsi)
@@ -98,10 +106,14 @@ def leg_ik(tx: np.ndarray, ty: np.ndarray, l1: np.ndarray, l2: np.ndarray) -> tu
     k2 = l2 * spsi
     a, b = k1 * ty, k2 * tx
     c, e = k1 * tx, k2 * ty
-    theta_p = np.arctan2(a - b, c + e)
-    theta_m = np.arctan2(a + b, c - e)
-    psi_p = np.arctan2(spsi, cpsi)
+    theta_p = np.arctan2(a - b, c + e, out=o[0])
+    theta_m = np.arctan2(a + b, c - e, out=o[1])
+    psi_p = np.arctan2(spsi, cpsi, out=o[2])
     return theta_p, theta_m, psi_p, d, margin
+
+
+#: Poses per block of :func:`ik`: a block's temporaries stay in the processor's cache.
+_IK_BLOCK = 4096
 
 
 def ik(robot: Robot, poses: Any) -> IKResult:
@@ -119,16 +131,31 @@ def ik(robot: Robot, poses: Any) -> IKResult:
         Both branches of every leg, distances, reach margins (mm) and reachability.
     """
     q = as_poses(poses)
-    p = platform_points(robot, q)
-    t = p - robot.base_xy
-    th_p, th_m, psi_p, d, margin = leg_ik(t[..., 0], t[..., 1], robot.l1, robot.l2)
+    flat = q.reshape(-1, 3)
+    n = flat.shape[0]
+    theta, psi = np.empty((n, 3, 2)), np.empty((n, 3, 2))
+    dist, margin = np.empty((n, 3)), np.empty((n, 3))
+    # One leg at a time on blocks of contiguous 1-D arrays, the results written in place:
+    # several times faster than (n, 3) broadcasting over large arrays.
+    legs = [(float(robot.platform_xy[i, 0]), float(robot.platform_xy[i, 1]), float(robot.base_xy[i, 0]),
+             float(robot.base_xy[i, 1]), float(robot.l1[i]), float(robot.l2[i])) for i in range(3)]
+    for s0 in range(0, n, _IK_BLOCK):
+        blk = slice(s0, min(s0 + _IK_BLOCK, n))
+        x, y = flat[blk, 0], flat[blk, 1]
+        c, s = np.cos(flat[blk, 2]), np.sin(flat[blk, 2])
+        for i, (bx, by, base_x, base_y, l1, l2) in enumerate(legs):
+            px, py = platform_point(x, y, c, s, bx, by)
+            leg_ik(px - base_x, py - base_y, l1, l2,
+                   out=(theta[blk, i, 0], theta[blk, i, 1], psi[blk, i, 0], dist[blk, i], margin[blk, i]))
+    np.negative(psi[..., 0], out=psi[..., 1])
+    shape = q.shape[:-1]
     return IKResult(
         poses=q,
-        theta_rad=np.stack([th_p, th_m], axis=-1),
-        psi_rad=np.stack([psi_p, -psi_p], axis=-1),
-        distance_mm=d,
-        margin_mm=margin,
-        reachable=margin > 0.0,
+        theta_rad=theta.reshape(*shape, 3, 2),
+        psi_rad=psi.reshape(*shape, 3, 2),
+        distance_mm=dist.reshape(*shape, 3),
+        margin_mm=margin.reshape(*shape, 3),
+        reachable=margin.reshape(*shape, 3) > 0.0,
     )
 
 
