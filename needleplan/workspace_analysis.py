@@ -263,7 +263,7 @@ def _leg_offsets(robot: Robot, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray,
 class _ReachFields(NamedTuple):
     margin: np.ndarray       # (nphi, ny, nx) smallest leg margin, mm
     reachable: np.ndarray    # (nphi, ny, nx) margin > 0
-    count: np.ndarray        # (ny, nx) orientations reachable
+    counts: np.ndarray       # (ny, nx) orientations reachable
     first: np.ndarray        # (ny, nx) index of the first reachable orientation (0 where none)
     last: np.ndarray         # (ny, nx) index of the last reachable orientation (0 where none)
 

@@ -70,7 +70,7 @@ class IKResult:
         return np.take_along_axis(self.theta_rad, np.broadcast_to(idx[:, None], self.theta_rad.shape[:-1] + (1,)), axis=-1)[..., 0]
 
 
-def leg_ik(tx: np.ndarray, ty: np.ndarray, l1: np.ndarray, l2: np.ndarray, *,
+def leg_ik(tx: np.ndarray, ty: np.ndarray, l1: np.ndarray | float, l2: np.ndarray | float, *,
            out: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """2R inverse kinematics of legs, both branches (the coursework report's IK.m, vectorised).
@@ -79,7 +79,7 @@ def leg_ik(tx: np.ndarray, ty: np.ndarray, l1: np.ndarray, l2: np.ndarray, *,
     ----------
     tx, ty : ndarray, same shape S
         P_i - B_i, mm.
-    l1, l2 : ndarray broadcastable to S
+    l1, l2 : ndarray broadcastable to S, or float
         Link lengths, mm.
     out : five ndarrays of shape S, optional
         Where to write the results (views into larger arrays are fine), as numpy's ``out``.
