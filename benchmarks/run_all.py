@@ -55,6 +55,7 @@ import bench_motion  # noqa: E402
 import bench_plan  # noqa: E402
 import bench_timing  # noqa: E402
 import bench_workspace  # noqa: E402
+import tail  # noqa: E402
 from _machine import cpu_model  # noqa: E402 - a sibling script module
 
 import needleplan as npl  # noqa: E402
@@ -91,6 +92,9 @@ ROWS = (
     "Retime, pure time scaling, warm median",
     "Plan from the joint encoders, added time",
     "Animation, reference move, 20 frames/s GIF",
+    "Planning-time tail, p99 / reference move",
+    "Planning-time tail, max / reference move",
+    "Planning-time tail, feasible moves refused",
     "Batch, 2 workers / 1 worker throughput",
     "Peak memory, CLI plan process",
     "Peak memory, benchmark process",
@@ -102,7 +106,7 @@ COUNTS = {
     "ws_repeat": (20, 3), "ws_port_step": (6, 15), "ws_port_repeat": (3, 1),
     "plan_repeats": (30, 5), "pairs": (60, 4), "topp_pairs": (20, 4), "short_moves": (30, 3), "cli_repeats": (5, 3),
     "ins_repeats": (15, 3), "motion_repeats": (30, 4), "monotonicity": (200, 6), "branch_limit_sets": (4, 0),
-    "anim_repeats": (3, 1), "batch_requests": (1000, 40),
+    "anim_repeats": (3, 1), "batch_requests": (1000, 40), "tail_requests": (280, 14),
 }
 
 
@@ -386,6 +390,23 @@ def batch_rows(f: dict[str, Any]) -> list[Row]:
                 status(f["ratio"], bench_batch.GOAL_RATIO, at_least=True))]
 
 
+def tail_rows(f: dict[str, Any]) -> list[Row]:
+    n, geo = f["requests"], len(f["by_geometry"])
+    spread = (f"{n} requests over {geo} robot geometries, auto and every mode, plans and refusals alike, "
+              f"planners warmed up; p50 {f['p50_ms']:.0f} ms, p99 {f['p99_ms']:.0f} ms, max {f['max_ms']:.0f} ms")
+    return [
+        Row(f"{label('Planning-time tail, p99 / reference move')} ({spread})", f"{f['p99_ratio']:.1f}×",
+            f"≤ {tail.GOAL_P99:g}×", f"reference move's warm plan(): {f['reference_ms']:.1f} ms (same process)",
+            status(f["p99_ratio"], tail.GOAL_P99)),
+        Row(f"{label('Planning-time tail, max / reference move')} (slowest refusal {f['refusals_max_ms']:.0f} ms)",
+            f"{f['max_ratio']:.1f}×", f"≤ {tail.GOAL_MAX:g}×", f"{f['planned']} planned, {f['refused']} refused",
+            status(f["max_ratio"], tail.GOAL_MAX)),
+        Row(f"{label('Planning-time tail, feasible moves refused')} (every 'planning failed' put to an independent "
+            f"fine-grid search; {f['planning_failed']} such refusals)", f"{f['feasible_refused']}", "0",
+            "benchmarks/reference_search.py", status(f["feasible_refused"], 0.0)),
+    ]
+
+
 def time_law_rows(mono: dict[str, Any], jerk: dict[str, Any] | None, br: dict[str, Any]) -> list[Row]:
     """Monotonicity in the limits, the jerk-to-infinity ratio and one row per branch."""
     w = mono["worst"]
@@ -561,6 +582,9 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
     def batch() -> list[Row]:
         return batch_rows(figures.setdefault("batch", bench_batch.measure(k["batch_requests"], _CALLER_ENV)))
 
+    def tail_section() -> list[Row]:
+        return tail_rows(figures.setdefault("tail", tail.run(k["tail_requests"], seed=0)))
+
     def labels(*starts: str) -> tuple[str, ...]:
         return tuple(label(x) for x in starts)
 
@@ -589,6 +613,9 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
     section("jerk-limited optimum", labels("Duration / TOPP-RA optimum, short moves",
                                            "Duration / TOPP-RA optimum, short moves the jerk limits allow under 1.3",
                                            "Duration / jerk-limited optimum"), references)
+    section("planning-time tail", labels("Planning-time tail, p99 / reference move",
+                                         "Planning-time tail, max / reference move",
+                                         "Planning-time tail, feasible moves refused"), tail_section)
     # subprocesses on both cores: last, so that they disturb no in-process timing
     section("batch (subprocesses)", labels("Batch, 2 workers / 1 worker throughput"), batch)
     rss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss

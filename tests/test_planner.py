@@ -283,3 +283,49 @@ def test_tip_half_plane_is_kept_and_checked() -> None:
     q[5:7, 1] = -20.0
     chk = check_path(SEED, npl.Path(q), "+++", 1.0, guard=hp)
     assert any(v.constraint == "guard" for v in chk.violations)
+
+
+# Two requests from the tail campaign (benchmarks/tail.py, 350 requests, seed 5).
+IRREGULAR = Robot(base_points_mm=((240.0, -160.0), (-265.0, -120.0), (20.0, 300.0)),
+                  platform_points_mm=((105.0, -70.0), (-120.0, -55.0), (10.0, 125.0)),
+                  proximal_mm=(175.0, 165.0, 170.0), distal_mm=(135.0, 125.0, 140.0))
+
+
+def test_auto_mode_skips_detours_where_the_grid_connects_nothing_once_a_mode_planned() -> None:
+    # ++- has the smallest lower bound, but its feasibility grid connects nothing and its
+    # straight line does not converge; +-+ plans from its straight line. Breadth first, the
+    # +-+ plan is found before any ++- detour, and those are then skipped, not solved.
+    r = plan(IRREGULAR, (-17.507353668236146, -94.30651805996752, 0.46678819639528735),
+             (-14.06827496502934, 94.33016206857529, 0.6636190998681947), "auto")
+    assert not reverify(IRREGULAR, r)
+    assert r.mode == "+-+"
+    first_plan = next(k for k, a in enumerate(r.attempts) if a.mode == "+-+" and a.success)
+    detours = [(k, a) for k, a in enumerate(r.attempts) if a.mode == "++-" and a.guess.startswith("detour via")]
+    assert detours and all(a.status == "skipped" and a.iterations == 0 and k > first_plan for k, a in detours)
+    assert r.attempts[0].mode == "++-" and not r.attempts[0].success
+
+
+def test_a_mode_goes_on_to_its_next_guess_when_the_dense_check_rejects_a_solution() -> None:
+    base = Robot.default()
+    th0 = kin.joint_angles(base, np.zeros(3), "+++")
+    ranged = dataclasses.replace(
+        base,
+        limits=JointLimits(max_velocity_rad_s=tuple(np.radians([30.0, 45.0, 25.0])),
+                           max_acceleration_rad_s2=tuple(np.radians([120.0, 200.0, 90.0])),
+                           max_jerk_rad_s3=tuple(np.radians([1200.0, 2500.0, 800.0])),
+                           position_min_rad=tuple(th0 - np.radians(100.0)),
+                           position_max_rad=tuple(th0 + np.radians(100.0))),
+        planning=npl.PlanningMargins(reach_margin_mm=8.0, type2_min=0.3))
+    start = (44.41059934692957, 96.29582139240809, 0.2443607301644001)
+    goal = (25.86212937368431, 12.992773713597265, -1.0358218580517309)
+    try:
+        attempts = plan(ranged, start, goal, "+-+").attempts
+    except PlanningFailedError as exc:
+        attempts = exc.attempts
+    guesses = [a.guess for a in attempts]
+    rejected = guesses.index("dense check")
+    assert guesses[0] == "grid search" and attempts[0].success
+    # after the grid path's tightening fails, the straight line and the detours are solved
+    assert "straight line" in guesses[rejected:]
+    later = [a for a in attempts[rejected:] if a.guess == "straight line" or a.guess.startswith("detour via")]
+    assert later and all(a.iterations > 0 for a in later)

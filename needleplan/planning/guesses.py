@@ -74,6 +74,11 @@ def pick_hubs(candidates: np.ndarray, start: np.ndarray, goal: np.ndarray, span_
     return np.array(chosen).reshape(-1, 3)
 
 
+#: Names of the guesses from the feasibility grid and via a detour pose (the latter with the pose).
+GRID_GUESS = "grid search"
+DETOUR_GUESS = "detour via"
+
+
 def initial_guesses(robot: Robot, start: np.ndarray, goal: np.ndarray, mode: str, sign: float, n_ctrl: int,
                     hub_poses: np.ndarray, max_hubs: int,
                     previous: Path | None = None) -> Iterator[tuple[str, np.ndarray]]:
@@ -90,7 +95,7 @@ def initial_guesses(robot: Robot, start: np.ndarray, goal: np.ndarray, mode: str
         yield "straight line", straight
     grid = roadmap.grid_path(roadmap.cached_grid(robot, mode, sign), start, goal)
     if grid is not None:
-        yield "grid search", polyline_control_points(grid, n_ctrl)
+        yield GRID_GUESS, polyline_control_points(grid, n_ctrl)
     if not nearly:
         yield "straight line", straight
     b = robot.base_xy
@@ -100,5 +105,5 @@ def initial_guesses(robot: Robot, start: np.ndarray, goal: np.ndarray, mode: str
         detour = np.linalg.norm((hub_poses - start) * w, axis=1) + np.linalg.norm((goal - hub_poses) * w, axis=1)
         for k in np.argsort(detour)[:max_hubs]:
             h = hub_poses[k]
-            yield (f"detour via ({h[0]:.0f}, {h[1]:.0f}, {math.degrees(h[2]):.0f} deg)",
+            yield (f"{DETOUR_GUESS} ({h[0]:.0f}, {h[1]:.0f}, {math.degrees(h[2]):.0f} deg)",
                    polyline_control_points(np.stack([start, h, goal]), n_ctrl))

@@ -5,10 +5,12 @@ reusable object behind it (its NLP is built once per robot and cached). The flow
 
 1. the ends (:mod:`.diagnosis`): reach and margins, then the working modes in which both
    ends are feasible on one side of every type-2 singularity;
-2. per candidate mode, in the order of a lower bound on the objective (a mode whose bound
-   cannot beat the best checked plan is skipped): the path NLP (:mod:`.path_nlp`) from
-   each initial guess (:mod:`.guesses`) until one converges, then the dense path check
-   (:mod:`.path_check`), re-solved with larger buffers where it fails;
+2. the candidate modes, in the order of a lower bound on the objective, breadth first (one
+   NLP solve per mode and pass; a mode whose bound cannot beat the best checked plan is
+   dropped): the path NLP (:mod:`.path_nlp`) from each initial guess (:mod:`.guesses`) in
+   turn, each converged solution put to the dense path check (:mod:`.path_check`) and
+   re-solved, tightened where it fails; a solution still rejected passes the mode on to
+   its next guess;
 3. the best checked path is timed (:func:`needleplan.timing.time_parameterize`) and the
    timed trajectory verified independently (:func:`needleplan.verification.verify`).
 
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
@@ -52,7 +55,7 @@ from .diagnosis import (
     pose_violations,
 )
 from .guards import HalfPlaneGuard
-from .guesses import hubs, initial_guesses
+from .guesses import DETOUR_GUESS, GRID_GUESS, hubs, initial_guesses
 from .options import PlanOptions
 from .path_check import PathCheck, check_path
 from .path_nlp import NLPSolution, PathNLP, get_nlp
@@ -142,7 +145,10 @@ class Planner:
             Working mode such as ``"+-+"``; None: the robot's own
             (``robot.assembly.working_mode``); ``"auto"``: among the modes in which both
             ends are feasible, the one whose plan has the best objective (the result's
-            ``mode_differs`` says when that is not the robot's).
+            ``mode_differs`` says when that is not the robot's). Modes are tried breadth
+            first, one NLP solve each per pass; once one has planned, a mode whose lower
+            bound cannot beat it is dropped, and so are the detour guesses of a mode whose
+            feasibility grid connects nothing.
         initial_path : Path, optional
             A previous solution to warm start from (same NLP size), tried first.
         guard : HalfPlaneGuard, optional
@@ -210,21 +216,38 @@ class Planner:
         attempts: list[Attempt] = []
         mode_costs: dict[str, float] = {}
         best: tuple[NLPSolution, ModeSide, PathCheck] | None = None
-        for lb, side in order:
-            if best is not None and lb >= best[0].cost:
-                attempts.append(Attempt(side.mode, "-", False, "skipped", lb, 0, 0.0,
-                                        f"lower bound {lb:.1f} >= best objective {best[0].cost:.1f}"))
-                continue
-            sol = self._solve_mode(req, side, initial_path, attempts)
-            if sol is None:
-                continue
-            mode_costs[side.mode] = sol.cost
-            if best is not None and sol.cost >= best[0].cost:
-                continue
-            checked = self._checked(req, side, sol, attempts)
-            if checked is not None:
+        # breadth first: one NLP solve per mode and pass, so that a mode whose straight line
+        # plans is found before another mode's detours are tried, and a mode that cannot beat
+        # the best plan so far (by its lower bound) is dropped; a mode whose solution the
+        # dense check rejects goes on to its next guess
+        def settled() -> bool:
+            return best is not None
+
+        active = [(lb, side, self._solutions(req, side, initial_path, attempts, settled)) for lb, side in order]
+        while active:
+            going = []
+            for lb, side, solutions in active:
+                if best is not None and lb >= best[0].cost:
+                    attempts.append(Attempt(side.mode, "-", False, "skipped", lb, 0, 0.0,
+                                            f"lower bound {lb:.1f} >= best objective {best[0].cost:.1f}"))
+                    continue
+                try:
+                    sol = next(solutions)
+                except StopIteration:
+                    continue
+                if sol is None:
+                    going.append((lb, side, solutions))
+                    continue
+                mode_costs[side.mode] = sol.cost
+                if best is not None and sol.cost >= best[0].cost:
+                    continue
+                checked = self._checked(req, side, sol, attempts)
+                if checked is None:
+                    going.append((lb, side, solutions))
+                    continue
                 best = (checked[0], side, checked[1])
                 mode_costs[side.mode] = checked[0].cost
+            active = going
         if best is None:
             tried = "; ".join(f"{a.mode} from {a.guess}: {a.status}{' (' + a.note + ')' if a.note else ''}"
                               for a in attempts)
@@ -269,15 +292,26 @@ class Planner:
         return obstacles.slot_values(self.robot, control_points, self.options.size.collocation_u(), mode,
                                      self.options.reach_buffer_mm * grow)
 
-    def _solve_mode(self, req: _Request, side: ModeSide, initial: Path | None,
-                    attempts: list[Attempt]) -> NLPSolution | None:
-        """The first converged NLP solution over the initial guesses (not yet densely checked)."""
+    def _solutions(self, req: _Request, side: ModeSide, initial: Path | None, attempts: list[Attempt],
+                   settled: Callable[[], bool]) -> Iterator[NLPSolution | None]:
+        """One NLP solve per step over the mode's initial guesses, in their order: the
+        solution when it converged (not yet densely checked), else None.
+
+        Detours are not tried in a mode whose feasibility grid connects nothing when another
+        mode has planned (``settled()``): there they are the slowest attempts and seldom
+        converge, and the request has its answer."""
         sigma = kin.parse_mode(side.mode)
         opt = self.options
         guesses = initial_guesses(self.robot, req.start, req.goal, side.mode, side.sign, opt.size.n_ctrl,
                                   self._hubs.get((side.mode, side.sign)), opt.max_hubs, initial)
         nlp = self.nlp_for(req.obstacles)
+        gridded = False
         for name, guess in guesses:
+            gridded = gridded or name == GRID_GUESS
+            if name.startswith(DETOUR_GUESS) and not gridded and settled():
+                attempts.append(Attempt(side.mode, name, False, "skipped", math.nan, 0, 0.0,
+                                        "no grid path in this mode, and another mode planned"))
+                return
             req.deadline.check(f"the NLP in {side.mode} from {name}", attempts)
             sp, sl = self._slots(req.obstacles, guess, side.mode, 1.0)
             sol = nlp.solve(req.start, req.goal, sigma, side.sign, guess,
@@ -285,9 +319,7 @@ class Planner:
                             req.theta0[side.mode], sp)
             attempts.append(Attempt(side.mode, name, sol.success, sol.status, sol.cost, sol.iterations,
                                     sol.solve_ms, "" if sol.success else f"constraint violation {sol.max_violation:.3g}"))
-            if sol.success:
-                return sol
-        return None
+            yield sol if sol.success else None
 
     def _check(self, req: _Request, side: ModeSide, control_points: np.ndarray) -> PathCheck:
         return check_path(self.robot, Path(control_points), side.mode, side.sign, guard=req.guard,
@@ -307,7 +339,8 @@ class Planner:
         ramp = RAMP_SPANS
         growth = RESOLVE_GROWTH if req.obstacles is None else OBSTACLE_GROWTH
         steps: list[tuple[str, float]] = [("local", 1.0)] * LOCAL_TIGHTENINGS + [("global", g) for g in growth]
-        for kind, grow in (*steps, ("last", 0.0)):
+        k = 0
+        while True:
             req.deadline.check(f"the dense check in {side.mode}", attempts)
             chk = self._check(req, side, sol.control_points)
             why, where = (chk.violations[0].message, chk.worst_u) if not chk.ok else ("", math.nan)
@@ -316,25 +349,16 @@ class Planner:
                 why = hits[0].message if hits else ""
             if not why:
                 return sol, chk
-            if kind == "last":
+            if k == len(steps):
                 return None
             attempts.append(Attempt(side.mode, "dense check", False, "rejected", sol.cost, 0, 0.0,
                                     f"{why} at u = {where:.2f}" if math.isfinite(where) else why))
             if req.recovering(side.mode) and math.isfinite(chk.worst_u):
                 ramp = max(min(ramp, chk.worst_u) / 2.0, 0.25)
+            kind, grow = steps[k]
+            k += 1
             if kind == "local" and not chk.ok:
-                for v, u in zip(chk.violations, chk.where_u, strict=True):
-                    bump = np.exp(-(((u_c - u) / LOCAL_WIDTH_SPANS) ** 2))
-                    if not (math.isfinite(v.amount) and math.isfinite(u)):    # e.g. out of reach
-                        local[0][:] += opt.reach_buffer_mm
-                        local[1][:] += opt.type2_buffer
-                    elif v.constraint == "reach_margin":
-                        local[0][:] += max(2.0 * v.amount, opt.reach_buffer_mm) * bump
-                    elif v.constraint == "type2":
-                        local[1][:] += max(2.0 * v.amount, opt.type2_buffer) * bump
-                    else:         # a joint range or a guard: larger buffers everywhere
-                        local[0][:] += opt.reach_buffer_mm
-                        local[1][:] += opt.type2_buffer
+                self._tighten_locally(local, chk, u_c)
                 name = f"previous, tightened at u = {chk.worst_u:.2f}"
             else:
                 name = f"previous with {grow:g}x buffers"
@@ -346,7 +370,22 @@ class Planner:
                                     sol.solve_ms, ""))
             if not sol.success:
                 return None
-        return None
+
+    def _tighten_locally(self, local: tuple[np.ndarray, np.ndarray], chk: PathCheck, u_c: np.ndarray) -> None:
+        """Raise the NLP's margins (reach, type-2) in place around each failure of ``chk``."""
+        opt = self.options
+        for v, u in zip(chk.violations, chk.where_u, strict=True):
+            bump = np.exp(-(((u_c - u) / LOCAL_WIDTH_SPANS) ** 2))
+            if not (math.isfinite(v.amount) and math.isfinite(u)):    # e.g. out of reach
+                local[0][:] += opt.reach_buffer_mm
+                local[1][:] += opt.type2_buffer
+            elif v.constraint == "reach_margin":
+                local[0][:] += max(2.0 * v.amount, opt.reach_buffer_mm) * bump
+            elif v.constraint == "type2":
+                local[1][:] += max(2.0 * v.amount, opt.type2_buffer) * bump
+            else:         # a joint range or a guard: larger buffers everywhere
+                local[0][:] += opt.reach_buffer_mm
+                local[1][:] += opt.type2_buffer
 
     def _finish(self, req: _Request, side: ModeSide, control_points: np.ndarray, cost: float,
                 mode_costs: dict[str, float], attempts: list[Attempt], chk: PathCheck | None,
