@@ -583,7 +583,8 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
         return batch_rows(figures.setdefault("batch", bench_batch.measure(k["batch_requests"], _CALLER_ENV)))
 
     def tail_section() -> list[Row]:
-        return tail_rows(figures.setdefault("tail", tail.run(k["tail_requests"], seed=0)))
+        names = ("coursework", "zero margins") if quick else None
+        return tail_rows(figures.setdefault("tail", tail.run(k["tail_requests"], seed=0, names=names)))
 
     def labels(*starts: str) -> tuple[str, ...]:
         return tuple(label(x) for x in starts)

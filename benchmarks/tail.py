@@ -26,6 +26,7 @@ import math
 import statistics
 import sys
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -92,11 +93,12 @@ def random_pose(rng: np.random.Generator, robot: Robot, phi0_deg: float) -> np.n
     return np.array([c[0], c[1], math.radians(phi0_deg)])
 
 
-def requests(n: int, seed: int) -> list[dict[str, Any]]:
-    """``n`` requests, round-robin over the geometries and the modes (deterministic)."""
+def requests(n: int, seed: int, names: Sequence[str] | None = None) -> list[dict[str, Any]]:
+    """``n`` requests, round-robin over the geometries (``names``, default all) and the
+    modes (deterministic)."""
     rng = np.random.default_rng(seed)
-    names = list(geometries())
     robots = geometries()
+    names = list(robots) if names is None else list(names)
     out = []
     for k in range(n):
         name = names[k % len(names)]
@@ -120,9 +122,12 @@ def reference_ms(repeats: int = 15) -> float:
     return statistics.median(ts)
 
 
-def run(n: int, seed: int, slowest: int = 10) -> dict[str, Any]:
+def run(n: int, seed: int, slowest: int = 10, names: Sequence[str] | None = None) -> dict[str, Any]:
+    """The campaign's figures (see the module docstring); ``names``: the geometries, default all."""
     robots = geometries()
-    reqs = requests(n, seed)
+    if names is not None:
+        robots = {k: robots[k] for k in names}
+    reqs = requests(n, seed, list(robots))
     ref = reference_ms()
     # each robot's planner is warmed up first, as one in service is (its NLP, grids, hubs)
     warm_s = {}
