@@ -10,9 +10,9 @@ The first window is the warm-up (caches fill: NLPs per mode and collision slots,
 hubs); the goals compare the last window with the second:
 
 - memory flat: RSS at the end within 10 % of RSS after the first window;
-- plan time steady: the last window's median within 25 % of the second window's (the
-  windows plan the same mix of requests; on a shared machine the load of other jobs moves
-  it, which the printed load average shows).
+- plan time steady: the last window's median CPU time per plan (this process's, which the
+  load of other jobs on a shared machine moves far less than the wall time) within 25 % of
+  the second window's; the wall-time medians and the load average are printed beside.
 """
 
 from __future__ import annotations
@@ -58,29 +58,33 @@ def run(minutes: float, window_s: float, seed: int = 0) -> dict[str, Any]:
     while time.monotonic() < end:
         w_end = min(end, time.monotonic() + window_s)
         ms: list[float] = []
+        cpu_ms: list[float] = []
         outcomes = {"planned": 0, "refused": 0}
         while time.monotonic() < w_end:
             r = reqs[k % len(reqs)]
             k += 1
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             try:
                 npl.plan(robots[r["geometry"]], np.array(r["start"]), np.array(r["goal"]), r["mode"])
                 outcomes["planned"] += 1
             except npl.InfeasibleError:
                 outcomes["refused"] += 1
             ms.append((time.perf_counter() - t0) * 1e3)
+            cpu_ms.append((time.process_time() - c0) * 1e3)
         plans += len(ms)
         windows.append({"t_s": round(60.0 * minutes - max(0.0, end - time.monotonic()), 1), "rss_mib": rss_mib(),
-                        "plans": len(ms), "median_ms": statistics.median(ms), "load1": os.getloadavg()[0],
+                        "plans": len(ms), "median_ms": statistics.median(ms),
+                        "cpu_median_ms": statistics.median(cpu_ms), "load1": os.getloadavg()[0],
                         **outcomes})
         w = windows[-1]
         print(f"  {w['t_s']:7.0f} s  RSS {w['rss_mib']:7.1f} MiB  {w['plans']:4d} plans  median {w['median_ms']:6.1f} ms"
+              f" (CPU {w['cpu_median_ms']:6.1f} ms)"
               f"  load {w['load1']:.2f}", flush=True)
     if len(windows) < 3:
         raise SystemExit("soak: too short for a verdict (at least three windows)")
     base, last = windows[0], windows[-1]
     growth = last["rss_mib"] / base["rss_mib"] - 1.0
-    drift = last["median_ms"] / windows[1]["median_ms"] - 1.0
+    drift = last["cpu_median_ms"] / windows[1]["cpu_median_ms"] - 1.0
     return {"minutes": minutes, "window_s": window_s, "plans": plans, "windows": windows,
             "rss_growth": growth, "rss_ok": abs(growth) <= MEMORY_GOAL,
             "time_drift": drift, "time_ok": abs(drift) <= TIME_GOAL, "machine": cpu_model()}
