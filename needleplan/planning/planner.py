@@ -66,6 +66,10 @@ from .start import Start, resolve_start
 #: After a dense check fails: re-solves with a local buffer around each failure (how many,
 #: and the buffer's width in knot spans), then with every buffer grown by these factors.
 LOCAL_TIGHTENINGS = 3
+#: Converged solutions a mode may have rejected by the dense check (each after its
+#: tightenings) before it gives up: the next guess often passes where one failed, but a
+#: mode that fails twice seldom plans at all and each rejection costs several solves.
+REJECTED_PER_MODE = 2
 LOCAL_WIDTH_SPANS = 0.6
 RESOLVE_GROWTH = (3.0, 10.0)
 #: With obstacles: the first re-solves only move the collision slots to the last solution.
@@ -223,6 +227,7 @@ class Planner:
         def settled() -> bool:
             return best is not None
 
+        rejected: dict[str, int] = {}
         active = [(lb, side, self._solutions(req, side, initial_path, attempts, settled)) for lb, side in order]
         while active:
             going = []
@@ -243,7 +248,12 @@ class Planner:
                     continue
                 checked = self._checked(req, side, sol, attempts)
                 if checked is None:
-                    going.append((lb, side, solutions))
+                    rejected[side.mode] = rejected.get(side.mode, 0) + 1
+                    if rejected[side.mode] < REJECTED_PER_MODE:
+                        going.append((lb, side, solutions))
+                    else:
+                        attempts.append(Attempt(side.mode, "-", False, "given up", sol.cost, 0, 0.0,
+                                                f"{REJECTED_PER_MODE} solutions rejected by the dense check"))
                     continue
                 best = (checked[0], side, checked[1])
                 mode_costs[side.mode] = checked[0].cost
