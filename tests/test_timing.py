@@ -345,3 +345,23 @@ def test_plan_and_insertion_pass_the_minimum_time_option_on() -> None:
     with pytest.raises(npl.InputError, match="minimum_time"):
         npl.PlanOptions(minimum_time="no")  # type: ignore[arg-type]
     assert math.isfinite(fast.duration_s)
+
+
+def test_a_long_move_whose_base_laws_needed_slowing_is_refined_by_default() -> None:
+    # a campaign move (benchmarks/campaign.py, seed 2, request 8275) on an irregular robot: it
+    # would cruise for over SHORT_MOVE_S, but both base laws had to be slowed by over
+    # REFINE_SLOWDOWN to be certified, so the minimum-time NLP refines them by default
+    from needleplan.timing.parameterize import REFINE_SLOWDOWN, SHORT_MOVE_S, cruise_time_s
+
+    robot = npl.Robot(base_points_mm=((240.0, -160.0), (-265.0, -120.0), (20.0, 300.0)),
+                      platform_points_mm=((105.0, -70.0), (-120.0, -55.0), (10.0, 125.0)),
+                      proximal_mm=(175.0, 165.0, 170.0), distal_mm=(135.0, 125.0, 140.0))
+    res = npl.plan(robot, npl.Pose.from_deg(43.483814691341614, 79.98837407863145, 42.34444981073479),
+                   npl.Pose.from_deg(-4.735357332199935, 51.82099645423987, -8.803923000242179), "++-")
+    assert cruise_time_s(TimingProblem.create(robot, res.path, "++-")) > SHORT_MOVE_S
+    base = npl.time_parameterize(robot, res.path, "++-", minimum_time=False)
+    assert min(c.slowdown for c in base.candidates if c.status == "certified") > REFINE_SLOWDOWN
+    default = npl.time_parameterize(robot, res.path, "++-")
+    assert default.generator.startswith("minimum-time NLP from ")
+    assert default.duration_s < 0.97 * base.duration_s
+    assert res.duration_s == pytest.approx(default.duration_s, rel=1e-9)

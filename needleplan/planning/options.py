@@ -30,7 +30,8 @@ class PlanOptions:
         Each knot span may move at most this many times the straight line's span.
     minimum_time : bool or None
         Refine the time law by the minimum-time NLP on every move (True), never (False),
-        or on short moves only (None; see :func:`needleplan.timing.time_parameterize`).
+        or (None) on short moves and where the other laws had to be slowed to be
+        certified (see :func:`needleplan.timing.time_parameterize`).
     velocity_scaling, acceleration_scaling, jerk_scaling : float
         Each joint limit multiplied by its factor, in (0, 1] (as MoveIt's scaling factors);
         0.5 / 0.25 / 0.125 runs the full-speed motion exactly twice as long.

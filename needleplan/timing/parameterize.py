@@ -37,6 +37,10 @@ from .trajectory import Trajectory
 #: the minimum-time NLP when ``minimum_time`` is None: their start and stop phases are all
 #: of the move, where the other generators lose most.
 SHORT_MOVE_S = 1.0
+#: Longer moves are refined too when ``minimum_time`` is None if even the fastest base law
+#: had to be slowed by more than this factor to be certified: its proposal broke a limit
+#: somewhere, and the minimum-time NLP, which keeps the limits at its nodes, gains there.
+REFINE_SLOWDOWN = 1.01
 #: A proposal estimated within this share of the fastest certified law is certified too
 #: (the estimate reads the derivatives between grid points by interpolation).
 ESTIMATE_MARGIN = 0.01
@@ -172,9 +176,10 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
     check_rate_hz : float
         Rate of the certify step's samples (returned as ``Timing.samples``).
     minimum_time : bool or None
-        Refine the fastest base law by the minimum-time NLP: always (True), never (False),
-        or for short moves (None): those whose :func:`cruise_time_s` is at most
-        ``SHORT_MOVE_S``.
+        Refine the certified base laws by the minimum-time NLP: always (True), never
+        (False), or (None) for short moves, those whose :func:`cruise_time_s` is at most
+        ``SHORT_MOVE_S``, and for moves whose fastest base law was slowed by more than
+        ``REFINE_SLOWDOWN`` to be certified.
     limits : Limits, optional
         Bounds of every coordinate (joints, then extras); default the robot's joint limits
         and each extra's.
@@ -212,7 +217,8 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
         runs.append(_Run(gen.name))
         runs[-1].propose(gen, problem, None)
     best = _certify_best(problem, runs, start_theta_rad)
-    if best is not None and (minimum_time or (minimum_time is None and cruise_time_s(problem) <= SHORT_MOVE_S)):
+    if best is not None and (minimum_time or (minimum_time is None and (
+            cruise_time_s(problem) <= SHORT_MOVE_S or best.slowdown > REFINE_SLOWDOWN))):
         # refined from each base law: the nodes sit in its timing parameter, and which
         # start refines best differs from path to path
         for r in runs[:]:
