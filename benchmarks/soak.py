@@ -5,7 +5,8 @@ Run:  python benchmarks/soak.py [--minutes 20] [--window-s 60] [--json out.json]
 The process cycles through the tail campaign's requests (:mod:`tail`: seven robot geometries,
 ``auto`` and every fixed mode, plans and refusals alike) with each robot's planner warmed up
 first, as a planner in service is. Every window it records the resident set size (VmRSS,
-the memory the process holds now, not its peak) and the median plan() time of the window.
+the memory the process holds now, not its peak) and the median plan() time of the window
+(wall and CPU).
 The first window is the warm-up (caches fill: NLPs per mode and collision slots, grids,
 hubs); the goals compare the last window with the second:
 
@@ -99,8 +100,8 @@ def main() -> None:
     f = run(a.minutes, a.window_s)
     print(f"{f['plans']} plans in {f['minutes']:g} min ({f['machine']}): RSS {f['windows'][0]['rss_mib']:.1f} -> "
           f"{f['windows'][-1]['rss_mib']:.1f} MiB ({100 * f['rss_growth']:+.1f} %, goal within "
-          f"{100 * MEMORY_GOAL:.0f} %: {'meets' if f['rss_ok'] else 'MISSES'}); median plan() "
-          f"{f['windows'][1]['median_ms']:.1f} -> {f['windows'][-1]['median_ms']:.1f} ms ({100 * f['time_drift']:+.1f} %, "
+          f"{100 * MEMORY_GOAL:.0f} %: {'meets' if f['rss_ok'] else 'MISSES'}); median plan() CPU time "
+          f"{f['windows'][1]['cpu_median_ms']:.1f} -> {f['windows'][-1]['cpu_median_ms']:.1f} ms ({100 * f['time_drift']:+.1f} %, "
           f"goal within {100 * TIME_GOAL:.0f} %: {'meets' if f['time_ok'] else 'MISSES'})")
     if a.json:
         with open(a.json, "w") as fh:
