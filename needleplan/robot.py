@@ -9,7 +9,6 @@ with the unit in every key.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from collections.abc import Mapping
@@ -376,6 +375,8 @@ class Robot:
         tables = self.to_dict()
         tables.pop("robot", None)
         text = json.dumps(tables, sort_keys=True, allow_nan=True, separators=(",", ":"))
+        import hashlib  # here: its import is a noticeable part of the CLI's start
+
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     # -- constructors ---------------------------------------------------------------------

@@ -29,6 +29,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from .arrays import sorted_unique
 from .errors import InputError
 from .kinematics import (
     elbow_cosine,
@@ -134,7 +135,7 @@ def _orientations(phi_rad: float | Sequence[float] | np.ndarray) -> np.ndarray:
     if np.max(np.abs(phi)) > 4 * math.pi:
         raise InputError(f"phi_rad must be within +-4 pi, got {float(np.max(np.abs(phi))):g} rad")
     phi = np.where(np.abs(phi) < 1e-12, 0.0, phi)      # a sweep's rounding: -1e-17 -> 0
-    return np.unique(phi)                               # sorted, duplicates removed
+    return sorted_unique(phi)                           # sorted, duplicates removed
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import kinematics as kin
+from ..arrays import sorted_unique
 from ..errors import Violation
 from ..path import Path
 from ..robot import Robot
@@ -84,7 +85,7 @@ def check_path(robot: Robot, path: Path, mode: str, type2_sign: float,
         fine = RECOVERY_SLACK_MM / 5.0
         u_fine = min(RECOVERY_FINE_MM / max(speed, 1e-12), float(path.spans))
         k = int(min(max(math.ceil(u_fine * speed / fine), 1), MAX_SAMPLES))
-        u = np.unique(np.concatenate([np.linspace(0.0, u_fine, k + 1), u[u > u_fine]]))
+        u = sorted_unique(np.concatenate([np.linspace(0.0, u_fine, k + 1), u[u > u_fine]]))
     du = np.diff(u)
     step = speed * du                                                 # mm per interval, bound
     q = path.evaluate(u)

@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from .. import kinematics as kin
+from ..arrays import sorted_unique
 from ..cache import BuildOnce
 from ..collision.formulas import SLOT_WIDTH, slot_residual
 from ..path import DEGREE, basis_matrix, clamped_knots
@@ -102,7 +103,7 @@ class NLPSize:
         m = self.spans * self.colloc_per_span
         regular = np.linspace(0.0, self.spans, m + 1)[1:-1]
         near = np.array(END_POINTS, dtype=float)
-        return np.unique(np.concatenate([near, regular, self.spans - near]))
+        return sorted_unique(np.concatenate([near, regular, self.spans - near]))
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..arrays import sorted_unique
 from .derivatives import KNOT_OFFSET
 from .generator import Generator, NoProposal, Proposal
 from .law import TimeLaw
@@ -289,7 +290,7 @@ class ConstantAcceleration:
 
     def filtered(self, tau: float) -> TimeLaw:
         """The law averaged over a window tau: constant-jerk pieces (exact)."""
-        b = np.unique(np.concatenate([self._t0, self._t0 + tau]))
+        b = sorted_unique(np.concatenate([self._t0, self._t0 + tau]))
         i1, p1, v1, _ = self.at(b[:-1])
         i0, p0, v0, _ = self.at(b[:-1] - tau)
         mid = 0.5 * (b[1:] + b[:-1])

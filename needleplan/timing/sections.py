@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..arrays import sorted_unique
 from ..samples import sample_times
 from .derivatives import Limits
 from .generator import Generator, NoProposal, Proposal
@@ -437,7 +438,7 @@ class RuckigSections(Generator):
         n_sec = max(int(SECTIONS_PER_SPAN * spans), MIN_SECTIONS)
         edges = np.searchsorted(w, np.linspace(0.0, w[-1], n_sec + 1)).clip(0, g)
         edges[0], edges[-1] = 0, g
-        edges = np.unique(edges)
+        edges = sorted_unique(edges)
         sections = [Section(int(edges[k]), int(edges[k + 1])) for k in range(edges.size - 1)]
         best: tuple[bool, TimeLaw, list[Section]] | None = None
         for merge in self.merge:
