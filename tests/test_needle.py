@@ -376,3 +376,26 @@ def test_a_start_beyond_the_skin_is_refused(robot: Robot) -> None:
     with pytest.raises(CollisionError, match="needle tip 30.00 mm beyond the skin line") as exc:
         needle.plan_insertion(robot, (-25.0, 70.0), entry_segment=((-80.0, -30.0), (80.0, -30.0)))
     assert exc.value.violations[0].amount == pytest.approx(30.0)
+
+
+def test_auto_approach_from_a_start_inside_a_margin_keeps_a_mode_that_serves_the_line() -> None:
+    # a campaign request (benchmarks/campaign.py, seed 11, request 3565): the start lies inside
+    # the type-2 margin of +-- (index 0.125 < 0.2), so the line's modes leave +-- out, while
+    # the approach planner, recovering from that margin, finds +-- best; the approach must
+    # stay in a mode the insertion line allows (the line comes within 0.035 of the
+    # singularity in +--)
+    from needleplan.robot import coursework_layout
+
+    robot = Robot(coursework_layout(290.0), coursework_layout(130.0), (170.0,) * 3, (160.0,) * 3)
+    start = np.array([54.30545298645468, -110.28306118471005, math.radians(-27.730840763586507)])
+    r = npl.plan_insertion(robot, [-142.36720704476127, -14.46054913282334],
+                           entry_segment=[[-128.32888999710897, -29.598206838055],
+                                          [-171.49429642793018, -38.30962721707456]],
+                           start=start, standoff_mm=8.391336805937268, clearance_mm=0.5043711384313627,
+                           retract=True, mode="auto")
+    assert r.mode != "+--"
+    assert float(kin.type2_index(robot, start, "+--")) < robot.planning.type2_min
+    line = np.linspace(r.pre_pose.as_array(), r.final_pose.as_array(), 400)
+    assert float(np.min(np.abs(kin.type2_index(robot, line, r.mode)))) >= robot.planning.type2_min
+    assert float(np.min(np.abs(kin.type2_index(robot, line, "+--")))) < robot.planning.type2_min
+    assert not reverify(robot, r)

@@ -139,9 +139,13 @@ def best_approach(planner: Planner, q0: np.ndarray, line: InsertionLine, line_ok
     when none can be planned)."""
     approach: PlanResult | None = None
     failures: list[str] = []
-    approach_modes = planner.diagnose(q0, line.pre_pose).modes
+    # the modes plan() would consider: with the same recovery rule as plan() (a start inside
+    # a margin is planned out of it), so that "auto" cannot choose a mode the line refuses
+    approach_modes = planner.diagnose(q0, line.pre_pose, recover=not planner.options.strict_start).modes
     if fixed is None and set(approach_modes) <= set(line_ok) and rules is None:
-        return planner.plan(q0, line.pre_pose, "auto", guard=guard)
+        r = planner.plan(q0, line.pre_pose, "auto", guard=guard)
+        if r.mode in line_ok:
+            return r
     for m in line_ok:
         try:
             r = plan_around(planner, q0, line.pre_pose, m, guard, rules)
