@@ -9,6 +9,9 @@ from ..errors import InputError
 from ..timing import Scaling
 from .path_nlp import NLPSize
 
+#: The planner's objectives (:attr:`PlanOptions.objective`).
+OBJECTIVES = ("smooth", "time")
+
 
 @dataclass(frozen=True)
 class PlanOptions:
@@ -37,6 +40,13 @@ class PlanOptions:
     strict_start : bool
         Refuse a start inside its reach or type-2 margin (MarginError) instead of planning
         out of it (see :mod:`needleplan.planning.recovery`).
+    objective : str
+        ``"smooth"`` (default): the path NLP's short, smooth path (:mod:`.path_nlp`), or the
+        straight line where it is feasible with room to spare and not slower. ``"time"``:
+        that plan, then a path for the shortest duration under the joint limits
+        (:mod:`.time_nlp`), timed by the exact minimum-time law; it is returned only when it
+        passes every check and is faster, else the smooth plan is (never slower by
+        construction; ``PlanResult.kept_smooth`` says which).
     deadline_s : float or None
         End the search with a PlanningFailedError "no plan within S s" (with what was tried)
         once it has run this long; checked between the planner's steps, so a plan may
@@ -61,6 +71,7 @@ class PlanOptions:
     jerk_scaling: float = 1.0
     strict_start: bool = False
     deadline_s: float | None = None
+    objective: str = "smooth"
 
     @property
     def scaling(self) -> Scaling:
@@ -83,6 +94,8 @@ class PlanOptions:
             raise InputError(f"minimum_time must be True, False or None, got {self.minimum_time!r}")
         if not isinstance(self.strict_start, bool):
             raise InputError(f"strict_start must be True or False, got {self.strict_start!r}")
+        if not isinstance(self.objective, str) or self.objective not in OBJECTIVES:
+            raise InputError(f"objective must be one of {', '.join(map(repr, OBJECTIVES))}, got {self.objective!r}")
         _ = self.scaling        # validates the factors
         d = self.deadline_s
         if d is not None and (isinstance(d, bool) or not isinstance(d, int | float) or not (0.0 < d <= 1e6)

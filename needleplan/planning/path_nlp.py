@@ -145,7 +145,23 @@ def _soft_hinge_sq(x: Any, width: float, ops: Any) -> Any:
     return ((x + ops.sqrt(x * x + width * width)) / 2.0) ** 2
 
 
-def _casadi_ops() -> SimpleNamespace:
+def leg_terms(robot: Robot, i: int, x: Any, y: Any, cos_phi: Any, sin_phi: Any, sigma: Any,
+              ops: Any) -> tuple[Any, Any, Any, Any, Any]:
+    """Leg ``i``'s analytic IK in NaN-free form (CasADi symbols or numbers): its platform
+    point (px, py) mm, the squared base-to-platform distance d_sq mm**2 and the proximal
+    link's unit direction (ux, uy) in the branch of sign ``sigma`` (the joint angle is
+    ``atan2(uy, ux)``)."""
+    l1, l2 = robot.l1[i], robot.l2[i]
+    px, py = kin.platform_point(x, y, cos_phi, sin_phi, robot.platform_xy[i, 0], robot.platform_xy[i, 1])
+    tx, ty = px - robot.base_xy[i, 0], py - robot.base_xy[i, 1]
+    d_sq = tx * tx + ty * ty
+    cpsi = kin.elbow_cosine(d_sq, l1, l2)
+    spsi = sigma * ops.sqrt(ops.fmax(1.0 - cpsi * cpsi, EPS_SQRT))
+    ux, uy = kin.proximal_direction(tx, ty, cpsi, spsi, l1, l2, d_sq + EPS_SQRT)
+    return px, py, d_sq, ux, uy
+
+
+def casadi_ops() -> SimpleNamespace:
     import casadi as ca
 
     return SimpleNamespace(sin=ca.sin, cos=ca.cos, sqrt=ca.sqrt, atan2=ca.atan2,
@@ -170,7 +186,7 @@ class PathNLP:
         self.size = size
         self.slots = int(slots)
         self._lock = threading.Lock()
-        ops = _casadi_ops()
+        ops = casadi_ops()
         n = size.n_ctrl
         rho = robot.platform_rho_mm
         self._rho = rho
@@ -217,12 +233,7 @@ class PathNLP:
             cphi, sphi = ops.cos(phi), ops.sin(phi)
             u_dist, e_vec, dirs, elbows = [], [], [], []
             for i in range(3):
-                px, py = kin.platform_point(x, y, cphi, sphi, robot.platform_xy[i, 0], robot.platform_xy[i, 1])
-                tx, ty = px - robot.base_xy[i, 0], py - robot.base_xy[i, 1]
-                d_sq = tx * tx + ty * ty
-                cpsi = kin.elbow_cosine(d_sq, l1[i], l2[i])
-                spsi = sigma[i] * ops.sqrt(ops.fmax(1.0 - cpsi * cpsi, EPS_SQRT))
-                ux, uy = kin.proximal_direction(tx, ty, cpsi, spsi, l1[i], l2[i], d_sq + EPS_SQRT)
+                px, py, d_sq, ux, uy = leg_terms(robot, i, x, y, cphi, sphi, sigma[i], ops)
                 dirs.append((ux, uy))
                 if not constrained:
                     continue
@@ -291,6 +302,13 @@ class PathNLP:
         }
         self._solver = ca.nlpsol("path_nlp", "ipopt", {"x": z, "p": par, "f": cost, "g": g}, opts)
         self._g_fun = ca.Function("g", [z, par], [g, cost])
+
+    @property
+    def constraints(self) -> Any:
+        """The CasADi function ``(z, p) -> (g, cost)`` of the constraint rows (in the order
+        :meth:`bounds` gives) and the objective; ``z`` the interior control points
+        flattened, ``p`` :meth:`parameters` (other NLPs over the same path compose it)."""
+        return self._g_fun
 
     # -----------------------------------------------------------------------------------
     def bounds(self, reach_margin_mm: float, reach_buffer_mm: float, type2_min: float,
@@ -365,7 +383,7 @@ class PathNLP:
         joint-range rows (the same as given to :meth:`bounds`); ``slot_params`` are the
         collision slots' numbers, shape (C * slots * 9,).
         """
-        par = self._parameters(start, goal, sigma, type2_sign, guard, start_theta_rad, slot_params)
+        par = self.parameters(start, goal, sigma, type2_sign, guard, start_theta_rad, slot_params)
         x0 = np.asarray(initial_control_points, dtype=float)[1:-1].ravel()
         lbg, ubg = bounds
         if np.any(np.isnan(lbg) | np.isnan(ubg) | (lbg > ubg) | (lbg == np.inf) | (ubg == -np.inf)) \
@@ -408,9 +426,11 @@ class PathNLP:
         joint = W_JOINT * float(np.sum(self.robot.l1 ** 2 * chord_sq)) / (regular + 1)
         return length + joint
 
-    def _parameters(self, start: np.ndarray, goal: np.ndarray, sigma: np.ndarray, type2_sign: float,
-                    guard: HalfPlaneGuard | None, start_theta_rad: np.ndarray | None = None,
-                    slot_params: np.ndarray | None = None) -> np.ndarray:
+    def parameters(self, start: np.ndarray, goal: np.ndarray, sigma: np.ndarray, type2_sign: float,
+                   guard: HalfPlaneGuard | None, start_theta_rad: np.ndarray | None = None,
+                   slot_params: np.ndarray | None = None) -> np.ndarray:
+        """The parameter vector of a solve (the ends, the branch signs, the type-2 side, the
+        guard, the start's joint angles, the collision slots), shape (N_PARAMS + slots,)."""
         g = (0.0, 0.0, 0.0, 0.0, 0.0) if guard is None else (*guard.normal, guard.offset_mm, *guard.point_mm)
         ref = np.zeros(3) if start_theta_rad is None else np.asarray(start_theta_rad, dtype=float)
         slots = np.zeros(self._n_slot_par) if slot_params is None else np.asarray(slot_params, dtype=float).ravel()
@@ -421,7 +441,7 @@ class PathNLP:
                  start_theta_rad: np.ndarray | None = None,
                  slot_params: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         """Constraint values and cost at given control points (for tests and diagnosis)."""
-        par = self._parameters(start, goal, sigma, type2_sign, guard, start_theta_rad, slot_params)
+        par = self.parameters(start, goal, sigma, type2_sign, guard, start_theta_rad, slot_params)
         g, f = self._g_fun(np.asarray(control_points, dtype=float)[1:-1].ravel(), par)
         return np.asarray(g).ravel(), float(f)
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -36,7 +37,7 @@ from ..errors import (
     Violation,
 )
 from ..kinematics import MODES, JointState, Pose, PoseLike
-from ..path import Path
+from ..path import Path, straight_control_points
 from ..robot import Robot
 from ..timing import time_parameterize
 from ..verification import check_samples
@@ -59,6 +60,7 @@ from .path_nlp import NLPSolution, PathNLP, get_nlp
 from .recovery import RAMP_SPANS, Floors, floors_at
 from .result import Attempt, PlanResult
 from .start import Start, resolve_start
+from .time_nlp import get_time_nlp
 
 #: After a dense check fails: re-solves with a local buffer around each failure (how many,
 #: and the buffer's width in knot spans), then with every buffer grown by these factors.
@@ -67,6 +69,10 @@ LOCAL_WIDTH_SPANS = 0.6
 RESOLVE_GROWTH = (3.0, 10.0)
 #: With obstacles: the first re-solves only move the collision slots to the last solution.
 OBSTACLE_GROWTH = (1.0, 1.0, 3.0, 10.0)
+#: The straight line replaces the NLP's path when its reach margins and |type-2 index| stay
+#: this far above the required values (and it is not slower): room to spare.
+STRAIGHT_SLACK_MM = 2.0
+STRAIGHT_SLACK_TYPE2 = 0.05
 
 
 class Planner:
@@ -232,7 +238,85 @@ class Planner:
                                       f"{', '.join(c.mode for c in candidates)}; tried: {tried}",
                                       attempts=tuple(attempts))
         sol, side, chk = best
-        return self._finish(req, side, sol.control_points, sol.cost, mode_costs, attempts, chk, t0)
+        result = self._finish(req, side, sol.control_points, sol.cost, mode_costs, attempts, chk, t0)
+        result = self._straight_if_faster(req, side, result, attempts, t0)
+        if self.options.objective == "time":
+            result = self._faster(req, side, result, attempts, t0)
+        return replace(result, plan_ms=(time.perf_counter() - t0) * 1e3, attempts=tuple(attempts),
+                       nlp_ms=sum(a.solve_ms for a in attempts))
+
+    # -----------------------------------------------------------------------------------
+    def _straight_if_faster(self, req: _Request, side: ModeSide, best: PlanResult, attempts: list[Attempt],
+                            t0: float) -> PlanResult:
+        """The straight line instead of the NLP's path where it keeps every margin with
+        room to spare (:data:`STRAIGHT_SLACK_MM`, :data:`STRAIGHT_SLACK_TYPE2` above the
+        required values at every sample of the dense check, every other rule kept) and is
+        not slower: the soft clearance and joint-motion terms of the path NLP may bend a
+        short move whose straight line is clear."""
+        if req.recovering(side.mode):
+            return best
+        line = straight_control_points(req.start, req.goal, self.options.size.n_ctrl)
+        chk = self._check(req, side, line)
+        plan = self.robot.planning
+        roomy = chk.ok and float(np.min(chk.min_reach_margin_mm)) >= plan.reach_margin_mm + STRAIGHT_SLACK_MM \
+            and chk.min_abs_type2 >= plan.type2_min + STRAIGHT_SLACK_TYPE2
+        if roomy and req.obstacles is not None:
+            roomy = not req.obstacles.path_violations(self.robot, Path(line), side.mode)
+        if not roomy:
+            return best
+        nlp = self.nlp_for(req.obstacles)
+        sp, _ = self._slots(req.obstacles, line, side.mode, 1.0)
+        _, cost = nlp.evaluate(line, req.start, req.goal, np.asarray(kin.parse_mode(side.mode), dtype=float),
+                               side.sign, req.guard, req.theta0[side.mode], sp)
+        try:
+            straight = self._finish(req, side, line, cost, best.mode_costs, attempts, chk, t0)
+        except VerificationError:         # pragma: no cover - a checked path times and verifies
+            return best
+        faster = straight.duration_s <= best.duration_s
+        attempts.append(Attempt(side.mode, "straight line", True, "kept" if faster else "slower", cost, 0, 0.0,
+                                f"{straight.duration_s:.4f} s against {best.duration_s:.4f} s"))
+        return straight if faster else best
+
+    def _faster(self, req: _Request, side: ModeSide, smooth: PlanResult, attempts: list[Attempt],
+                t0: float) -> PlanResult:
+        """The time objective: the time NLP (:mod:`.time_nlp`) from the smooth plan, its path
+        densely checked, timed by the minimum-time law and verified like every plan; the
+        smooth plan when any step fails or the result is not faster."""
+        kept = replace(smooth, objective="time", smooth_duration_s=smooth.duration_s, kept_smooth=True)
+        if smooth.duration_s <= 0.0:
+            return kept
+        req.deadline.check("the time objective", attempts)
+        mode, cp = side.mode, smooth.path.control_points
+        sigma = np.asarray(kin.parse_mode(mode), dtype=float)
+        sp, sl = self._slots(req.obstacles, cp, mode, 1.0)
+        nlp = self.nlp_for(req.obstacles)
+        tn = get_time_nlp(self.robot, self.options.size, 0 if req.obstacles is None else req.obstacles.slots_per_point)
+        par = nlp.parameters(req.start, req.goal, sigma, side.sign, req.guard, req.theta0[mode], sp)
+        sc = self.options.scaling
+        sol = tn.solve(par, self._bounds(req, mode, 1.0, cp, slot_lower=sl), cp, tn.law_at_samples(smooth.trajectory),
+                       np.array([sc.velocity, sc.acceleration, sc.jerk]))
+        attempts.append(Attempt(mode, "time objective", sol.success, sol.status, sol.lam, sol.iterations,
+                                sol.solve_ms, f"proposed {sol.lam:.3f} of {smooth.duration_s:.4f} s"))
+        if not sol.success:
+            return kept
+        chk = self._check(req, side, sol.control_points)
+        if chk.ok and req.obstacles is not None and req.obstacles.path_violations(self.robot, Path(sol.control_points),
+                                                                                  mode):
+            chk = replace(chk, ok=False)
+        if not chk.ok:
+            attempts.append(Attempt(mode, "time objective", False, "rejected", sol.lam, 0, 0.0, "dense check"))
+            return kept
+        try:
+            timed = self._finish(req, side, sol.control_points, smooth.cost, smooth.mode_costs, attempts, chk, t0,
+                                 minimum_time=True)
+        except VerificationError as e:    # pragma: no cover - a checked path times and verifies
+            attempts.append(Attempt(mode, "time objective", False, "rejected", sol.lam, 0, 0.0, str(e)))
+            return kept
+        if timed.duration_s >= smooth.duration_s:
+            attempts.append(Attempt(mode, "time objective", True, "slower", sol.lam, 0, 0.0,
+                                    f"{timed.duration_s:.4f} s against {smooth.duration_s:.4f} s"))
+            return kept
+        return replace(timed, objective="time", smooth_duration_s=smooth.duration_s, kept_smooth=False)
 
     # -----------------------------------------------------------------------------------
     def _bounds(self, req: _Request, mode: str, grow: float, guess: np.ndarray | None,
@@ -350,8 +434,9 @@ class Planner:
 
     def _finish(self, req: _Request, side: ModeSide, control_points: np.ndarray, cost: float,
                 mode_costs: dict[str, float], attempts: list[Attempt], chk: PathCheck | None,
-                t0: float) -> PlanResult:
-        """Time, verify and package a checked path."""
+                t0: float, minimum_time: bool | None = None) -> PlanResult:
+        """Time, verify and package a checked path (``minimum_time`` True: refine the time
+        law whatever ``options.minimum_time`` says)."""
         robot = self.robot
         path = Path(control_points)
         if chk is None:
@@ -361,7 +446,7 @@ class Planner:
         opt = self.options
         req.deadline.check("timing the path", attempts)
         timing = time_parameterize(robot, path, side.mode, check_rate_hz=opt.verify_rate_hz,
-                                   minimum_time=opt.minimum_time, start_theta_rad=req.first.theta_rad,
+                                   minimum_time=minimum_time or opt.minimum_time, start_theta_rad=req.first.theta_rad,
                                    scaling=opt.scaling)
         own = side.mode == robot.assembly.working_mode
         report = check_samples(robot, timing.samples, mode=side.mode, start=req.start, goal=req.goal,
@@ -383,6 +468,7 @@ class Planner:
             attempts=tuple(attempts), timing=timing.candidates, verification=report,
             robot_mode=robot.assembly.working_mode,
             recovered=tuple(req.floors[side.mode].recovering(robot)), scaling=opt.scaling,
+            objective=opt.objective, smooth_duration_s=timing.trajectory.duration_s,
         )
 
 

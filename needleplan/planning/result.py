@@ -83,6 +83,15 @@ class PlanResult:
         The margins the start lay inside and the motion recovered (empty: none).
     scaling : Scaling
         The speed scaling the limits were met with (and verified at).
+    objective : str
+        ``PlanOptions.objective`` of the request: ``"smooth"`` or ``"time"``.
+    smooth_duration_s : float
+        Duration of the smooth objective's plan of the same request, s (NaN when not
+        known, e.g. a result built by hand); for the time objective, the duration it beat,
+        or ``duration_s`` when it kept that plan.
+    kept_smooth : bool
+        True when the result is the smooth objective's plan (always for ``"smooth"``; for
+        ``"time"``: its path was not faster or failed a check).
     """
 
     robot: Robot
@@ -104,6 +113,9 @@ class PlanResult:
     robot_mode: str = "+++"
     recovered: tuple[str, ...] = ()
     scaling: Scaling = Scaling()
+    objective: str = "smooth"
+    smooth_duration_s: float = float("nan")
+    kept_smooth: bool = True
 
     @property
     def mode_differs(self) -> bool:

@@ -1,0 +1,211 @@
+"""The time objective's NLP: the path and its time scale together, warm-started from a timed plan.
+
+Decision variables: the interior control points of the path (as in :mod:`.path_nlp`) and
+``lam``, the new duration as a fraction of the warm start's. The warm start's time law gives,
+at ``K`` fixed path parameters ``u_k`` (ends included), the parameter's time derivatives
+``(du, ddu, dddu)``; the new motion runs that law in u ``lam`` times as long, so that at
+``u_k`` it has ``du / lam``, ``ddu / lam**2``, ``dddu / lam**3``. With the pose's u-derivatives
+at ``u_k`` (constant B-spline basis matrices times the control points) the chain rule gives the
+pose's time derivatives, and CasADi's derivatives of the analytic IK (:func:`.path_nlp.leg_terms`,
+the same expressions the path NLP constrains) along the third-order Taylor curve of the pose
+give the joints' velocities, accelerations and jerks. These are bounded by the joint limits
+(scaled, and backed off by :data:`BACKOFF`); every row of the path NLP (reach margins, type-2
+side, joint ranges, step bounds, guard, collision slots) is kept with the bounds the planner
+gives it. Objective: ``lam``, bounded by 1 (the warm start is feasible up to the back-off and
+the sampling of its law).
+
+The result is only a proposal: the planner times its path with the exact time law, runs the
+dense path check and the independent verification, and keeps it only when it is faster than
+the warm start (:meth:`needleplan.planning.Planner.plan`). The law's shape in u stays the warm
+start's, so a path far from it gains less than a free-time optimal-control problem would.
+
+Units: millimetres, radians, seconds.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..cache import BuildOnce
+from ..path import basis_matrix
+from ..robot import Robot
+from ..timing import Trajectory
+from .path_nlp import NLPSize, casadi_ops, get_nlp, leg_terms
+
+#: Samples of the joint rates per knot span (plus one: both ends are sampled).
+SAMPLES_PER_SPAN = 4
+#: The joint limits the NLP keeps, as a share of the (scaled) limits: its samples do not see
+#: the peaks between them, which the exact time law then meets.
+BACKOFF = 0.97
+#: The shortest duration the NLP may propose, as a share of the warm start's.
+LAM_MIN = 0.3
+#: IPOPT's iteration limit (the solve is a refinement of a good, feasible start).
+MAX_ITER = 40
+#: Times at which the warm start's law is read to place its derivatives at the samples.
+LAW_READINGS = 4000
+
+
+@dataclass(frozen=True)
+class TimeSolution:
+    """Raw output of the time NLP.
+
+    Attributes
+    ----------
+    control_points : ndarray, shape (n_ctrl, 3)
+    lam : float
+        Proposed duration / the warm start's (<= 1).
+    success : bool
+        The last iterate is finite and no constraint is violated by more than 1e-6 (the
+        kinematic rows are ratios to the limits; the path rows as in the path NLP's flag).
+    status : str
+    iterations : int
+    solve_ms : float
+    """
+
+    control_points: np.ndarray
+    lam: float
+    success: bool
+    status: str
+    iterations: int
+    solve_ms: float
+
+
+def joint_rate_function(robot: Robot) -> Any:
+    """CasADi function ``(q, dq, ddq, dddq, sigma) -> (dtheta, ddtheta, dddtheta)``: the joint
+    angles' first three time derivatives (rad/s**k, each (3,)) for a pose q (mm, rad) and its
+    time derivatives, in the branch signs sigma (the chain rule, by CasADi's derivatives of the
+    IK along the pose's third-order Taylor curve)."""
+    import casadi as ca
+
+    ops = casadi_ops()
+    h = ca.SX.sym("h")
+    q, d1, d2, d3, sig = (ca.SX.sym(n, 3) for n in ("q", "dq", "ddq", "dddq", "sigma"))
+    qh = q + d1 * h + d2 * (h * h / 2.0) + d3 * (h * h * h / 6.0)
+    cphi, sphi = ops.cos(qh[2]), ops.sin(qh[2])
+    theta = []
+    for i in range(3):
+        _, _, _, ux, uy = leg_terms(robot, i, qh[0], qh[1], cphi, sphi, sig[i], ops)
+        theta.append(ops.atan2(uy, ux))
+    th = ca.vertcat(*theta)
+    r1 = ca.jacobian(th, h)
+    r2 = ca.jacobian(r1, h)
+    r3 = ca.jacobian(r2, h)
+    out = ca.substitute([r1, r2, r3], [h], [ca.DM(0.0)])
+    return ca.Function("joint_rates", [q, d1, d2, d3, sig], out)
+
+
+class TimeNLP:
+    """The time NLP for one robot, path size and number of collision slots (thread-safe,
+    one solve at a time; build once, see :func:`get_time_nlp`)."""
+
+    def __init__(self, robot: Robot, size: NLPSize, slots: int = 0) -> None:
+        import casadi as ca
+
+        self.robot, self.size, self.slots = robot, size, int(slots)
+        self._lock = threading.Lock()
+        path_nlp = get_nlp(robot, size, slots)
+        self._path_nlp = path_nlp
+        n = size.n_ctrl
+        self.u_samples = np.linspace(0.0, float(size.spans), SAMPLES_PER_SPAN * size.spans + 1)
+        k = self.u_samples.size
+        z = ca.SX.sym("z", (n - 2) * 3)
+        lam = ca.SX.sym("lam")
+        n_par = path_nlp.parameters(np.zeros(3), np.zeros(3), np.ones(3), 1.0, None).size
+        par = ca.SX.sym("p", n_par)
+        law = ca.SX.sym("law", k, 3)                  # (du, ddu, dddu) at each sample
+        g_path, _ = path_nlp.constraints(z, par)
+        start, goal, sigma = par[0:3], par[3:6], par[6:9]
+        q = ca.vertcat(start.T, ca.reshape(z, 3, n - 2).T, goal.T)          # (n, 3)
+        qs = [ca.mtimes(ca.DM(basis_matrix(n, self.u_samples, d)), q) for d in range(4)]
+        rates = joint_rate_function(robot)
+        lim = robot.limits
+        inv = [1.0 / np.asarray(v, dtype=float) for v in
+               (lim.max_velocity_rad_s, lim.max_acceleration_rad_s2, lim.max_jerk_rad_s3)]
+        rows: list[list[Any]] = [[], [], []]
+        for j in range(k):
+            du, ddu, dddu = law[j, 0] / lam, law[j, 1] / lam ** 2, law[j, 2] / lam ** 3
+            p0, p1, p2, p3 = (qs[d][j, :].T for d in range(4))
+            v = p1 * du
+            a = p2 * du ** 2 + p1 * ddu
+            jk = p3 * du ** 3 + 3.0 * p2 * du * ddu + p1 * dddu
+            out = rates(p0, v, a, jk, sigma)
+            for m in range(3):
+                rows[m].append(out[m] * ca.DM(inv[m]))
+        g_kin = ca.vertcat(*[ca.vertcat(*r) for r in rows])
+        self._n_path = int(g_path.numel())
+        self._n_kin = int(g_kin.numel())
+        x = ca.vertcat(z, lam)
+        opts: dict[str, Any] = {
+            "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+            "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-4, "ipopt.constr_viol_tol": 1e-7,
+            "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
+            "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-2,
+            # the exact Hessian of the jerk rows (third derivatives of the IK) costs far more
+            # per iteration than the extra iterations of a quasi-Newton one
+            "ipopt.hessian_approximation": "limited-memory",
+        }
+        self._solver = ca.nlpsol("time_nlp", "ipopt", {"x": x, "p": ca.vertcat(par, ca.vec(law)), "f": lam,
+                                                       "g": ca.vertcat(g_path, g_kin)}, opts)
+
+    def law_at_samples(self, trajectory: Trajectory) -> np.ndarray:
+        """The warm start's (du, ddu, dddu) at the sample parameters, shape (K, 3) (1/s**k)."""
+        t = np.linspace(0.0, trajectory.duration_s, LAW_READINGS + 1)
+        u, du, ddu, dddu = trajectory.parameter(t)
+        u = np.maximum.accumulate(u)
+        keep = np.concatenate([[True], np.diff(u) > 0.0])
+        return np.stack([np.interp(self.u_samples, u[keep], d[keep]) for d in (du, ddu, dddu)], axis=1)
+
+    def solve(self, path_parameters: np.ndarray, path_bounds: tuple[np.ndarray, np.ndarray],
+              initial_control_points: np.ndarray, law: np.ndarray, limit_share: np.ndarray) -> TimeSolution:
+        """Solve from the warm start.
+
+        Parameters
+        ----------
+        path_parameters : ndarray
+            The path NLP's parameters (:meth:`PathNLP.parameters`).
+        path_bounds : (lbg, ubg)
+            The path NLP's constraint bounds (:meth:`PathNLP.bounds`).
+        initial_control_points : ndarray, shape (n_ctrl, 3)
+            The warm start's path (its end rows are the ends).
+        law : ndarray, shape (K, 3)
+            :meth:`law_at_samples` of the warm start.
+        limit_share : ndarray, shape (3,)
+            The velocity, acceleration and jerk scaling (each limit's share that may be used).
+        """
+        lbg_p, ubg_p = path_bounds
+        share = np.repeat(BACKOFF * np.asarray(limit_share, dtype=float), self._n_kin // 3)
+        lbg = np.concatenate([lbg_p, -share])
+        ubg = np.concatenate([ubg_p, share])
+        q0 = np.asarray(initial_control_points, dtype=float)
+        x0 = np.concatenate([q0[1:-1].ravel(), [1.0]])
+        lbx = np.concatenate([np.full(x0.size - 1, -np.inf), [LAM_MIN]])
+        ubx = np.concatenate([np.full(x0.size - 1, np.inf), [1.0]])
+        p = np.concatenate([path_parameters, np.asarray(law, dtype=float).ravel(order="F")])
+        t0 = time.perf_counter()
+        with self._lock:
+            res = self._solver(x0=x0, p=p, lbg=lbg, ubg=ubg, lbx=lbx, ubx=ubx)
+            stats = self._solver.stats()
+        ms = (time.perf_counter() - t0) * 1e3
+        x = np.asarray(res["x"]).ravel()
+        g = np.asarray(res["g"]).ravel()
+        scale = np.concatenate([np.full(self._n_path, max(1.0, float(np.max(np.abs(ubg_p[np.isfinite(ubg_p)]),
+                                                                            initial=1.0)))),
+                                np.ones(self._n_kin)])
+        viol = float(np.max(np.concatenate([[0.0], (lbg - g) / scale, (g - ubg) / scale])))
+        ok = bool(np.all(np.isfinite(x))) and viol <= 1e-6
+        q = np.vstack([q0[0], x[:-1].reshape(-1, 3), q0[-1]])
+        return TimeSolution(q, float(x[-1]), ok, str(stats.get("return_status", "unknown")),
+                            int(stats.get("iter_count", -1)), ms)
+
+
+_TIME_NLPS: BuildOnce[tuple[Robot, NLPSize, int], TimeNLP] = BuildOnce(lambda key: TimeNLP(*key))
+
+
+def get_time_nlp(robot: Robot, size: NLPSize, slots: int = 0) -> TimeNLP:
+    """The cached time NLP for (robot, size, collision slots); built on first use (thread-safe)."""
+    return _TIME_NLPS.get((robot, size, int(slots)))
