@@ -40,6 +40,7 @@ from ..kinematics import MODES, JointState, Pose, PoseLike
 from ..path import Path, straight_control_points
 from ..robot import Robot
 from ..timing import time_parameterize
+from ..timing.parameterize import SHORT_MOVE_S
 from ..verification import check_samples
 from . import roadmap
 from .diagnosis import (
@@ -73,6 +74,8 @@ OBSTACLE_GROWTH = (1.0, 1.0, 3.0, 10.0)
 #: this far above the required values (and it is not slower): room to spare.
 STRAIGHT_SLACK_MM = 2.0
 STRAIGHT_SLACK_TYPE2 = 0.05
+#: A path at most this much longer than the straight line (in pose space) counts as straight.
+STRAIGHT_TOLERANCE = 0.01
 
 
 class Planner:
@@ -250,12 +253,22 @@ class Planner:
                             t0: float) -> PlanResult:
         """The straight line instead of the NLP's path where it keeps every margin with
         room to spare (:data:`STRAIGHT_SLACK_MM`, :data:`STRAIGHT_SLACK_TYPE2` above the
-        required values at every sample of the dense check, every other rule kept) and is
-        not slower: the soft clearance and joint-motion terms of the path NLP may bend a
-        short move whose straight line is clear."""
-        if req.recovering(side.mode):
-            return best
+        required values at every sample of the dense check, every other rule kept), the
+        NLP's path is longer by more than :data:`STRAIGHT_TOLERANCE`, and it is not slower: the soft clearance and joint-motion terms of the path NLP may bend a
+        short move whose straight line is clear. Only for short moves (each joint's travel
+        along the line at its velocity limit within ``SHORT_MOVE_S``): timing a second path
+        costs as much as the rest of a plan, and on longer moves the NLP's path is the faster
+        (the seed move: benchmarks/bench_objective.py)."""
+        rho = self.robot.platform_rho_mm
         line = straight_control_points(req.start, req.goal, self.options.size.n_ctrl)
+        if req.recovering(side.mode) or best.path.length_mm(rho) <= (1.0 + STRAIGHT_TOLERANCE) * \
+                Path(line).length_mm(rho):
+            return best                   # already (nearly) straight: nothing to gain
+        th = np.unwrap(kin.joint_angles(self.robot, Path(line).evaluate(np.linspace(0.0, self.options.size.spans,
+                                                                                    65)), side.mode), axis=0)
+        speed = np.asarray(self.robot.limits.max_velocity_rad_s) * self.options.scaling.velocity
+        if float(np.max(np.sum(np.abs(np.diff(th, axis=0)), axis=0) / speed)) > SHORT_MOVE_S:
+            return best
         chk = self._check(req, side, line)
         plan = self.robot.planning
         roomy = chk.ok and float(np.min(chk.min_reach_margin_mm)) >= plan.reach_margin_mm + STRAIGHT_SLACK_MM \

@@ -137,6 +137,7 @@ class TimeNLP:
             for m in range(3):
                 rows[m].append(out[m] * ca.DM(inv[m]))
         g_kin = ca.vertcat(*[ca.vertcat(*r) for r in rows])
+        self._n_rows = tuple(3 * len(r) for r in rows)
         self._n_path = int(g_path.numel())
         self._n_kin = int(g_kin.numel())
         x = ca.vertcat(z, lam)
@@ -178,7 +179,7 @@ class TimeNLP:
             The velocity, acceleration and jerk scaling (each limit's share that may be used).
         """
         lbg_p, ubg_p = path_bounds
-        share = np.repeat(BACKOFF * np.asarray(limit_share, dtype=float), self._n_kin // 3)
+        share = np.repeat(BACKOFF * np.asarray(limit_share, dtype=float), self._n_rows)
         lbg = np.concatenate([lbg_p, -share])
         ubg = np.concatenate([ubg_p, share])
         q0 = np.asarray(initial_control_points, dtype=float)
