@@ -63,6 +63,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    f"of planning (default {common.DEFAULT_DEADLINE_S:g})")
     p.add_argument("--strict-start", action="store_true",
                    help="refuse a start inside its reach or type-2 margin instead of planning out of it")
+    p.add_argument("--objective", metavar="{smooth,time}", default="smooth",
+                   help="smooth (default): a short, smooth path, straight where the line is clear and not "
+                   "slower; time: then a path for the shortest duration under the joint limits, kept only "
+                   "when it is faster and passes every check (never slower; it plans longer)")
     common.add_scaling_options(p)
     common.add_robot_option(p)
     outputs.add_output_options(p)
@@ -76,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     goal = common.pose_arg(args.goal, "--to X,Y,PHI (mm, mm, deg)")
     mode = common.planning_mode_arg(args.mode)
     options = PlanOptions(strict_start=args.strict_start, deadline_s=common.deadline_arg(args.deadline),
-                          **common.scaling_args(args))
+                          objective=objective_arg(args.objective), **common.scaling_args(args))
     rate = common.rate_arg(args.rate)
     paths, topts = outputs.check_outputs(args)
     robot = common.load_robot(args.robot)
@@ -92,6 +96,17 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(summary(result, samples, rate, chosen=chosen, files=files))
     return 0
+
+
+def objective_arg(text: str) -> str:
+    """``--objective``: ``smooth`` or ``time`` (InputError otherwise)."""
+    from needleplan.errors import InputError
+    from needleplan.planning.options import OBJECTIVES
+
+    t = text.strip()
+    if t not in OBJECTIVES:
+        raise InputError(f"--objective: {t!r} is not one of {', '.join(OBJECTIVES)}")
+    return t
 
 
 def _pose_dict(q: Any) -> dict[str, float]:
@@ -118,6 +133,9 @@ def report(result: PlanResult, samples: Samples, rate_hz: float, *, chosen: str,
         "scaling": {"velocity": result.scaling.velocity, "acceleration": result.scaling.acceleration,
                     "jerk": result.scaling.jerk},
         "duration_s": float(result.duration_s),
+        "objective": result.objective,
+        "smooth_duration_s": float(result.smooth_duration_s),
+        "kept_smooth": bool(result.kept_smooth),
         "path_length_mm": float(result.path_length_mm),
         "min_reach_margin_mm": margins,                  # per leg, as PlanResult.min_reach_margin_mm
         "min_type2_index": float(result.min_type2_index),
@@ -135,6 +153,12 @@ def report(result: PlanResult, samples: Samples, rate_hz: float, *, chosen: str,
         "mode_costs": {m: float(c) for m, c in result.mode_costs.items()},
         "files": dict(files),
     }
+
+
+def _objective_line(result: PlanResult) -> str:
+    if result.kept_smooth:
+        return "  objective time: kept the smooth plan (no faster path passed every check)"
+    return f"  objective time: {result.smooth_duration_s:.3f} s with the smooth objective"
 
 
 def _deg3(a: Any) -> str:
@@ -170,6 +194,7 @@ def summary(result: PlanResult, samples: Samples, rate_hz: float, *, chosen: str
         f"  start: {_pose_text(result.start.as_array())}",
         f"  goal:  {_pose_text(result.goal.as_array())}",
         f"  duration: {result.duration_s:.3f} s, path length: {result.path_length_mm:.2f} mm",
+        *([_objective_line(result)] if result.objective != "smooth" else []),
         f"  smallest reach margin per leg: {margins} mm (required {robot.planning.reach_margin_mm:g} mm)",
         f"  smallest |type-2 index|: {result.min_type2_index:.4f} (required {robot.planning.type2_min:g})",
         f"  peak % of limit (joints 1/2/3): velocity {common.percents(v.peak_velocity_ratio)}, acceleration "
