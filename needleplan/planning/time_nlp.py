@@ -8,11 +8,13 @@ at ``K`` fixed path parameters ``u_k`` (ends included), the parameter's time der
 at ``u_k`` (constant B-spline basis matrices times the control points) the chain rule gives the
 pose's time derivatives, and CasADi's derivatives of the analytic IK (:func:`.path_nlp.leg_terms`,
 the same expressions the path NLP constrains) along the third-order Taylor curve of the pose
-give the joints' velocities, accelerations and jerks. These are bounded by the joint limits
-(scaled, and backed off by :data:`BACKOFF`); every row of the path NLP (reach margins, type-2
-side, joint ranges, step bounds, guard, collision slots) is kept with the bounds the planner
-gives it. Objective: ``lam``, bounded by 1 (the warm start is feasible up to the back-off and
-the sampling of its law).
+give the joints' velocities, accelerations and jerks. These are bounded by the (scaled) joint
+limits at the samples, without a back-off: the limits are enforced by the exact time law and its
+certification afterwards, and a back-off only biases the proposal (the samples are dense
+where a rest-to-rest law needs them, see :func:`sample_parameters`). Every row of the path NLP
+(reach margins, type-2 side, joint ranges, step bounds, guard, collision slots) is kept with
+the bounds the planner gives it. Objective: ``lam``, at most :data:`LAM_MAX` (the warm start is feasible up to the
+sampling of its law).
 
 The result is only a proposal: the planner times its path with the exact time law, runs the
 dense path check and the independent verification, and keeps it only when it is faster than
@@ -38,12 +40,17 @@ from ..timing import Trajectory
 from .path_nlp import NLPSize, casadi_ops, get_nlp, leg_terms
 
 #: Samples of the joint rates per knot span (plus one: both ends are sampled).
-SAMPLES_PER_SPAN = 4
-#: The joint limits the NLP keeps, as a share of the (scaled) limits: its samples do not see
-#: the peaks between them, which the exact time law then meets.
-BACKOFF = 0.97
+SAMPLES_PER_SPAN = 3
+#: More samples near each end (knot spans from it): a rest-to-rest law spends much of its
+#: time there, speeding up and slowing down over little of the path.
+END_SAMPLES = (0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5)
+#: Samples this far before each interior knot: the path's third derivative jumps at a knot,
+#: and the sample on the knot sees only the span to its right.
+KNOT_LEFT = 1e-6
 #: The shortest duration the NLP may propose, as a share of the warm start's.
 LAM_MIN = 0.3
+#: The longest: the warm start may break a bound at a sample by its law's tolerance.
+LAM_MAX = 1.05
 #: IPOPT's iteration limit (the solve is a refinement of a good, feasible start).
 MAX_ITER = 40
 #: Times at which the warm start's law is read to place its derivatives at the samples.
@@ -73,6 +80,16 @@ class TimeSolution:
     status: str
     iterations: int
     solve_ms: float
+
+
+def sample_parameters(size: NLPSize) -> np.ndarray:
+    """The path parameters at which the joint rates are bounded, shape (K,), increasing,
+    both ends included: regular ones, more near the ends, and one just before each knot."""
+    spans = float(size.spans)
+    near = np.asarray(END_SAMPLES, dtype=float)
+    knots = np.arange(1.0, spans) - KNOT_LEFT
+    u = np.concatenate([np.linspace(0.0, spans, SAMPLES_PER_SPAN * size.spans + 1), near, spans - near, knots])
+    return np.unique(np.round(u, 9))
 
 
 def joint_rate_function(robot: Robot) -> Any:
@@ -111,7 +128,7 @@ class TimeNLP:
         path_nlp = get_nlp(robot, size, slots)
         self._path_nlp = path_nlp
         n = size.n_ctrl
-        self.u_samples = np.linspace(0.0, float(size.spans), SAMPLES_PER_SPAN * size.spans + 1)
+        self.u_samples = sample_parameters(size)
         k = self.u_samples.size
         z = ca.SX.sym("z", (n - 2) * 3)
         lam = ca.SX.sym("lam")
@@ -179,13 +196,13 @@ class TimeNLP:
             The velocity, acceleration and jerk scaling (each limit's share that may be used).
         """
         lbg_p, ubg_p = path_bounds
-        share = np.repeat(BACKOFF * np.asarray(limit_share, dtype=float), self._n_rows)
+        share = np.repeat(np.asarray(limit_share, dtype=float), self._n_rows)
         lbg = np.concatenate([lbg_p, -share])
         ubg = np.concatenate([ubg_p, share])
         q0 = np.asarray(initial_control_points, dtype=float)
         x0 = np.concatenate([q0[1:-1].ravel(), [1.0]])
         lbx = np.concatenate([np.full(x0.size - 1, -np.inf), [LAM_MIN]])
-        ubx = np.concatenate([np.full(x0.size - 1, np.inf), [1.0]])
+        ubx = np.concatenate([np.full(x0.size - 1, np.inf), [LAM_MAX]])
         p = np.concatenate([path_parameters, np.asarray(law, dtype=float).ravel(order="F")])
         t0 = time.perf_counter()
         with self._lock:

@@ -1,0 +1,138 @@
+"""The planner's objectives: ``"time"`` keeps every guarantee and is never slower than
+``"smooth"``; ``"smooth"`` keeps a clear short move straight and near its line's optimum."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from conftest import reverify
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import needleplan as npl
+from needleplan import kinematics as kin
+from needleplan.cli import main
+from needleplan.errors import InfeasibleError, InputError
+from needleplan.path import Path, straight_control_points
+from needleplan.planning import PlanOptions, check_path, plan
+from needleplan.robot import JointLimits, Robot
+from needleplan.timing import time_parameterize
+from needleplan.verification import verify
+
+SEED = Robot.default()
+IRREGULAR = Robot(
+    base_points_mm=((260.0, -150.0), (-240.0, -130.0), (10.0, 300.0)),
+    platform_points_mm=((110.0, -60.0), (-115.0, -70.0), (5.0, 125.0)),
+    proximal_mm=(170.0, 175.0, 165.0), distal_mm=(130.0, 135.0, 128.0),
+)
+#: Other limits per joint, and joint ranges (the NLPs' range rows are active).
+LIMITED = dataclasses.replace(SEED, limits=JointLimits(
+    max_velocity_rad_s=(math.radians(40.0), math.radians(25.0), math.radians(30.0)),
+    max_acceleration_rad_s2=(math.radians(150.0), math.radians(100.0), math.radians(120.0)),
+    max_jerk_rad_s3=(math.radians(1500.0), math.radians(900.0), math.radians(1200.0)),
+    position_min_rad=(math.radians(-60.0), math.radians(-120.0), math.radians(-200.0)),
+    position_max_rad=(math.radians(170.0), math.radians(60.0), math.radians(-60.0))))
+ROBOTS = {"seed": SEED, "irregular": IRREGULAR, "limited": LIMITED}
+TIME = PlanOptions(objective="time")
+
+
+@pytest.mark.parametrize("bad", ["fast", "", "TIME", " time", None, 1, True])
+def test_a_bad_objective_is_an_input_error(bad: object) -> None:
+    with pytest.raises(InputError, match="objective"):
+        PlanOptions(objective=bad)  # type: ignore[arg-type]
+
+
+def test_the_cli_refuses_a_bad_objective_with_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["plan", "--from", "0,0,0", "--to", "60,60,30", "--objective", "fastest"])
+    out, err = capsys.readouterr()
+    assert rc == 2 and out == ""
+    assert err.count("\n") == 1 and "--objective" in err and "smooth, time" in err
+
+
+def _check_guarantees(robot: Robot, smooth: npl.PlanResult, timed: npl.PlanResult) -> None:
+    """What a time-objective plan must keep, against the smooth plan of the same request."""
+    assert timed.objective == "time" and smooth.objective == "smooth"
+    assert timed.duration_s <= smooth.duration_s
+    assert timed.smooth_duration_s == smooth.duration_s
+    assert timed.kept_smooth == (timed.duration_s == smooth.duration_s)
+    assert timed.mode == smooth.mode
+    assert not reverify(robot, timed)
+    smp = timed.sample_rate(1200.0)
+    side = float(np.sign(kin.type2_index(robot, timed.start.as_array(), timed.mode)))
+    rep = verify(robot, smp, mode=timed.mode, start=timed.start, goal=timed.goal, type2_side=side)
+    assert rep.ok, rep.reasons
+    assert np.all(side * kin.type2_index(robot, smp.poses, timed.mode) >= robot.planning.type2_min)
+    assert np.min(kin.reach_margins(robot, smp.poses)) >= robot.planning.reach_margin_mm
+    assert np.min(timed.min_reach_margin_mm) >= robot.planning.reach_margin_mm
+    lo, hi = robot.limits.position_bounds()
+    assert np.all(smp.theta_rad >= lo - 1e-9) and np.all(smp.theta_rad <= hi + 1e-9)
+
+
+def test_the_seed_move_gets_faster_and_keeps_every_guarantee() -> None:
+    smooth = plan(SEED, npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30), "+++")
+    timed = plan(SEED, npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30), "+++", options=TIME)
+    _check_guarantees(SEED, smooth, timed)
+    assert not timed.kept_smooth and timed.duration_s < 0.97 * smooth.duration_s
+    assert any(a.guess == "time objective" and a.success for a in timed.attempts)
+
+
+@settings(max_examples=18, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.sampled_from(sorted(ROBOTS)), st.floats(-80, 80), st.floats(-80, 80), st.floats(-0.5, 0.5),
+       st.floats(-60, 60), st.floats(-60, 60), st.floats(-0.4, 0.4))
+def test_the_time_objective_keeps_every_guarantee_and_is_never_slower(
+        name: str, x: float, y: float, phi: float, dx: float, dy: float, dphi: float) -> None:
+    robot = ROBOTS[name]
+    start, goal = np.array([x, y, phi]), np.array([x + dx, y + dy, phi + dphi])
+    try:
+        smooth = plan(robot, start, goal)
+    except InfeasibleError as exc:
+        with pytest.raises(type(exc)):          # refused by the smooth plan: refused alike
+            plan(robot, start, goal, options=TIME)
+        return
+    _check_guarantees(robot, smooth, plan(robot, start, goal, options=TIME))
+
+
+def test_the_time_objective_keeps_speed_scaling() -> None:
+    slow = PlanOptions(objective="time", velocity_scaling=0.5, acceleration_scaling=0.5, jerk_scaling=0.5)
+    r = plan(SEED, (0.0, 0.0, 0.0), (40.0, 30.0, 0.3), options=slow)
+    smooth = plan(SEED, (0.0, 0.0, 0.0), (40.0, 30.0, 0.3), options=dataclasses.replace(slow, objective="smooth"))
+    assert r.duration_s <= smooth.duration_s
+    rep = verify(SEED, r.sample_rate(1000.0), mode=r.mode, start=r.start, goal=r.goal, limits_scaling=r.scaling)
+    assert rep.ok, rep.reasons
+    full = verify(SEED, r.sample_rate(1000.0), mode=r.mode, start=r.start, goal=r.goal)
+    assert np.max(full.peak_velocity_ratio) <= 0.5 + 1e-6 and np.max(full.peak_jerk_ratio) <= 0.5 + 1e-6
+
+
+def _clear_short_moves(count: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Short moves (5-20 mm, up to 3 deg) in the robot's mode whose straight line keeps every
+    margin with room to spare (reach 10 mm, type-2 index 0.1 above the required values)."""
+    rng = np.random.default_rng(5)
+    mode, sign = SEED.assembly.working_mode, SEED.assembly.type2_sign
+    out: list[tuple[np.ndarray, np.ndarray]] = []
+    while len(out) < count:
+        a = rng.uniform([-100.0, -100.0, -0.6], [100.0, 100.0, 0.6])
+        ang, d = rng.uniform(0.0, 2.0 * np.pi), rng.uniform(5.0, 20.0)
+        b = a + np.array([d * np.cos(ang), d * np.sin(ang), math.radians(rng.uniform(-3.0, 3.0))])
+        chk = check_path(SEED, Path(straight_control_points(a, b, 10)), mode, sign)
+        if chk.ok and np.min(chk.min_reach_margin_mm) >= SEED.planning.reach_margin_mm + 10.0 \
+                and chk.min_abs_type2 >= SEED.planning.type2_min + 0.1:
+            out.append((a, b))
+    return out
+
+
+@pytest.mark.parametrize(("start", "goal"), _clear_short_moves(6))
+def test_a_clear_short_move_stays_straight_and_near_its_lines_optimum(start: np.ndarray, goal: np.ndarray) -> None:
+    r = plan(SEED, start, goal)
+    chord = float(np.hypot(*(goal - start)[:2]))
+    assert r.path_length_mm <= 1.01 * chord
+    line = Path(straight_control_points(start, goal, 10))
+    rho = SEED.platform_rho_mm
+    assert r.path.length_mm(rho) <= 1.01 * line.length_mm(rho)
+    phi = r.sample_rate(500.0).poses[:, 2]
+    turn = float(goal[2] - start[2])
+    assert np.all(np.sign(turn) * np.diff(phi) >= -1e-9)           # the rotation never turns back
+    best = time_parameterize(SEED, line, r.mode, minimum_time=True).trajectory.duration_s
+    assert r.duration_s <= 1.02 * best
