@@ -70,6 +70,7 @@ CASES = {
     "workspace mode": (["workspace", "--grid", "-100:100:20", "--mode", "+++"], 0, "ok"),
     "workspace invalid": (["workspace", "--grid", "0:1:0"], 2, "invalid"),
     "plan ok": (["plan", "--from", "0,0,0", "--to", "30,20,10"], 0, "ok"),
+    "plan time": (["plan", "--from", "0,0,0", "--to", "30,20,10", "--objective", "time"], 0, "ok"),
     "plan refused": (["plan", "--from", "0,0,0", "--to", "400,0,0"], 3, "refused"),
     "plan invalid": (["plan", "--from", "0,0", "--to", "1,2,3"], 2, "invalid"),
     "plan usage": (["plan", "--to", "1,2,3"], 2, "invalid"),
