@@ -2,7 +2,7 @@
 
 Run:  python benchmarks/bench_objective.py [--repeats 3] [--pairs 10] [--short 10] [--json out.json]
 
-On the seed move (mode +++), on connected-but-not-straight pairs (:func:`moves.hard_pairs`, each
+On the reference move (0,0,0) → (60 mm, 60 mm, 30°) in mode +++, on connected-but-not-straight pairs (:func:`moves.hard_pairs`, each
 in its drawn mode) and on short moves (:func:`moves.short_moves`, in the mode their plan chose),
 each request is planned with both objectives: the warm plan() time (median of ``repeats``, after
 one plan that builds what it needs), the durations, the ratio time / smooth, whether the time
@@ -56,14 +56,14 @@ def compare(robot: npl.Robot, a: Any, b: Any, mode: str | None, repeats: int) ->
 
 
 def measure(repeats: int = 3, pairs: int = 10, short: int = 10) -> dict[str, Any]:
-    """Figures: the cold time-objective plan, the seed move, and the summary over every move."""
+    """Figures: the cold time-objective plan, the reference move, and the summary over every move."""
     robot = npl.Robot.default()
-    seed = (npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30))
-    npl.plan(robot, *seed, "+++")                       # the path NLP exists: cold = the time NLP's build
+    ref = (npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30))
+    npl.plan(robot, *ref, "+++")                       # the path NLP exists: cold = the time NLP's build
     t = time.perf_counter()
-    npl.plan(robot, *seed, "+++", options=TIME)
+    npl.plan(robot, *ref, "+++", options=TIME)
     cold_ms = (time.perf_counter() - t) * 1e3
-    requests: list[tuple[str, Any, Any, str | None]] = [("seed", *seed, "+++")]
+    requests: list[tuple[str, Any, Any, str | None]] = [("reference", *ref, "+++")]
     requests += [("pair", a, b, m) for a, b, m in hard_pairs(robot, pairs)]
     requests += [("short", r.start, r.goal, r.mode) for r in short_moves(robot, short)]
     moves = []
@@ -74,7 +74,7 @@ def measure(repeats: int = 3, pairs: int = 10, short: int = 10) -> dict[str, Any
     ratios = [m["ratio"] for m in moves]
     return {
         "cold_time_plan_ms": cold_ms,
-        "seed": moves[0],
+        "reference": moves[0],
         "moves": len(moves), "refused": len(requests) - len(moves),
         "smooth_ms_median": statistics.median(m["smooth_ms"] for m in moves),
         "time_ms_median": statistics.median(m["time_ms"] for m in moves),
@@ -89,12 +89,12 @@ def measure(repeats: int = 3, pairs: int = 10, short: int = 10) -> dict[str, Any
 
 def rows(f: dict[str, Any]) -> list[tuple[str, str, str]]:
     """The table's rows: (what, figure, goal)."""
-    s = f["seed"]
+    s = f["reference"]
     out = [
-        ("Plan, seed move +++, warm median, objective smooth", f"{s['smooth_ms']:.1f} ms", "-"),
-        ("Plan, seed move +++, warm median, objective time", f"{s['time_ms']:.1f} ms", "≤ 100 ms"),
+        ("Plan, reference move +++, warm median, objective smooth", f"{s['smooth_ms']:.1f} ms", "-"),
+        ("Plan, reference move +++, warm median, objective time", f"{s['time_ms']:.1f} ms", "≤ 100 ms"),
         ("Plan, objective time, cold (builds the time NLP)", f"{f['cold_time_plan_ms']:.0f} ms", "-"),
-        ("Duration, seed move +++: time / smooth", f"{s['time_s']:.3f} / {s['smooth_s']:.3f} s = {s['ratio']:.3f}",
+        ("Duration, reference move +++: time / smooth", f"{s['time_s']:.3f} / {s['smooth_s']:.3f} s = {s['ratio']:.3f}",
          "< 1"),
         (f"Plan over {f['moves']} moves, warm median: smooth / time",
          f"{f['smooth_ms_median']:.1f} / {f['time_ms_median']:.1f} ms", "time ≤ 100 ms"),

@@ -71,7 +71,7 @@ def _check_guarantees(robot: Robot, smooth: npl.PlanResult, timed: npl.PlanResul
     assert np.all(smp.theta_rad >= lo - 1e-9) and np.all(smp.theta_rad <= hi + 1e-9)
 
 
-def test_the_seed_move_gets_faster_and_keeps_every_guarantee() -> None:
+def test_the_reference_move_gets_faster_and_keeps_every_guarantee() -> None:
     smooth = plan(SEED, npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30), "+++")
     timed = plan(SEED, npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30), "+++", options=TIME)
     _check_guarantees(SEED, smooth, timed)

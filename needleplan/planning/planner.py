@@ -258,7 +258,7 @@ class Planner:
         short move whose straight line is clear. Only for short moves (each joint's travel
         along the line at its velocity limit within ``SHORT_MOVE_S``): timing a second path
         costs as much as the rest of a plan, and on longer moves the NLP's path is the faster
-        (the seed move: benchmarks/bench_objective.py)."""
+        (the reference move: benchmarks/bench_objective.py)."""
         rho = self.robot.platform_rho_mm
         line = straight_control_points(req.start, req.goal, self.options.size.n_ctrl)
         if req.recovering(side.mode) or best.path.length_mm(rho) <= (1.0 + STRAIGHT_TOLERANCE) * \
