@@ -309,7 +309,8 @@ class Planner:
         sol = tn.solve(par, self._bounds(req, mode, 1.0, cp, slot_lower=sl), cp, tn.law_at_samples(smooth.trajectory),
                        np.array([sc.velocity, sc.acceleration, sc.jerk]))
         attempts.append(Attempt(mode, "time objective", sol.success, sol.status, sol.lam, sol.iterations,
-                                sol.solve_ms, f"proposed {sol.lam:.3f} of {smooth.duration_s:.4f} s"))
+                                sol.solve_ms, f"proposed {sol.lam:.3f} of {smooth.duration_s:.4f} s "
+                                f"(violation {sol.max_violation:.2g})"))
         if not sol.success:
             return kept
         chk = self._check(req, side, sol.control_points)

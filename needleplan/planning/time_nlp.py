@@ -40,10 +40,10 @@ from ..timing import Trajectory
 from .path_nlp import NLPSize, casadi_ops, get_nlp, leg_terms
 
 #: Samples of the joint rates per knot span (plus one: both ends are sampled).
-SAMPLES_PER_SPAN = 3
+SAMPLES_PER_SPAN = 2
 #: More samples near each end (knot spans from it): a rest-to-rest law spends much of its
 #: time there, speeding up and slowing down over little of the path.
-END_SAMPLES = (0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5)
+END_SAMPLES = (0.02, 0.05, 0.1, 0.2, 0.3)
 #: Samples this far before each interior knot: the path's third derivative jumps at a knot,
 #: and the sample on the knot sees only the span to its right.
 KNOT_LEFT = 1e-6
@@ -51,8 +51,9 @@ KNOT_LEFT = 1e-6
 LAM_MIN = 0.3
 #: The longest: the warm start may break a bound at a sample by its law's tolerance.
 LAM_MAX = 1.05
-#: IPOPT's iteration limit (the solve is a refinement of a good, feasible start).
-MAX_ITER = 40
+#: IPOPT's iteration limit: the solve refines a good start, and an unconverged iterate is
+#: still a proposal (twice the iterations gained little on the benchmark's moves).
+MAX_ITER = 20
 #: Times at which the warm start's law is read to place its derivatives at the samples.
 LAW_READINGS = 4000
 
@@ -65,13 +66,17 @@ class TimeSolution:
     ----------
     control_points : ndarray, shape (n_ctrl, 3)
     lam : float
-        Proposed duration / the warm start's (<= 1).
+        Proposed duration / the warm start's (at most :data:`LAM_MAX`).
     success : bool
-        The last iterate is finite and no constraint is violated by more than 1e-6 (the
-        kinematic rows are ratios to the limits; the path rows as in the path NLP's flag).
+        The last iterate is finite and proposes a shorter motion (``lam < 1``), converged or
+        not: the planner's dense check, exact time law and verification decide.
     status : str
     iterations : int
     solve_ms : float
+    max_violation : float
+        Largest constraint violation of the last iterate, scaled (the kinematic rows are
+        ratios to the limits; the path rows relative to their largest bound, as in the path
+        NLP's flag).
     """
 
     control_points: np.ndarray
@@ -80,6 +85,7 @@ class TimeSolution:
     status: str
     iterations: int
     solve_ms: float
+    max_violation: float
 
 
 def sample_parameters(size: NLPSize) -> np.ndarray:
@@ -215,10 +221,12 @@ class TimeNLP:
                                                                             initial=1.0)))),
                                 np.ones(self._n_kin)])
         viol = float(np.max(np.concatenate([[0.0], (lbg - g) / scale, (g - ubg) / scale])))
-        ok = bool(np.all(np.isfinite(x))) and viol <= 1e-6
+        # an iterate short of convergence is still a proposal (the planner checks, times and
+        # verifies it exactly), so only a finite one that runs faster counts
+        ok = bool(np.all(np.isfinite(x))) and float(x[-1]) < 1.0
         q = np.vstack([q0[0], x[:-1].reshape(-1, 3), q0[-1]])
         return TimeSolution(q, float(x[-1]), ok, str(stats.get("return_status", "unknown")),
-                            int(stats.get("iter_count", -1)), ms)
+                            int(stats.get("iter_count", -1)), ms, viol)
 
 
 _TIME_NLPS: BuildOnce[tuple[Robot, NLPSize, int], TimeNLP] = BuildOnce(lambda key: TimeNLP(*key))
