@@ -123,7 +123,15 @@ def _clear_short_moves(count: int) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-@pytest.mark.parametrize(("start", "goal"), _clear_short_moves(6))
+#: Short moves with room to spare on their straight line that the path NLP bends (up to 2.7
+#: times the distance, the rotation first turning the wrong way) near a margin's soft zone.
+BENT = [(np.array(a), np.array(b)) for a, b in (
+    ((-98.47, -95.64, 0.12), (-94.44, -92.19, 0.16)), ((-88.49, -72.65, -0.04), (-85.68, -78.81, 0.01)),
+    ((64.43, -78.77, -0.51), (64.26, -84.4, -0.49)), ((-133.29, -8.38, 0.42), (-131.53, -23.21, 0.46)),
+    ((-134.23, 13.15, 0.21), (-124.53, 23.42, 0.17)))]
+
+
+@pytest.mark.parametrize(("start", "goal"), _clear_short_moves(4) + BENT)
 def test_a_clear_short_move_stays_straight_and_near_its_lines_optimum(start: np.ndarray, goal: np.ndarray) -> None:
     r = plan(SEED, start, goal)
     chord = float(np.hypot(*(goal - start)[:2]))

@@ -74,6 +74,8 @@ OBSTACLE_GROWTH = (1.0, 1.0, 3.0, 10.0)
 #: this far above the required values (and it is not slower): room to spare.
 STRAIGHT_SLACK_MM = 2.0
 STRAIGHT_SLACK_TYPE2 = 0.05
+#: Rounds of the time objective's NLP, each from the last round's timed plan.
+TIME_ROUNDS = 1
 #: A path at most this much longer than the straight line (in pose space) counts as straight.
 STRAIGHT_TOLERANCE = 0.01
 
@@ -292,45 +294,57 @@ class Planner:
 
     def _faster(self, req: _Request, side: ModeSide, smooth: PlanResult, attempts: list[Attempt],
                 t0: float) -> PlanResult:
-        """The time objective: the time NLP (:mod:`.time_nlp`) from the smooth plan, its path
-        densely checked, timed by the minimum-time law and verified like every plan; the
-        smooth plan when any step fails or the result is not faster."""
-        kept = replace(smooth, objective="time", smooth_duration_s=smooth.duration_s, kept_smooth=True)
-        if smooth.duration_s <= 0.0:
-            return kept
+        """The time objective: up to :data:`TIME_ROUNDS` rounds of :meth:`_time_round`, each
+        from the fastest plan so far (the first from the smooth plan); the smooth plan when no
+        round gives a faster one."""
+        best = replace(smooth, objective="time", smooth_duration_s=smooth.duration_s, kept_smooth=True)
+        for _ in range(TIME_ROUNDS):
+            if best.duration_s <= 0.0:
+                break
+            faster = self._time_round(req, side, best, attempts, t0)
+            if faster is None:
+                break
+            best = replace(faster, objective="time", smooth_duration_s=smooth.duration_s, kept_smooth=False)
+        return best
+
+    def _time_round(self, req: _Request, side: ModeSide, warm: PlanResult, attempts: list[Attempt],
+                    t0: float) -> PlanResult | None:
+        """The time NLP (:mod:`.time_nlp`) from ``warm``, its path densely checked, timed by the
+        minimum-time law and verified like every plan; None when a step fails or the result
+        is not faster than ``warm``."""
         req.deadline.check("the time objective", attempts)
-        mode, cp = side.mode, smooth.path.control_points
+        mode, cp = side.mode, warm.path.control_points
         sigma = np.asarray(kin.parse_mode(mode), dtype=float)
         sp, sl = self._slots(req.obstacles, cp, mode, 1.0)
         nlp = self.nlp_for(req.obstacles)
         tn = get_time_nlp(self.robot, self.options.size, 0 if req.obstacles is None else req.obstacles.slots_per_point)
         par = nlp.parameters(req.start, req.goal, sigma, side.sign, req.guard, req.theta0[mode], sp)
         sc = self.options.scaling
-        sol = tn.solve(par, self._bounds(req, mode, 1.0, cp, slot_lower=sl), cp, tn.law_at_samples(smooth.trajectory),
+        sol = tn.solve(par, self._bounds(req, mode, 1.0, cp, slot_lower=sl), cp, tn.law_at_samples(warm.trajectory),
                        np.array([sc.velocity, sc.acceleration, sc.jerk]))
         attempts.append(Attempt(mode, "time objective", sol.success, sol.status, sol.lam, sol.iterations,
-                                sol.solve_ms, f"proposed {sol.lam:.3f} of {smooth.duration_s:.4f} s "
+                                sol.solve_ms, f"proposed {sol.lam:.3f} of {warm.duration_s:.4f} s "
                                 f"(violation {sol.max_violation:.2g})"))
         if not sol.success:
-            return kept
+            return None
         chk = self._check(req, side, sol.control_points)
         if chk.ok and req.obstacles is not None and req.obstacles.path_violations(self.robot, Path(sol.control_points),
                                                                                   mode):
             chk = replace(chk, ok=False)
         if not chk.ok:
             attempts.append(Attempt(mode, "time objective", False, "rejected", sol.lam, 0, 0.0, "dense check"))
-            return kept
+            return None
         try:
-            timed = self._finish(req, side, sol.control_points, smooth.cost, smooth.mode_costs, attempts, chk, t0,
+            timed = self._finish(req, side, sol.control_points, warm.cost, warm.mode_costs, attempts, chk, t0,
                                  minimum_time=True)
         except VerificationError as e:    # pragma: no cover - a checked path times and verifies
             attempts.append(Attempt(mode, "time objective", False, "rejected", sol.lam, 0, 0.0, str(e)))
-            return kept
-        if timed.duration_s >= smooth.duration_s:
+            return None
+        if timed.duration_s >= warm.duration_s:
             attempts.append(Attempt(mode, "time objective", True, "slower", sol.lam, 0, 0.0,
-                                    f"{timed.duration_s:.4f} s against {smooth.duration_s:.4f} s"))
-            return kept
-        return replace(timed, objective="time", smooth_duration_s=smooth.duration_s, kept_smooth=False)
+                                    f"{timed.duration_s:.4f} s against {warm.duration_s:.4f} s"))
+            return None
+        return timed
 
     # -----------------------------------------------------------------------------------
     def _bounds(self, req: _Request, mode: str, grow: float, guess: np.ndarray | None,
