@@ -107,8 +107,11 @@ class Planner:
     def warm_up(self, modes: tuple[str, ...] = MODES) -> None:
         """Build now what plans would build on first use: the path NLP, and per working mode
         and type-2 side the feasibility grid and the detour hubs (a planner in service pays
-        this once, at start-up, instead of in its first plans)."""
+        this once, at start-up, instead of in its first plans); with the time objective, its
+        NLP too."""
         _ = self.nlp
+        if self.options.objective == "time":
+            get_time_nlp(self.robot, self.options.size)
         for mode in modes:
             for sign in (1.0, -1.0):
                 roadmap.cached_grid(self.robot, mode, sign)
