@@ -76,6 +76,9 @@ STRAIGHT_SLACK_MM = 2.0
 STRAIGHT_SLACK_TYPE2 = 0.05
 #: Rounds of the time objective's NLP, each from the last round's timed plan.
 TIME_ROUNDS = 1
+#: A proposal that gains less than this share is not timed (the exact law seldom gains more
+#: than the NLP proposes, and timing it costs as much as a plan).
+TIME_MIN_GAIN = 0.005
 #: A path at most this much longer than the straight line (in pose space) counts as straight.
 STRAIGHT_TOLERANCE = 0.01
 
@@ -328,7 +331,7 @@ class Planner:
         attempts.append(Attempt(mode, "time objective", sol.success, sol.status, sol.lam, sol.iterations,
                                 sol.solve_ms, f"proposed {sol.lam:.3f} of {warm.duration_s:.4f} s "
                                 f"(violation {sol.max_violation:.2g})"))
-        if not sol.success:
+        if not sol.success or sol.lam > 1.0 - TIME_MIN_GAIN:
             return None
         chk = self._check(req, side, sol.control_points)
         if chk.ok and req.obstacles is not None and req.obstacles.path_violations(self.robot, Path(sol.control_points),
