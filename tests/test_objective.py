@@ -144,3 +144,28 @@ def test_a_clear_short_move_stays_straight_and_near_its_lines_optimum(start: np.
     assert np.all(np.sign(turn) * np.diff(phi) >= -1e-9)           # the rotation never turns back
     best = time_parameterize(SEED, line, r.mode, minimum_time=True).trajectory.duration_s
     assert r.duration_s <= 1.02 * best
+
+
+def test_the_time_objective_keeps_a_guard() -> None:
+    hp = npl.HalfPlaneGuard((0.0, 1.0), 0.0)
+    smooth = plan(SEED, (-60.0, 2.0, 0.0), (60.0, 2.0, 0.3), guard=hp)
+    timed = plan(SEED, (-60.0, 2.0, 0.0), (60.0, 2.0, 0.3), guard=hp, options=TIME)
+    _check_guarantees(SEED, smooth, timed)
+    u = np.linspace(0.0, timed.path.spans, 20001)
+    assert np.min(hp.side_mm(timed.path.evaluate(u))) >= 0.0
+
+
+def test_the_time_objective_keeps_clear_of_obstacles() -> None:
+    from needleplan import collision as col
+    from needleplan.verification.scene_checks import check_scene
+
+    robot = Robot.from_toml(__import__("pathlib").Path(__file__).resolve().parents[1] / "examples" / "data"
+                            / "needle_robot.toml")
+    scene = col.Scene(None, (npl.KeepOut((0.0, -235.0), 8.0),))
+    a, b = (-40.0, -30.0, 0.1), (30.0, 10.0, -0.2)
+    smooth = plan(robot, a, b, "+-+", obstacles=col.SceneRules(scene))
+    timed = plan(robot, a, b, "+-+", obstacles=col.SceneRules(scene), options=TIME)
+    _check_guarantees(robot, smooth, timed)
+    smp = timed.sample_rate(2000.0)
+    assert check_scene(robot, smp, scene) == []
+    assert np.min(col.pose_margins(robot, scene, smp.poses, "+-+", "approach")) >= 0.0

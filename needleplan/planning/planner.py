@@ -340,8 +340,10 @@ class Planner:
         if not chk.ok:
             attempts.append(Attempt(mode, "time objective", False, "rejected", sol.lam, 0, 0.0, "dense check"))
             return None
+        _, cost = nlp.evaluate(sol.control_points, req.start, req.goal, sigma, side.sign, req.guard,
+                               req.theta0[mode], sp)
         try:
-            timed = self._finish(req, side, sol.control_points, warm.cost, warm.mode_costs, attempts, chk, t0,
+            timed = self._finish(req, side, sol.control_points, cost, warm.mode_costs, attempts, chk, t0,
                                  minimum_time=True)
         except VerificationError as e:    # pragma: no cover - a checked path times and verifies
             attempts.append(Attempt(mode, "time objective", False, "rejected", sol.lam, 0, 0.0, str(e)))
