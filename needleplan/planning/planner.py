@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import replace
 
 import numpy as np
 
@@ -31,24 +32,21 @@ from .. import kinematics as kin
 from ..cache import BuildOnce
 from ..collision import PathObstacles
 from ..errors import (
-    CollisionError,
     InputError,
-    MarginError,
     PlanningFailedError,
     VerificationError,
-    Violation,
 )
 from ..kinematics import MODES, JointState, Pose, PoseLike
-from ..path import Path
+from ..path import Path, straight_control_points
 from ..robot import Robot
 from ..timing import time_parameterize
+from ..timing.parameterize import SHORT_MOVE_S
 from ..verification import check_samples
 from . import roadmap
 from .diagnosis import (
     EndsDiagnosis,
     ModeSide,
     diagnose_ends,
-    fmt_pose,
     mode_refusal,
     normalise_ends,
     pose_refusal,
@@ -59,9 +57,11 @@ from .guesses import DETOUR_GUESS, GRID_GUESS, hubs, initial_guesses
 from .options import PlanOptions
 from .path_check import PathCheck, check_path
 from .path_nlp import NLPSolution, PathNLP, get_nlp
-from .recovery import RAMP_SPANS, Floors, floors_at
+from .recovery import RAMP_SPANS, floors_at
+from .request import Deadline, Request, check_guard_ends, clear_ends, continuous_start
 from .result import Attempt, PlanResult
-from .start import Start, resolve_start
+from .start import resolve_start
+from .time_nlp import get_time_nlp
 
 #: After a dense check fails: re-solves with a local buffer around each failure (how many,
 #: and the buffer's width in knot spans), then with every buffer grown by these factors.
@@ -74,6 +74,17 @@ LOCAL_WIDTH_SPANS = 0.6
 RESOLVE_GROWTH = (3.0, 10.0)
 #: With obstacles: the first re-solves only move the collision slots to the last solution.
 OBSTACLE_GROWTH = (1.0, 1.0, 3.0, 10.0)
+#: The straight line replaces the NLP's path when its reach margins and |type-2 index| stay
+#: this far above the required values (and it is not slower): room to spare.
+STRAIGHT_SLACK_MM = 2.0
+STRAIGHT_SLACK_TYPE2 = 0.05
+#: Rounds of the time objective's NLP, each from the last round's timed plan.
+TIME_ROUNDS = 1
+#: A proposal that gains less than this share is not timed (the exact law seldom gains more
+#: than the NLP proposes, and timing it costs as much as a plan).
+TIME_MIN_GAIN = 0.005
+#: A path at most this much longer than the straight line (in pose space) counts as straight.
+STRAIGHT_TOLERANCE = 0.01
 
 
 class Planner:
@@ -103,8 +114,11 @@ class Planner:
     def warm_up(self, modes: tuple[str, ...] = MODES) -> None:
         """Build now what plans would build on first use: the path NLP, and per working mode
         and type-2 side the feasibility grid and the detour hubs (a planner in service pays
-        this once, at start-up, instead of in its first plans)."""
+        this once, at start-up, instead of in its first plans); with the time objective, its
+        NLP too."""
         _ = self.nlp
+        if self.options.objective == "time":
+            get_time_nlp(self.robot, self.options.size)
         for mode in modes:
             for sign in (1.0, -1.0):
                 roadmap.cached_grid(self.robot, mode, sign)
@@ -197,7 +211,7 @@ class Planner:
         recover = not self.options.strict_start
         diag = self.diagnose(s, g, start_theta=first.theta_rad, recover=recover)
         if guard is not None:
-            _check_guard_ends(guard, s, g)
+            check_guard_ends(guard, s, g)
         if mode != "auto":
             side = diag.side(mode)
             if side is None:
@@ -208,9 +222,9 @@ class Planner:
                 raise mode_refusal(diag, None, [])
             candidates = list(diag.feasible)
         if obstacles is not None:
-            candidates = _clear_ends(self.robot, obstacles, s, g, candidates)
-        req = _Request(s, g, first, {c.mode: floors_at(self.robot, s, c.mode, recover) for c in candidates},
-                       {c.mode: _continuous(self.robot, s, c.mode, first) for c in candidates}, guard,
+            candidates = clear_ends(self.robot, obstacles, s, g, candidates)
+        req = Request(s, g, first, {c.mode: floors_at(self.robot, s, c.mode, recover) for c in candidates},
+                       {c.mode: continuous_start(self.robot, s, c.mode, first) for c in candidates}, guard,
                        Deadline(self.options.deadline_s, t0), obstacles)
         if float(np.max(np.abs(g - s))) < 1e-12:
             still = max(candidates, key=lambda c: abs(c.index))
@@ -265,10 +279,113 @@ class Planner:
                                       f"{', '.join(c.mode for c in candidates)}; tried: {tried}",
                                       attempts=tuple(attempts))
         sol, side, chk = best
-        return self._finish(req, side, sol.control_points, sol.cost, mode_costs, attempts, chk, t0)
+        result = self._finish(req, side, sol.control_points, sol.cost, mode_costs, attempts, chk, t0)
+        result = self._straight_if_faster(req, side, result, attempts, t0)
+        if self.options.objective == "time":
+            result = self._faster(req, side, result, attempts, t0)
+        return replace(result, plan_ms=(time.perf_counter() - t0) * 1e3, attempts=tuple(attempts),
+                       nlp_ms=sum(a.solve_ms for a in attempts))
 
     # -----------------------------------------------------------------------------------
-    def _bounds(self, req: _Request, mode: str, grow: float, guess: np.ndarray | None,
+    def _straight_if_faster(self, req: Request, side: ModeSide, best: PlanResult, attempts: list[Attempt],
+                            t0: float) -> PlanResult:
+        """The straight line instead of the NLP's path where it keeps every margin with
+        room to spare (:data:`STRAIGHT_SLACK_MM`, :data:`STRAIGHT_SLACK_TYPE2` above the
+        required values at every sample of the dense check, every other rule kept), the
+        NLP's path is longer by more than :data:`STRAIGHT_TOLERANCE`, and it is not slower: the soft clearance and joint-motion terms of the path NLP may bend a
+        short move whose straight line is clear. Only for short moves (each joint's travel
+        along the line at its velocity limit within ``SHORT_MOVE_S``): timing a second path
+        costs as much as the rest of a plan, and on longer moves the NLP's path is the faster
+        (the reference move: benchmarks/bench_objective.py)."""
+        rho = self.robot.platform_rho_mm
+        line = straight_control_points(req.start, req.goal, self.options.size.n_ctrl)
+        if req.recovering(side.mode) or best.path.length_mm(rho) <= (1.0 + STRAIGHT_TOLERANCE) * \
+                Path(line).length_mm(rho):
+            return best                   # already (nearly) straight: nothing to gain
+        th = np.unwrap(kin.joint_angles(self.robot, Path(line).evaluate(np.linspace(0.0, self.options.size.spans,
+                                                                                    65)), side.mode), axis=0)
+        speed = np.asarray(self.robot.limits.max_velocity_rad_s) * self.options.scaling.velocity
+        if float(np.max(np.sum(np.abs(np.diff(th, axis=0)), axis=0) / speed)) > SHORT_MOVE_S:
+            return best
+        chk = self._check(req, side, line)
+        plan = self.robot.planning
+        roomy = chk.ok and float(np.min(chk.min_reach_margin_mm)) >= plan.reach_margin_mm + STRAIGHT_SLACK_MM \
+            and chk.min_abs_type2 >= plan.type2_min + STRAIGHT_SLACK_TYPE2
+        if roomy and req.obstacles is not None:
+            roomy = not req.obstacles.path_violations(self.robot, Path(line), side.mode)
+        if not roomy:
+            return best
+        nlp = self.nlp_for(req.obstacles)
+        sp, _ = self._slots(req.obstacles, line, side.mode, 1.0)
+        _, cost = nlp.evaluate(line, req.start, req.goal, np.asarray(kin.parse_mode(side.mode), dtype=float),
+                               side.sign, req.guard, req.theta0[side.mode], sp)
+        try:
+            straight = self._finish(req, side, line, cost, best.mode_costs, attempts, chk, t0)
+        except VerificationError:         # pragma: no cover - a checked path times and verifies
+            return best
+        faster = straight.duration_s <= best.duration_s
+        attempts.append(Attempt(side.mode, "straight line", True, "kept" if faster else "slower", cost, 0, 0.0,
+                                f"{straight.duration_s:.4f} s against {best.duration_s:.4f} s"))
+        return straight if faster else best
+
+    def _faster(self, req: Request, side: ModeSide, smooth: PlanResult, attempts: list[Attempt],
+                t0: float) -> PlanResult:
+        """The time objective: up to :data:`TIME_ROUNDS` rounds of :meth:`_time_round`, each
+        from the fastest plan so far (the first from the smooth plan); the smooth plan when no
+        round gives a faster one."""
+        best = replace(smooth, objective="time", smooth_duration_s=smooth.duration_s, kept_smooth=True)
+        for _ in range(TIME_ROUNDS):
+            if best.duration_s <= 0.0:
+                break
+            faster = self._time_round(req, side, best, attempts, t0)
+            if faster is None:
+                break
+            best = replace(faster, objective="time", smooth_duration_s=smooth.duration_s, kept_smooth=False)
+        return best
+
+    def _time_round(self, req: Request, side: ModeSide, warm: PlanResult, attempts: list[Attempt],
+                    t0: float) -> PlanResult | None:
+        """The time NLP (:mod:`.time_nlp`) from ``warm``, its path densely checked, timed by the
+        minimum-time law and verified like every plan; None when a step fails or the result
+        is not faster than ``warm``."""
+        req.deadline.check("the time objective", attempts)
+        mode, cp = side.mode, warm.path.control_points
+        sigma = np.asarray(kin.parse_mode(mode), dtype=float)
+        sp, sl = self._slots(req.obstacles, cp, mode, 1.0)
+        nlp = self.nlp_for(req.obstacles)
+        tn = get_time_nlp(self.robot, self.options.size, 0 if req.obstacles is None else req.obstacles.slots_per_point)
+        par = nlp.parameters(req.start, req.goal, sigma, side.sign, req.guard, req.theta0[mode], sp)
+        sc = self.options.scaling
+        sol = tn.solve(par, self._bounds(req, mode, 1.0, cp, slot_lower=sl), cp, tn.law_at_samples(warm.trajectory),
+                       np.array([sc.velocity, sc.acceleration, sc.jerk]))
+        attempts.append(Attempt(mode, "time objective", sol.success, sol.status, sol.lam, sol.iterations,
+                                sol.solve_ms, f"proposed {sol.lam:.3f} of {warm.duration_s:.4f} s "
+                                f"(violation {sol.max_violation:.2g})"))
+        if not sol.success or sol.lam > 1.0 - TIME_MIN_GAIN:
+            return None
+        chk = self._check(req, side, sol.control_points)
+        if chk.ok and req.obstacles is not None and req.obstacles.path_violations(self.robot, Path(sol.control_points),
+                                                                                  mode):
+            chk = replace(chk, ok=False)
+        if not chk.ok:
+            attempts.append(Attempt(mode, "time objective", False, "rejected", sol.lam, 0, 0.0, "dense check"))
+            return None
+        _, cost = nlp.evaluate(sol.control_points, req.start, req.goal, sigma, side.sign, req.guard,
+                               req.theta0[mode], sp)
+        try:
+            timed = self._finish(req, side, sol.control_points, cost, warm.mode_costs, attempts, chk, t0,
+                                 minimum_time=True)
+        except VerificationError as e:    # pragma: no cover - a checked path times and verifies
+            attempts.append(Attempt(mode, "time objective", False, "rejected", sol.lam, 0, 0.0, str(e)))
+            return None
+        if timed.duration_s >= warm.duration_s:
+            attempts.append(Attempt(mode, "time objective", True, "slower", sol.lam, 0, 0.0,
+                                    f"{timed.duration_s:.4f} s against {warm.duration_s:.4f} s"))
+            return None
+        return timed
+
+    # -----------------------------------------------------------------------------------
+    def _bounds(self, req: Request, mode: str, grow: float, guess: np.ndarray | None,
                 ramp_spans: float = RAMP_SPANS, local: tuple[np.ndarray, np.ndarray] | None = None,
                 slot_lower: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """NLP constraint bounds: margins plus buffers (from the start's floors when it
@@ -302,7 +419,7 @@ class Planner:
         return obstacles.slot_values(self.robot, control_points, self.options.size.collocation_u(), mode,
                                      self.options.reach_buffer_mm * grow)
 
-    def _solutions(self, req: _Request, side: ModeSide, initial: Path | None, attempts: list[Attempt],
+    def _solutions(self, req: Request, side: ModeSide, initial: Path | None, attempts: list[Attempt],
                    settled: Callable[[], bool]) -> Iterator[NLPSolution | None]:
         """One NLP solve per step over the mode's initial guesses, in their order: the
         solution when it converged (not yet densely checked), else None.
@@ -331,11 +448,11 @@ class Planner:
                                     sol.solve_ms, "" if sol.success else f"constraint violation {sol.max_violation:.3g}"))
             yield sol if sol.success else None
 
-    def _check(self, req: _Request, side: ModeSide, control_points: np.ndarray) -> PathCheck:
+    def _check(self, req: Request, side: ModeSide, control_points: np.ndarray) -> PathCheck:
         return check_path(self.robot, Path(control_points), side.mode, side.sign, guard=req.guard,
                           start_theta_rad=req.theta0[side.mode], recover=req.recovering(side.mode))
 
-    def _checked(self, req: _Request, side: ModeSide, sol: NLPSolution,
+    def _checked(self, req: Request, side: ModeSide, sol: NLPSolution,
                  attempts: list[Attempt]) -> tuple[NLPSolution, PathCheck] | None:
         """Dense check of a solution; where it fails, tighten the NLP there (a local buffer
         around each failure) and solve again from it, a few times; then with larger buffers
@@ -397,10 +514,11 @@ class Planner:
                 local[0][:] += opt.reach_buffer_mm
                 local[1][:] += opt.type2_buffer
 
-    def _finish(self, req: _Request, side: ModeSide, control_points: np.ndarray, cost: float,
+    def _finish(self, req: Request, side: ModeSide, control_points: np.ndarray, cost: float,
                 mode_costs: dict[str, float], attempts: list[Attempt], chk: PathCheck | None,
-                t0: float) -> PlanResult:
-        """Time, verify and package a checked path."""
+                t0: float, minimum_time: bool | None = None) -> PlanResult:
+        """Time, verify and package a checked path (``minimum_time`` True: refine the time
+        law whatever ``options.minimum_time`` says)."""
         robot = self.robot
         path = Path(control_points)
         if chk is None:
@@ -410,7 +528,7 @@ class Planner:
         opt = self.options
         req.deadline.check("timing the path", attempts)
         timing = time_parameterize(robot, path, side.mode, check_rate_hz=opt.verify_rate_hz,
-                                   minimum_time=opt.minimum_time, start_theta_rad=req.first.theta_rad,
+                                   minimum_time=minimum_time or opt.minimum_time, start_theta_rad=req.first.theta_rad,
                                    scaling=opt.scaling)
         own = side.mode == robot.assembly.working_mode
         report = check_samples(robot, timing.samples, mode=side.mode, start=req.start, goal=req.goal,
@@ -432,71 +550,8 @@ class Planner:
             attempts=tuple(attempts), timing=timing.candidates, verification=report,
             robot_mode=robot.assembly.working_mode,
             recovered=tuple(req.floors[side.mode].recovering(robot)), scaling=opt.scaling,
+            objective=opt.objective, smooth_duration_s=timing.trajectory.duration_s,
         )
-
-
-class Deadline:
-    """The time a plan may take (``PlanOptions.deadline_s``), checked between its steps."""
-
-    def __init__(self, limit_s: float | None, t0: float) -> None:
-        self.limit_s, self.t0 = limit_s, t0
-
-    def check(self, doing: str, attempts: list[Attempt]) -> None:
-        """Raise PlanningFailedError when the deadline has passed, saying what was about to
-        run and how the attempts so far went."""
-        if self.limit_s is None or time.perf_counter() - self.t0 <= self.limit_s:
-            return
-        tried = "; ".join(f"{a.mode} from {a.guess}: {a.status}{' (' + a.note + ')' if a.note else ''}"
-                          for a in attempts) or "nothing finished"
-        raise PlanningFailedError(f"no plan within {self.limit_s:g} s (stopped before {doing}); tried: {tried}",
-                                  attempts=tuple(attempts))
-
-
-class _Request:
-    """One plan request, resolved: the ends, the start's continuous joint angles and floors
-    per candidate mode, the guard, the deadline and the obstacles."""
-
-    def __init__(self, start: np.ndarray, goal: np.ndarray, first: Start, floors: dict[str, Floors],
-                 theta0: dict[str, np.ndarray], guard: HalfPlaneGuard | None, deadline: Deadline,
-                 obstacles: PathObstacles | None = None) -> None:
-        self.start, self.goal, self.first = start, goal, first
-        self.floors, self.theta0, self.guard = floors, theta0, guard
-        self.deadline, self.obstacles = deadline, obstacles
-
-    def recovering(self, mode: str) -> bool:
-        """True when the start lies inside a margin in ``mode`` (the recovery rule applies)."""
-        return self.floors[mode].active
-
-
-def _continuous(robot: Robot, start: np.ndarray, mode: str, first: Start) -> np.ndarray:
-    """The start's continuous joint angles in ``mode``: the encoders' for a joint start, else
-    the IK's in (-pi, pi]."""
-    if first.theta_rad is not None and first.mode == mode:
-        return first.theta_rad
-    return kin.joint_angles(robot, start, mode)
-
-
-def _check_guard_ends(guard: HalfPlaneGuard, s: np.ndarray, g: np.ndarray) -> None:
-    for q, what in ((s, "start"), (g, "goal")):
-        side = float(guard.side_mm(q))
-        if side < -1e-9:
-            msg = f"{what} {fmt_pose(q)}: the guarded point is beyond {guard.name} by {-side:.3f} mm"
-            raise MarginError(msg, (Violation("guard", msg, None, -side, "mm"),))
-
-
-def _clear_ends(robot: Robot, obstacles: PathObstacles, s: np.ndarray, g: np.ndarray,
-                candidates: list[ModeSide]) -> list[ModeSide]:
-    """The candidate modes whose end poses keep clear of the obstacles (raises when none do)."""
-    clear, why = [], []
-    for side in candidates:
-        v = obstacles.end_violations(robot, s, g, side.mode)
-        if v:
-            why += v
-        else:
-            clear.append(side)
-    if not clear:
-        raise CollisionError("; ".join(x.message for x in why), tuple(why))
-    return clear
 
 
 _PLANNERS: BuildOnce[tuple[Robot, PlanOptions], Planner] = BuildOnce(lambda key: Planner(*key))
