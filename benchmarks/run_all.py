@@ -52,6 +52,7 @@ import bench_batch  # noqa: E402
 import bench_ik  # noqa: E402
 import bench_insertion  # noqa: E402
 import bench_motion  # noqa: E402
+import bench_objective  # noqa: E402
 import bench_plan  # noqa: E402
 import bench_timing  # noqa: E402
 import bench_workspace  # noqa: E402
@@ -78,6 +79,9 @@ ROWS = (
     "Duration / TOPP-RA optimum, short moves the jerk limits allow under 1.3",
     "Duration / jerk-limited optimum",
     "Option minimum_time=True",
+    "Objective time, reference move",
+    "Objective time over",
+    "Objective time, warm plan()",
     "Time law, one limit raised",
     "Time law, jerk limit 100 times",
     "Time law branch",
@@ -106,7 +110,7 @@ COUNTS = {
     "ws_repeat": (20, 3), "ws_port_step": (6, 15), "ws_port_repeat": (3, 1),
     "plan_repeats": (30, 5), "pairs": (60, 4), "topp_pairs": (20, 4), "short_moves": (30, 3), "cli_repeats": (5, 3),
     "ins_repeats": (15, 3), "motion_repeats": (30, 4), "monotonicity": (200, 6), "branch_limit_sets": (4, 0),
-    "anim_repeats": (3, 1), "batch_requests": (1000, 40), "tail_requests": (280, 14),
+    "anim_repeats": (3, 1), "batch_requests": (1000, 40), "tail_requests": (280, 14), "objective": ((3, 10, 10), (1, 2, 2)),
 }
 
 
@@ -390,6 +394,25 @@ def batch_rows(f: dict[str, Any]) -> list[Row]:
                 status(f["ratio"], bench_batch.GOAL_RATIO, at_least=True))]
 
 
+def objective_rows(f: dict[str, Any]) -> list[Row]:
+    s, n = f["reference"], f["moves"]
+    kinds = "; ".join(f"{k}: median {v['ratio_median']:.3f}, {v['improved']} of {v['moves']} improved"
+                      for k, v in f["per_kind"].items())
+    return [
+        Row(f"{label('Objective time, reference move')} (mode +++; PlanOptions(objective='time'))",
+            f"{s['time_s']:.3f} s ({s['ratio']:.3f} × smooth)", "never slower than smooth",
+            f"objective smooth: {s['smooth_s']:.3f} s", status(s["ratio"], 1.0)),
+        Row(f"{label('Objective time over')} {n} moves (the reference move, hard pairs, short moves; "
+            f"{f['verified']} of {n} verified independently at 1 kHz; {kinds})",
+            f"duration / smooth: median {f['ratio_median']:.3f}, max {f['ratio_max']:.3f}", "max ≤ 1",
+            f"{f['improved']} of {n} faster than the smooth plan", status(f["ratio_max"], 1.0)),
+        Row(f"{label('Objective time, warm plan()')} (reference move; cold, building the time NLP: "
+            f"{f['cold_time_plan_ms']:.0f} ms; over the {n} moves: median {f['time_ms_median']:.0f} ms)",
+            f"{s['time_ms']:.0f} ms", "≤ 100 ms", f"objective smooth: {s['smooth_ms']:.1f} ms",
+            status(s["time_ms"], 100.0)),
+    ]
+
+
 def tail_rows(f: dict[str, Any]) -> list[Row]:
     n, geo = f["requests"], len(f["by_geometry"])
     spread = (f"{n} requests over {geo} robot geometries, auto and every mode, plans and refusals alike, "
@@ -582,6 +605,9 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
     def batch() -> list[Row]:
         return batch_rows(figures.setdefault("batch", bench_batch.measure(k["batch_requests"], _CALLER_ENV)))
 
+    def objective() -> list[Row]:
+        return objective_rows(figures.setdefault("objective", bench_objective.measure(*k["objective"])))
+
     def tail_section() -> list[Row]:
         names = ("coursework", "zero margins") if quick else None
         return tail_rows(figures.setdefault("tail", tail.run(k["tail_requests"], seed=0, names=names)))
@@ -614,6 +640,8 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
     section("jerk-limited optimum", labels("Duration / TOPP-RA optimum, short moves",
                                            "Duration / TOPP-RA optimum, short moves the jerk limits allow under 1.3",
                                            "Duration / jerk-limited optimum"), references)
+    section("time objective", labels("Objective time, reference move", "Objective time over",
+                                     "Objective time, warm plan()"), objective)
     section("planning-time tail", labels("Planning-time tail, p99 / reference move",
                                          "Planning-time tail, max / reference move",
                                          "Planning-time tail, feasible moves refused"), tail_section)
