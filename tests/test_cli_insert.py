@@ -170,6 +170,10 @@ def test_a_part_in_the_body_is_refused_with_the_modes(capsys: pytest.CaptureFixt
     (["--entry", "0,0", "--from", "0,0"], "expected 3 numbers"),
     (["--entry", "0,0", "--mode", "++"], "working mode"),
     (["--entry", "0,0", "--rate", "0"], "--rate"),
+    (["--entry", "0,0", "--velocity-scaling", "0"], "--velocity-scaling"),
+    (["--entry", "0,0", "--jerk-scaling", "1.5"], "--jerk-scaling"),
+    (["--entry", "0,0", "--deadline", "-1"], "--deadline"),
+    (["--entry", "0,0", "--objective", "fast"], "--objective"),
     (["--entry", "0,0", "--plot-path", "x.svg"], "must end in .png"),
     (["--entry", "0,0", "--out", "/no/such/folder/a.csv"], "does not exist"),
 ])
@@ -209,3 +213,23 @@ def test_negative_numbers_as_written(capsys: pytest.CaptureFixture[str]) -> None
     assert code == 0, err
     doc = json.loads(out)
     assert doc["entry_mm"] == [-5.0, -2.0] and doc["target_mm"] == [-10.0, 40.0]
+
+
+def test_speed_scaling_runs_every_moving_phase_exactly_twice_as_long(capsys: pytest.CaptureFixture[str],
+                                                                     tmp_path: Path) -> None:
+    args = [*BASE, "--entry", "0,0", "--retract", "--dwell", "0.5", "--json"]
+    code, out, _ = run(capsys, *args)
+    assert code == 0
+    full = json.loads(out)
+    csv = tmp_path / "slow.csv"
+    code, out, _ = run(capsys, *args, "--velocity-scaling", "0.5", "--acceleration-scaling", "0.25",
+                       "--jerk-scaling", "0.125", "--out", str(csv))
+    assert code == 0
+    slow = json.loads(out)
+    for phase in ("approach", "insert", "retract"):
+        assert slow["phase_durations_s"][phase] == pytest.approx(2.0 * full["phase_durations_s"][phase], rel=1e-9)
+    assert slow["dwell_s"] == pytest.approx(0.5)
+    assert slow["max_tip_speed_mm_s"] <= 0.5 * full["max_tip_speed_mm_s"] * (1 + 1e-6)
+    smp = read_trajectory_csv(csv)
+    limit = np.asarray(Robot.default().limits.max_velocity_rad_s)
+    assert np.all(np.max(np.abs(smp.dtheta_rad_s), axis=0) <= 0.5 * limit * (1 + 1e-6))

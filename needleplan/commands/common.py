@@ -256,3 +256,37 @@ def deadline_arg(text: str) -> float:
     if not (math.isfinite(v) and 0.0 < v <= 1e6):
         raise InputError(f"--deadline: must be a number of seconds in (0, 1e6], got {t!r}")
     return v
+
+
+def objective_arg(text: str) -> str:
+    """``--objective``: ``smooth`` or ``time`` (InputError otherwise)."""
+    from needleplan.errors import InputError
+    from needleplan.planning.options import OBJECTIVES
+
+    t = text.strip()
+    if t not in OBJECTIVES:
+        raise InputError(f"--objective: {t!r} is not one of {', '.join(OBJECTIVES)}")
+    return t
+
+
+def add_planning_options(p: argparse.ArgumentParser) -> None:
+    """The planner's options of ``plan`` and ``insert``: ``--deadline``, ``--strict-start``,
+    ``--objective`` and the speed scalings."""
+    p.add_argument("--deadline", metavar="S", default=str(DEFAULT_DEADLINE_S),
+                   help=f"give up with exit 3 (\"no plan within S s\", with what was tried) after S seconds "
+                   f"of planning (default {DEFAULT_DEADLINE_S:g})")
+    p.add_argument("--strict-start", action="store_true",
+                   help="refuse a start inside its reach or type-2 margin instead of planning out of it")
+    p.add_argument("--objective", metavar="{smooth,time}", default="smooth",
+                   help="smooth (default): a short, smooth path, straight where the line is clear and not "
+                   "slower; time: then a path for the shortest duration under the joint limits, kept only "
+                   "when it is faster and passes every check (never slower; it plans longer)")
+    add_scaling_options(p)
+
+
+def plan_options(args: argparse.Namespace) -> Any:
+    """The PlanOptions of :func:`add_planning_options`' arguments (InputError when one is bad)."""
+    from needleplan.planning import PlanOptions
+
+    return PlanOptions(strict_start=args.strict_start, deadline_s=deadline_arg(args.deadline),
+                       objective=objective_arg(args.objective), **scaling_args(args))

@@ -61,6 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="working mode such as '+-+', or 'auto': the best mode in which every rule holds for every "
                         "phase (default: the robot's working mode, robot file [assembly])")
     common.add_robot_option(p)
+    common.add_planning_options(p)
     p.add_argument("--rate", metavar="HZ", default=str(DEFAULT_RATE_HZ),
                    help=f"sampling rate of the written trajectory, Hz (default {DEFAULT_RATE_HZ:g}, at most "
                         f"{common.MAX_RATE_HZ:g}); lowered for a long insertion to keep at most {common.MAX_ROWS} rows")
@@ -175,7 +176,8 @@ def parse_request(args: argparse.Namespace) -> dict[str, Any]:
         as_polygon(body, "--body")                     # malformed polygons are input errors
     return {"target": target, "entry": entry, "entry_segment": segment, "avoid": avoid, "start": start,
             "body": body, "standoff_mm": standoff, "clearance_mm": clearance, "retract": bool(args.retract),
-            "dwell_s": dwell, "mode": mode, "rate_hz": rate, "outputs": files, "trajectory_outputs": outputs.parse(args, seen)}
+            "dwell_s": dwell, "mode": mode, "rate_hz": rate, "outputs": files, "trajectory_outputs": outputs.parse(args, seen),
+            "options": common.plan_options(args)}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -187,7 +189,7 @@ def run(args: argparse.Namespace) -> int:
     res = plan_insertion(robot, req["target"], entry=req["entry"], entry_segment=req["entry_segment"],
                          avoid=req["avoid"], start=req["start"], body=req["body"], standoff_mm=req["standoff_mm"],
                          clearance_mm=req["clearance_mm"], retract=req["retract"], dwell_s=req["dwell_s"],
-                         mode=req["mode"])
+                         mode=req["mode"], options=req["options"])
     samples = res.samples(common.output_rate(res.duration_s, req["rate_hz"]))
     check_samples(robot, samples, mode=res.mode, start=res.start, goal=res.goal)   # the rows as written
     topts = req["trajectory_outputs"]

@@ -58,29 +58,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="working mode such as '+-+' (branch of legs 1, 2, 3); default: the robot's own "
                    "([assembly] working_mode, +++ for the coursework robot); 'auto': the best mode feasible at "
                    "both ends (a robot cannot change mode by itself: the summary says when it differs)")
-    p.add_argument("--deadline", metavar="S", default=str(common.DEFAULT_DEADLINE_S),
-                   help=f"give up with exit 3 (\"no plan within S s\", with what was tried) after S seconds "
-                   f"of planning (default {common.DEFAULT_DEADLINE_S:g})")
-    p.add_argument("--strict-start", action="store_true",
-                   help="refuse a start inside its reach or type-2 margin instead of planning out of it")
-    p.add_argument("--objective", metavar="{smooth,time}", default="smooth",
-                   help="smooth (default): a short, smooth path, straight where the line is clear and not "
-                   "slower; time: then a path for the shortest duration under the joint limits, kept only "
-                   "when it is faster and passes every check (never slower; it plans longer)")
-    common.add_scaling_options(p)
+    common.add_planning_options(p)
     common.add_robot_option(p)
     outputs.add_output_options(p)
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from needleplan.planning import PlanOptions, plan
+    from needleplan.planning import plan
 
     start = common.start_arg(args)
     goal = common.pose_arg(args.goal, "--to X,Y,PHI (mm, mm, deg)")
     mode = common.planning_mode_arg(args.mode)
-    options = PlanOptions(strict_start=args.strict_start, deadline_s=common.deadline_arg(args.deadline),
-                          objective=objective_arg(args.objective), **common.scaling_args(args))
+    options = common.plan_options(args)
     rate = common.rate_arg(args.rate)
     paths, topts = outputs.check_outputs(args)
     robot = common.load_robot(args.robot)
@@ -96,17 +86,6 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(summary(result, samples, rate, chosen=chosen, files=files))
     return 0
-
-
-def objective_arg(text: str) -> str:
-    """``--objective``: ``smooth`` or ``time`` (InputError otherwise)."""
-    from needleplan.errors import InputError
-    from needleplan.planning.options import OBJECTIVES
-
-    t = text.strip()
-    if t not in OBJECTIVES:
-        raise InputError(f"--objective: {t!r} is not one of {', '.join(OBJECTIVES)}")
-    return t
 
 
 def _pose_dict(q: Any) -> dict[str, float]:

@@ -364,7 +364,7 @@ def plan_session(robot: Robot, targets: Sequence[Any], *, body: Any = None, avoi
             except InfeasibleError as exc:
                 raise _named(exc, tgts[j].name) from None
         res = assemble(robot, preps[j], at, approach, retract=True, dwell_s=dwell, verify_rate_hz=verify_rate_hz,
-                       minimum_time=planner.options.minimum_time, t_start=t0, start_theta_rad=theta)
+                       minimum_time=planner.options.minimum_time, t_start=t0, start_theta_rad=theta, scaling=planner.options.scaling)
         results.append(res)
         theta = res.samples(verify_rate_hz).theta_rad[-1]
         at, prev = preps[j].line.pre_pose, j

@@ -36,7 +36,7 @@ from ..planning.diagnosis import (
     pose_violations,
 )
 from ..robot import Robot
-from ..timing import ExtraCoordinate, Limits, ReversedTrajectory, time_parameterize
+from ..timing import ExtraCoordinate, Limits, ReversedTrajectory, Scaling, time_parameterize
 from ..verification import check_samples
 from ..verification.scene_checks import check_scene
 from .diagnosis import (
@@ -395,9 +395,11 @@ def prepare(robot: Robot, target: np.ndarray, entry: Any, segment: Any, scene: S
 
 def assemble(robot: Robot, prep: Prepared, q0: np.ndarray, approach: PlanResult, *, retract: bool, dwell_s: float,
              verify_rate_hz: float, minimum_time: bool | None, t_start: float,
-             start_theta_rad: np.ndarray | None = None) -> InsertionResult:
+             start_theta_rad: np.ndarray | None = None, scaling: Scaling | None = None) -> InsertionResult:
     """Time the insertion (and dwell and retraction) after ``approach``, verify the whole
-    task (kinematics, the line, the needle's limits, the scene's rules) and return it."""
+    task (kinematics, the line, the needle's limits, the scene's rules) and return it.
+    ``scaling``: the speed scaling of the approach, applied to the line too (the needle
+    tip's limits included)."""
     line, scene = prep.line, prep.scene
     m = approach.mode
     extra = [_tip_extra(robot, line)]
@@ -405,10 +407,12 @@ def assemble(robot: Robot, prep: Prepared, q0: np.ndarray, approach: PlanResult,
     ins_path = line.path()
     # The line is timed with its limits certified at 250 Hz (a straight line at a bounded
     # tip speed), at the default rate when the tip check below disagrees.
-    ins = time_parameterize(robot, ins_path, m, extra=extra, check_rate_hz=250.0, minimum_time=minimum_time).trajectory
+    ins = time_parameterize(robot, ins_path, m, extra=extra, check_rate_hz=250.0, minimum_time=minimum_time,
+                            scaling=scaling).trajectory
     peak = _tip_motion(ins, travel, verify_rate_hz)
     if _tip_over(peak, robot):
-        ins = time_parameterize(robot, ins_path, m, extra=extra, minimum_time=minimum_time).trajectory
+        ins = time_parameterize(robot, ins_path, m, extra=extra, minimum_time=minimum_time,
+                                scaling=scaling).trajectory
         peak = _tip_motion(ins, travel, verify_rate_hz)
     hold = Dwell(robot, line.final_pose.copy(), m, dwell_s) if dwell_s > 0 else None
     ret = ReversedTrajectory(ins) if retract else None

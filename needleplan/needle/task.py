@@ -130,7 +130,7 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
     planner = get_planner(robot, options)
     approach = best_approach(planner, q0, prep.line, prep.modes, fixed, prep.guard(q0), prep.rules())
     return assemble(robot, prep, q0, approach, retract=retract, dwell_s=dwell, verify_rate_hz=verify_rate_hz,
-                    minimum_time=planner.options.minimum_time, t_start=t_start)
+                    minimum_time=planner.options.minimum_time, t_start=t_start, scaling=planner.options.scaling)
 
 
 def best_approach(planner: Planner, q0: np.ndarray, line: InsertionLine, line_ok: list[str], fixed: str | None,
