@@ -174,6 +174,8 @@ def test_a_part_in_the_body_is_refused_with_the_modes(capsys: pytest.CaptureFixt
     (["--entry", "0,0", "--jerk-scaling", "1.5"], "--jerk-scaling"),
     (["--entry", "0,0", "--deadline", "-1"], "--deadline"),
     (["--entry", "0,0", "--objective", "fast"], "--objective"),
+    (["--entry", "0,0", "--near", "0,0,0"], "--near goes with --from-joints"),
+    (["--entry", "0,0", "--from-joints", "1,2"], "expected 3 numbers"),
     (["--entry", "0,0", "--plot-path", "x.svg"], "must end in .png"),
     (["--entry", "0,0", "--out", "/no/such/folder/a.csv"], "does not exist"),
 ])
@@ -233,3 +235,28 @@ def test_speed_scaling_runs_every_moving_phase_exactly_twice_as_long(capsys: pyt
     smp = read_trajectory_csv(csv)
     limit = np.asarray(Robot.default().limits.max_velocity_rad_s)
     assert np.all(np.max(np.abs(smp.dtheta_rad_s), axis=0) <= 0.5 * limit * (1 + 1e-6))
+
+
+def test_an_insertion_starts_at_the_encoders_angles_turns_included(capsys: pytest.CaptureFixture[str],
+                                                                   tmp_path: Path) -> None:
+    csv = tmp_path / "joints.csv"
+    code, _, err = run(capsys, *BASE, "--entry", "0,0", "--retract", "--from-joints", "463.72,-16.28,-136.28",
+                       "--out", str(csv))
+    assert code == 0, err
+    smp = read_trajectory_csv(csv)
+    assert np.degrees(smp.theta_rad[0]).tolist() == pytest.approx([463.72, -16.28, -136.28], abs=1e-9)
+    # continuous: no step of more than a few degrees between rows anywhere
+    assert float(np.max(np.abs(np.diff(smp.theta_rad, axis=0)))) < math.radians(5.0)
+    robot = Robot.default()
+    rep = verify(robot, smp, mode="+++")
+    assert rep.ok, rep.reasons
+    # the library: the same start as a JointState gives the same first angles
+    import needleplan as npl
+
+    res = npl.plan_insertion(robot, (10.0, 40.0), entry=(0.0, 0.0), retract=True,
+                             start=npl.JointState.from_deg(463.72, -16.28, -136.28))
+    first = res.samples(250.0).theta_rad[0]
+    assert np.degrees(first).tolist() == pytest.approx([463.72, -16.28, -136.28], abs=1e-9)
+    with pytest.raises(npl.InputError, match="joint start fixes the working mode"):
+        npl.plan_insertion(robot, (10.0, 40.0), entry=(0.0, 0.0), mode="auto",
+                           start=npl.JointState.from_deg(463.72, -16.28, -136.28))

@@ -178,11 +178,13 @@ def planning_mode_arg(text: str | None) -> str | None:
     return "auto" if t == "auto" else mode_arg(t, allow_auto=False)
 
 
-def add_start_options(p: argparse.ArgumentParser, *, required: bool = True) -> None:
-    """``--from X,Y,PHI`` or ``--from-joints T1,T2,T3`` (one of them), and ``--near``."""
+def add_start_options(p: argparse.ArgumentParser, *, required: bool = True, default: str = "") -> None:
+    """``--from X,Y,PHI`` or ``--from-joints T1,T2,T3`` (one of them), and ``--near``;
+    ``default``: what an optional start defaults to, for the help."""
     g = p.add_mutually_exclusive_group(required=required)
     g.add_argument("--from", dest="start", metavar="X,Y,PHI",
-                   help="start pose x_mm,y_mm,phi_deg (e.g. --from -30,0,-10 or --from=-30,0,-10)")
+                   help="start pose x_mm,y_mm,phi_deg (e.g. --from -30,0,-10 or --from=-30,0,-10)"
+                   + (f"; default {default}" if default else ""))
     g.add_argument("--from-joints", dest="start_joints", metavar="T1,T2,T3",
                    help="start from the joint encoders' angles, deg, turns included (e.g. 463.72,-16.28,-136.28): "
                    "the pose is the robot's assembly of them in its working mode; the trajectory starts at "
@@ -192,14 +194,15 @@ def add_start_options(p: argparse.ArgumentParser, *, required: bool = True) -> N
 
 
 def start_arg(args: argparse.Namespace) -> Any:
-    """The start of ``add_start_options``: a Pose or a JointState (InputError for bad text)."""
+    """The start of ``add_start_options``: a Pose or a JointState (None when neither was
+    given, which only an optional start allows; InputError for bad text)."""
     from needleplan.errors import InputError
     from needleplan.kinematics import JointState
 
     if args.start_joints is None:
         if args.near is not None:
             raise InputError("--near goes with --from-joints")
-        return pose_arg(args.start, "--from X,Y,PHI (mm, mm, deg)")
+        return None if args.start is None else pose_arg(args.start, "--from X,Y,PHI (mm, mm, deg)")
     what = "--from-joints T1,T2,T3 (deg)"
     theta = numbers(args.start_joints, 3, what)
     if max(abs(t) for t in theta) > 36000.0:

@@ -50,8 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="keep-out polygon in mm (repeatable)")
     p.add_argument("--clearance", metavar="MM", default="2",
                    help="clearance of the needle shaft from every keep-out, mm (default 2)")
-    p.add_argument("--from", dest="start", metavar="X,Y,PHI",
-                   help="start pose, mm, mm, deg (default 0,0,0: the platform centred, unrotated)")
+    common.add_start_options(p, required=False, default="0,0,0 (the platform centred, unrotated)")
     p.add_argument("--standoff", metavar="MM", default="10",
                    help="tip distance before the entry at the pre-insertion pose, mm (default 10)")
     p.add_argument("--retract", action="store_true", help="retract the needle to the pre-insertion pose")
@@ -153,7 +152,7 @@ def parse_request(args: argparse.Namespace) -> dict[str, Any]:
         avoid.append((x, y, r))
     for text in args.avoid_polygon:
         avoid.append(_points(text, "--avoid-polygon X1,Y1:X2,Y2:... (mm)", 3))
-    start = common.pose_arg(args.start, "--from X,Y,PHI (mm, mm, deg)") if args.start is not None else None
+    start = common.start_arg(args)
     standoff = _nonneg(args.standoff, "--standoff MM")
     clearance = _nonneg(args.clearance, "--clearance MM")
     dwell = _nonneg(args.dwell, "--dwell S")

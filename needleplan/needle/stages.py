@@ -25,7 +25,7 @@ from ..errors import (
     VerificationError,
     Violation,
 )
-from ..kinematics import MODES, Pose
+from ..kinematics import MODES, JointState, Pose
 from ..path import Path
 from ..planning import HalfPlaneGuard, ModeSide, Planner, PlanResult, check_path, normalise_ends
 from ..planning.diagnosis import (
@@ -339,11 +339,13 @@ def check_skin(scene: Scene, segment: Any) -> None:
 
 
 def plan_around(planner: Planner, start: np.ndarray, goal: np.ndarray, mode: str, guard: HalfPlaneGuard | None,
-                rules: SceneRules | None) -> PlanResult:
+                rules: SceneRules | None, *, origin: JointState | None = None) -> PlanResult:
     """:meth:`Planner.plan` with the scene's rules; when it fails, again from paths bent around
-    the obstacles (:func:`needleplan.collision.detours.detour_guesses`), best first."""
+    the obstacles (:func:`needleplan.collision.detours.detour_guesses`), best first.
+    ``origin``: the joint state ``start`` was resolved from (the plans start at its angles)."""
+    begin: np.ndarray | JointState = start if origin is None else origin
     try:
-        return planner.plan(start, goal, mode, guard=guard, obstacles=rules)
+        return planner.plan(begin, goal, mode, guard=guard, obstacles=rules)
     except PlanningFailedError as exc:
         if rules is None:
             raise
@@ -351,7 +353,7 @@ def plan_around(planner: Planner, start: np.ndarray, goal: np.ndarray, mode: str
     for ctrl in detour_guesses(planner.robot, rules.scene, start, goal, mode, planner.options.size.n_ctrl,
                                rules.phase):
         try:
-            return planner.plan(start, goal, mode, initial_path=Path(ctrl), guard=guard, obstacles=rules)
+            return planner.plan(begin, goal, mode, initial_path=Path(ctrl), guard=guard, obstacles=rules)
         except PlanningFailedError:
             continue
     raise first

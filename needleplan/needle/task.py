@@ -10,7 +10,9 @@ import numpy as np
 
 from ..collision import SceneRules, as_scene
 from ..errors import CollisionError, InputError, PlanningFailedError
+from ..kinematics import JointState
 from ..planning import HalfPlaneGuard, Planner, PlanOptions, PlanResult, get_planner, normalise_ends
+from ..planning.start import resolve_start
 from ..robot import Robot
 from .geometry import (
     DEFAULT_CLEARANCE_MM,
@@ -59,8 +61,11 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
         chosen on the whole boundary; without a body, exactly one.
     avoid : sequence of KeepOut, Polygon, (x_mm, y_mm, radius_mm) or lists of (x_mm, y_mm)
         Keep-outs: nothing enters them and the needle shaft keeps ``clearance_mm`` from them.
-    start : Pose or (x_mm, y_mm, phi_rad), optional
-        Start pose; default :data:`HOME_POSE` (0, 0, 0).
+    start : Pose, (x_mm, y_mm, phi_rad) or JointState, optional
+        Start pose; default :data:`HOME_POSE` (0, 0, 0). A joint state (the encoders'
+        angles, turns included) starts the approach at exactly those angles, from the pose
+        forward kinematics gives in ``mode`` (None: the robot's; not ``"auto"``), as
+        :meth:`Planner.plan` does.
     body : Polygon or sequence of (x_mm, y_mm), optional
         The patient: only the needle shaft may enter it, through the entry point, while
         inserting, dwelling and retracting.
@@ -123,32 +128,41 @@ def plan_insertion(robot: Robot, target: Any, entry: Any = None, entry_segment: 
     if entry is not None:
         check_entry(scene, entry)
     check_skin(scene, entry_segment)
-    q0 = np.array(HOME_POSE) if start is None else normalise_ends(start, start)[0]
+    joint = resolve_start(robot, start, mode) if isinstance(start, JointState) else None
+    if joint is not None:
+        mode = joint.mode                 # the encoders' assembly fixes the working mode
+        q0 = joint.pose
+    else:
+        q0 = np.array(HOME_POSE) if start is None else normalise_ends(start, start)[0]
     fixed, _ = resolve_mode(robot, mode, q0)
     sides = start_sides(robot, scene, q0, fixed)
     prep = prepare(robot, tgt, entry, entry_segment, scene, q0, s_mm, fixed, sides)
     planner = get_planner(robot, options)
-    approach = best_approach(planner, q0, prep.line, prep.modes, fixed, prep.guard(q0), prep.rules())
+    approach = best_approach(planner, q0, prep.line, prep.modes, fixed, prep.guard(q0), prep.rules(),
+                             origin=start if joint is not None else None)
     return assemble(robot, prep, q0, approach, retract=retract, dwell_s=dwell, verify_rate_hz=verify_rate_hz,
-                    minimum_time=planner.options.minimum_time, t_start=t_start, scaling=planner.options.scaling)
+                    minimum_time=planner.options.minimum_time, t_start=t_start, scaling=planner.options.scaling,
+                    start_theta_rad=None if joint is None else joint.theta_rad)
 
 
 def best_approach(planner: Planner, q0: np.ndarray, line: InsertionLine, line_ok: list[str], fixed: str | None,
-                  guard: HalfPlaneGuard | None, rules: SceneRules | None) -> PlanResult:
+                  guard: HalfPlaneGuard | None, rules: SceneRules | None, *,
+                  origin: JointState | None = None) -> PlanResult:
     """The approach with the best objective among the modes that serve the line (raises
-    when none can be planned)."""
+    when none can be planned); ``origin``: the joint state ``q0`` was resolved from, which the
+    approach then starts at exactly."""
     approach: PlanResult | None = None
     failures: list[str] = []
     # the modes plan() would consider: with the same recovery rule as plan() (a start inside
     # a margin is planned out of it), so that "auto" cannot choose a mode the line refuses
     approach_modes = planner.diagnose(q0, line.pre_pose, recover=not planner.options.strict_start).modes
     if fixed is None and set(approach_modes) <= set(line_ok) and rules is None:
-        r = planner.plan(q0, line.pre_pose, "auto", guard=guard)
+        r = planner.plan(q0 if origin is None else origin, line.pre_pose, "auto", guard=guard)
         if r.mode in line_ok:
             return r
     for m in line_ok:
         try:
-            r = plan_around(planner, q0, line.pre_pose, m, guard, rules)
+            r = plan_around(planner, q0, line.pre_pose, m, guard, rules, origin=origin)
         except (PlanningFailedError, CollisionError) as exc:
             failures.append(f"{m}: {exc}")
             continue
