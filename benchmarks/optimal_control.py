@@ -46,12 +46,15 @@ from needleplan.samples import sample_times
 #: Intervals of constant pose jerk.
 INTERVALS = 40
 #: Extra constraint points inside each interval (besides its two ends).
-SUBPOINTS = 1
+SUBPOINTS = 3
+#: The joint limits the problem imposes, as a fraction of the robot's: the limits hold at
+#: the constraint points only, and this leaves room for the samples between them.
+LIMIT_FACTOR = 0.99
 #: Sampling rates (Hz) at which the verifier judges each solution; the first decides.
-CHECK_RATES_HZ = (100.0, 1000.0)
+CHECK_RATES_HZ = (1000.0, 100.0)
 #: IPOPT's iteration limit and tolerance.
-MAX_ITER = 3000
-TOL = 1e-8
+MAX_ITER = 1000
+TOL = 1e-7
 #: End pose within this of the request (mm, rho rad) is taken as the request (an equality
 #: constraint of the problem, met to IPOPT's tolerance).
 SNAP_MM = 1e-6
@@ -140,86 +143,106 @@ def _guess(r: npl.PlanResult, rho: float, n: int) -> tuple[float, np.ndarray, np
     return total, x, jerk
 
 
-def solve(robot: npl.Robot, start: Any, goal: Any, mode: str, guess: npl.PlanResult,
-          intervals: int = INTERVALS, subpoints: int = SUBPOINTS) -> tuple[Solution, np.ndarray | None]:
-    """The free-end-time problem for one request, started from ``guess`` (a plan of it):
-    the :class:`Solution` (not yet verified) and the solution's vector (T, then the states
-    (9, intervals + 1) and jerks (3, intervals) flattened), None when IPOPT failed."""
-    t0 = time.perf_counter()
-    rho = robot.platform_rho_mm
-    a, b = kin.as_pose(start, "start"), kin.as_pose(goal, "goal")
-    scale = np.array([1.0, 1.0, rho])
-    sign = float(np.sign(kin.type2_index(robot, a, mode)))
-    node, jerk_fn = _functions(robot, mode)
-    n, h = intervals, 1.0 / intervals
-    lim = robot.limits
-    vmax, amax, jmax = (np.asarray(v) for v in (lim.max_velocity_rad_s, lim.max_acceleration_rad_s2,
-                                                 lim.max_jerk_rad_s3))
-    total0, x0, u0 = _guess(guess, rho, n)
-    opti = ca.Opti()
-    total = opti.variable()
-    x = opti.variable(9, n + 1)                  # q, q', q'' (primes in tau) at the nodes
-    u = opti.variable(3, n)                      # q''' on each interval
-    opti.set_linear_scale(x, np.repeat(np.maximum(np.max(np.abs(x0), axis=1), 1.0)[:, None], n + 1, axis=1))
-    opti.set_linear_scale(u, np.repeat(np.maximum(np.max(np.abs(u0), axis=1), 1.0)[:, None], n, axis=1))
-    q, q1, q2 = x[0:3, :], x[3:6, :], x[6:9, :]
-    opti.subject_to(q[:, 1:] == q[:, :-1] + h * q1[:, :-1] + h ** 2 / 2 * q2[:, :-1] + h ** 3 / 6 * u)
-    opti.subject_to(q1[:, 1:] == q1[:, :-1] + h * q2[:, :-1] + h ** 2 / 2 * u)
-    opti.subject_to(q2[:, 1:] == q2[:, :-1] + h * u)
-    opti.subject_to(q[:, 0] == a * scale)
-    opti.subject_to(q[:, n] == b * scale)
-    opti.subject_to(x[3:9, 0] == 0)
-    opti.subject_to(x[3:9, n] == 0)
-    opti.subject_to(total >= 1e-3)
-    # constraint points: the nodes and SUBPOINTS inside each interval, each with the jerk of
-    # the intervals it touches
-    pts_q, pts_1, pts_2, pts_u = [], [], [], []
-    for k in range(n):
-        for f in np.arange(subpoints + 1) / (subpoints + 1):
-            s = f * h
-            pts_q.append(q[:, k] + s * q1[:, k] + s ** 2 / 2 * q2[:, k] + s ** 3 / 6 * u[:, k])
-            pts_1.append(q1[:, k] + s * q2[:, k] + s ** 2 / 2 * u[:, k])
-            pts_2.append(q2[:, k] + s * u[:, k])
-            pts_u.append(u[:, k])
-            if f == 0.0 and k > 0:                      # a node: also the jerk on its left
-                pts_q.append(q[:, k])
-                pts_1.append(q1[:, k])
-                pts_2.append(q2[:, k])
-                pts_u.append(u[:, k - 1])
-    pts_q.append(q[:, n])
-    pts_1.append(q1[:, n])
-    pts_2.append(q2[:, n])
-    pts_u.append(u[:, n - 1])
-    m = len(pts_q)
-    cq, c1, c2, cu = (ca.horzcat(*p) for p in (pts_q, pts_1, pts_2, pts_u))
-    th1, th2, dsq, idx = node.map(m)(cq, c1, c2)
-    th3 = jerk_fn.map(m)(cq, c1, c2, cu)
-    lo = (np.abs(robot.l1 - robot.l2) + robot.planning.reach_margin_mm) ** 2
-    hi = (robot.l1 + robot.l2 - robot.planning.reach_margin_mm) ** 2
-    for i in range(3):
-        opti.subject_to(opti.bounded(lo[i], dsq[i, :], hi[i]))
-        opti.subject_to(opti.bounded(-vmax[i] * total, th1[i, :], vmax[i] * total))
-        opti.subject_to(opti.bounded(-amax[i] * total ** 2, th2[i, :], amax[i] * total ** 2))
-        opti.subject_to(opti.bounded(-jmax[i] * total ** 3, th3[i, :], jmax[i] * total ** 3))
-    opti.subject_to(sign * idx >= robot.planning.type2_min)
-    opti.minimize(total)
-    opti.set_initial(total, total0)
-    opti.set_initial(x, x0)
-    opti.set_initial(u, u0)
-    opti.solver("ipopt", {"print_time": False},
-                {"print_level": 0, "sb": "yes", "max_iter": MAX_ITER, "tol": TOL})
-    build_ms = (time.perf_counter() - t0) * 1e3
-    t0 = time.perf_counter()
-    try:
-        sol = opti.solve()
-        found, stats, vec = True, sol.stats(), np.concatenate([[sol.value(total)], np.ravel(sol.value(x), "F"),
-                                                               np.ravel(sol.value(u), "F")])
-    except RuntimeError:
-        found, stats, vec = False, opti.stats(), None
-    solve_ms = (time.perf_counter() - t0) * 1e3
-    out = Solution(found, float(vec[0]) if vec is not None else math.nan, total0, build_ms, solve_ms,
-                   int(stats.get("iter_count", -1)), str(stats.get("return_status", "")))
-    return out, vec
+class Problem:
+    """The free-end-time problem of one robot and working mode, built once (CasADi SX, IPOPT)
+    and solved for any request: the start, goal and type-2 side enter as bounds, the
+    variables' scales (from each request's guess) as parameters.
+
+    The variables are ``w = (T, x, u)`` scaled by ``p``: T (s), the states x (9, n + 1)
+    (q, q', q'' in normalised time, mm and rho rad) and the jerks u (3, n), column-major.
+    """
+
+    def __init__(self, robot: npl.Robot, mode: str, intervals: int = INTERVALS,
+                 subpoints: int = SUBPOINTS) -> None:
+        t0 = time.perf_counter()
+        self.robot, self.mode, self.n = robot, mode, intervals
+        n, h = intervals, 1.0 / intervals
+        node, jerk_fn = _functions(robot, mode)
+        self.size = 1 + 9 * (n + 1) + 3 * n
+        ws, p = ca.SX.sym("w", self.size), ca.SX.sym("p", self.size)
+        w = ws * p
+        total = w[0]
+        x = ca.reshape(w[1:1 + 9 * (n + 1)], 9, n + 1)
+        u = ca.reshape(w[1 + 9 * (n + 1):], 3, n)
+        q, q1, q2 = x[0:3, :], x[3:6, :], x[6:9, :]
+        # exact integration of the piecewise-constant jerk, each row scaled like its state
+        sx = p[1:1 + 9 * (n + 1)][:9]
+        dyn = ca.vertcat(
+            (q[:, 1:] - (q[:, :-1] + h * q1[:, :-1] + h ** 2 / 2 * q2[:, :-1] + h ** 3 / 6 * u)) / sx[0:3],
+            (q1[:, 1:] - (q1[:, :-1] + h * q2[:, :-1] + h ** 2 / 2 * u)) / sx[3:6],
+            (q2[:, 1:] - (q2[:, :-1] + h * u)) / sx[6:9])
+        # points for velocity, acceleration, reach and type 2: the nodes and `subpoints`
+        # inside each interval; for the jerk, each interval's points and both its ends
+        inner = np.arange(1, subpoints + 1) / (subpoints + 1) * h
+        pq, p1, p2 = [q], [q1], [q2]
+        for s in inner:
+            pq.append(q[:, :-1] + s * q1[:, :-1] + s ** 2 / 2 * q2[:, :-1] + s ** 3 / 6 * u)
+            p1.append(q1[:, :-1] + s * q2[:, :-1] + s ** 2 / 2 * u)
+            p2.append(q2[:, :-1] + s * u)
+        cq, c1, c2 = (ca.horzcat(*v) for v in (pq, p1, p2))
+        th1, th2, dsq, idx = node(cq, c1, c2)
+        jq = ca.horzcat(q[:, :-1], *pq[1:], q[:, 1:])
+        j1 = ca.horzcat(q1[:, :-1], *p1[1:], q1[:, 1:])
+        j2 = ca.horzcat(q2[:, :-1], *p2[1:], q2[:, 1:])
+        ju = ca.repmat(u, 1, subpoints + 2)
+        th3 = jerk_fn(jq, j1, j2, ju)
+        lim = robot.limits
+        vmax, amax, jmax = (np.asarray(v, dtype=float) * LIMIT_FACTOR for v in (
+            lim.max_velocity_rad_s, lim.max_acceleration_rad_s2, lim.max_jerk_rad_s3))
+        # |theta^(k)| <= limit * T**k as two one-sided rows each, divided by the limit
+        rows = []
+        for d, lm, k in ((th1, vmax, 1), (th2, amax, 2), (th3, jmax, 3)):
+            scaled = d / ca.repmat(ca.DM(lm), 1, d.shape[1])
+            rows += [ca.vec(scaled) - total ** k, ca.vec(scaled) + total ** k]
+        lo = (np.abs(robot.l1 - robot.l2) + robot.planning.reach_margin_mm) ** 2
+        hi = (robot.l1 + robot.l2 - robot.planning.reach_margin_mm) ** 2
+        g = ca.vertcat(ca.vec(dyn), rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], ca.vec(dsq), ca.vec(idx))
+        m1, m3 = th1.numel(), th3.numel()
+        self.n_dyn, self.n_idx = dyn.numel(), idx.numel()
+        inf = np.inf
+        self.lbg = np.concatenate([np.zeros(self.n_dyn), np.full(m1, -inf), np.zeros(m1), np.full(m1, -inf),
+                                   np.zeros(m1), np.full(m3, -inf), np.zeros(m3),
+                                   np.tile(lo, dsq.shape[1])])
+        self.ubg = np.concatenate([np.zeros(self.n_dyn), np.zeros(m1), np.full(m1, inf), np.zeros(m1),
+                                   np.full(m1, inf), np.zeros(m3), np.full(m3, inf),
+                                   np.tile(hi, dsq.shape[1])])
+        self.solver = ca.nlpsol("reference", "ipopt", {"x": ws, "p": p, "f": total / p[0], "g": g},
+                                {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes",
+                                                                "max_iter": MAX_ITER, "tol": TOL}})
+        self.build_ms = (time.perf_counter() - t0) * 1e3
+
+    def solve(self, start: Any, goal: Any, guess: npl.PlanResult) -> tuple[Solution, np.ndarray | None]:
+        """One request, started from ``guess`` (a plan of it): the :class:`Solution` (not yet
+        verified) and the solution's vector (T, then the states (9, n + 1) and the jerks
+        (3, n), column-major), None when IPOPT failed."""
+        robot, n = self.robot, self.n
+        rho = robot.platform_rho_mm
+        a, b = kin.as_pose(start, "start"), kin.as_pose(goal, "goal")
+        scale = np.array([1.0, 1.0, rho])
+        sign = float(np.sign(kin.type2_index(robot, a, self.mode)))
+        total0, x0, u0 = _guess(guess, rho, n)
+        w0 = np.concatenate([[total0], np.ravel(x0, "F"), np.ravel(u0, "F")])
+        xs = np.maximum(np.max(np.abs(x0), axis=1), 1.0)
+        us = np.maximum(np.max(np.abs(u0), axis=1), 1.0)
+        p = np.concatenate([[total0], np.tile(xs, n + 1), np.tile(us, n)])
+        lbx, ubx = np.full(self.size, -np.inf), np.full(self.size, np.inf)
+        lbx[0] = 1e-3
+        x_lo, x_hi = lbx[1:1 + 9 * (n + 1)].reshape(n + 1, 9), ubx[1:1 + 9 * (n + 1)].reshape(n + 1, 9)
+        for row, pose in ((0, a), (n, b)):                 # at the pose, at rest
+            x_lo[row] = x_hi[row] = np.concatenate([pose * scale, np.zeros(6)])
+        lbg, ubg = self.lbg.copy(), self.ubg.copy()
+        side = np.array([robot.planning.type2_min, np.inf]) if sign > 0 else np.array([-np.inf, -robot.planning.type2_min])
+        lbg = np.concatenate([lbg, np.full(self.n_idx, side[0])])
+        ubg = np.concatenate([ubg, np.full(self.n_idx, side[1])])
+        t0 = time.perf_counter()
+        out = self.solver(x0=w0 / p, p=p, lbx=lbx / p, ubx=ubx / p, lbg=lbg, ubg=ubg)
+        solve_ms = (time.perf_counter() - t0) * 1e3
+        stats = self.solver.stats()
+        found = bool(stats.get("success", False))
+        vec = np.ravel(out["x"]) * p if found else None
+        sol = Solution(found, float(vec[0]) if vec is not None else math.nan, total0, self.build_ms, solve_ms,
+                       int(stats.get("iter_count", -1)), str(stats.get("return_status", "")))
+        return sol, vec
 
 
 def motion(robot: npl.Robot, vec: np.ndarray, start: Any, goal: Any, mode: str, rate_hz: float,
@@ -252,15 +275,27 @@ def motion(robot: npl.Robot, vec: np.ndarray, start: Any, goal: Any, mode: str, 
     return npl.Samples(t, q, theta, th1, th2, th3)
 
 
+_PROBLEMS: dict[tuple[int, str, int], Problem] = {}
+
+
+def problem(robot: npl.Robot, mode: str, intervals: int = INTERVALS) -> Problem:
+    """The :class:`Problem` of ``robot`` in ``mode``, built on first use and kept."""
+    key = (id(robot), mode, intervals)
+    if key not in _PROBLEMS:
+        _PROBLEMS[key] = Problem(robot, mode, intervals)
+    return _PROBLEMS[key]
+
+
 def reference(robot: npl.Robot, start: Any, goal: Any, mode: str, guesses: list[npl.PlanResult],
               intervals: int = INTERVALS) -> Solution:
     """The shortest of the solutions from each plan in ``guesses`` that the verifier accepts
     (else the shortest found), each checked at every rate of CHECK_RATES_HZ."""
     a, b = kin.as_pose(start, "start"), kin.as_pose(goal, "goal")
     sign = float(np.sign(kin.type2_index(robot, a, mode)))
+    prob = problem(robot, mode, intervals)
     best: Solution | None = None
     for g in guesses:
-        sol, vec = solve(robot, a, b, mode, g, intervals)
+        sol, vec = prob.solve(a, b, g)
         if vec is not None:
             for rate in CHECK_RATES_HZ:
                 rep = npl.verify(robot, motion(robot, vec, a, b, mode, rate, intervals), mode=mode, start=a,
