@@ -86,13 +86,13 @@ def _rate_key(rate: float) -> str:
     return f"{rate:g} Hz"
 
 
-def _legs(robot: npl.Robot, mode: str, q: Any) -> tuple[list[Any], list[Any], Any]:
+def _legs(robot: npl.Robot, sigma: Any, q: Any) -> tuple[list[Any], list[Any], Any]:
     """Joint angles, squared base-to-platform distances (per leg) and the type-2 index at the
-    symbolic pose ``q`` = (x, y, rho phi)."""
+    symbolic pose ``q`` = (x, y, rho phi) and elbow branches ``sigma`` (3,), +1 or -1 (the
+    working mode, symbolic so that one problem serves every mode)."""
     rho = robot.platform_rho_mm
     phi = q[2] / rho
     c, s = ca.cos(phi), ca.sin(phi)
-    sigma = kin.parse_mode(mode)
     theta, dsq, u, e = [], [], [], []
     for i in range(3):
         bx, by = (float(v) for v in robot.platform_xy[i])
@@ -101,7 +101,7 @@ def _legs(robot: npl.Robot, mode: str, q: Any) -> tuple[list[Any], list[Any], An
         d_sq = tx * tx + ty * ty
         l1, l2 = float(robot.l1[i]), float(robot.l2[i])
         cpsi = elbow_cosine(d_sq, l1, l2)
-        spsi = float(sigma[i]) * ca.sqrt(ca.fmax(1.0 - cpsi * cpsi, 1e-12))
+        spsi = sigma[i] * ca.sqrt(ca.fmax(1.0 - cpsi * cpsi, 1e-12))
         ct, st = proximal_direction(tx, ty, cpsi, spsi, l1, l2, d_sq)
         theta.append(ca.atan2(st, ct))
         dsq.append(d_sq)
@@ -111,19 +111,19 @@ def _legs(robot: npl.Robot, mode: str, q: Any) -> tuple[list[Any], list[Any], An
     return theta, dsq, type2_determinant(u, e, rho)
 
 
-def _functions(robot: npl.Robot, mode: str) -> tuple[ca.Function, ca.Function]:
-    """``node(q, q1, q2) -> (theta', theta'', d_sq, index)`` and ``jerk(q, q1, q2, q3) ->
-    theta'''`` (primes: derivatives along the curve, by the Taylor expansion in e)."""
-    q, q1, q2, q3 = (ca.SX.sym(n, 3) for n in ("q", "q1", "q2", "q3"))
+def _functions(robot: npl.Robot) -> tuple[ca.Function, ca.Function]:
+    """``node(q, q1, q2, sigma) -> (theta', theta'', d_sq, index)`` and ``jerk(q, q1, q2, q3,
+    sigma) -> theta'''`` (primes: derivatives along the curve, by the Taylor expansion in e)."""
+    q, q1, q2, q3, sigma = (ca.SX.sym(n, 3) for n in ("q", "q1", "q2", "q3", "sigma"))
     eps = ca.SX.sym("e")
-    theta, dsq, idx = _legs(robot, mode, q + eps * q1 + eps ** 2 / 2 * q2 + eps ** 3 / 6 * q3)
+    theta, dsq, idx = _legs(robot, sigma, q + eps * q1 + eps ** 2 / 2 * q2 + eps ** 3 / 6 * q3)
     th = ca.vertcat(*theta)
     d1 = ca.jacobian(th, eps)
     d2 = ca.jacobian(d1, eps)
     d3 = ca.jacobian(d2, eps)
     at0 = [ca.substitute(x, eps, 0.0) for x in (d1, d2, d3, ca.vertcat(*dsq), idx)]
-    node = ca.Function("node", [q, q1, q2], [at0[0], at0[1], at0[3], at0[4]])
-    jerk = ca.Function("jerk", [q, q1, q2, q3], [at0[2]])
+    node = ca.Function("node", [q, q1, q2, sigma], [at0[0], at0[1], at0[3], at0[4]])
+    jerk = ca.Function("jerk", [q, q1, q2, q3, sigma], [at0[2]])
     return node, jerk
 
 
@@ -144,23 +144,24 @@ def _guess(r: npl.PlanResult, rho: float, n: int) -> tuple[float, np.ndarray, np
 
 
 class Problem:
-    """The free-end-time problem of one robot and working mode, built once (CasADi SX, IPOPT)
-    and solved for any request: the start, goal and type-2 side enter as bounds, the
+    """The free-end-time problem of one robot, built once (CasADi SX, IPOPT) and solved for
+    any request: the start, goal and type-2 side enter as bounds, the working mode and the
     variables' scales (from each request's guess) as parameters.
 
-    The variables are ``w = (T, x, u)`` scaled by ``p``: T (s), the states x (9, n + 1)
-    (q, q', q'' in normalised time, mm and rho rad) and the jerks u (3, n), column-major.
+    The variables are ``w = (T, x, u)`` scaled by ``p[:size]``: T (s), the states x
+    (9, n + 1) (q, q', q'' in normalised time, mm and rho rad) and the jerks u (3, n),
+    column-major; ``p[size:]`` are the elbow branches (3,).
     """
 
-    def __init__(self, robot: npl.Robot, mode: str, intervals: int = INTERVALS,
-                 subpoints: int = SUBPOINTS) -> None:
+    def __init__(self, robot: npl.Robot, intervals: int = INTERVALS, subpoints: int = SUBPOINTS) -> None:
         t0 = time.perf_counter()
-        self.robot, self.mode, self.n = robot, mode, intervals
+        self.robot, self.n = robot, intervals
         n, h = intervals, 1.0 / intervals
-        node, jerk_fn = _functions(robot, mode)
+        node, jerk_fn = _functions(robot)
         self.size = 1 + 9 * (n + 1) + 3 * n
-        ws, p = ca.SX.sym("w", self.size), ca.SX.sym("p", self.size)
-        w = ws * p
+        ws, p = ca.SX.sym("w", self.size), ca.SX.sym("p", self.size + 3)
+        sigma = p[self.size:]
+        w = ws * p[:self.size]
         total = w[0]
         x = ca.reshape(w[1:1 + 9 * (n + 1)], 9, n + 1)
         u = ca.reshape(w[1 + 9 * (n + 1):], 3, n)
@@ -180,12 +181,12 @@ class Problem:
             p1.append(q1[:, :-1] + s * q2[:, :-1] + s ** 2 / 2 * u)
             p2.append(q2[:, :-1] + s * u)
         cq, c1, c2 = (ca.horzcat(*v) for v in (pq, p1, p2))
-        th1, th2, dsq, idx = node(cq, c1, c2)
+        th1, th2, dsq, idx = node(cq, c1, c2, ca.repmat(sigma, 1, cq.shape[1]))
         jq = ca.horzcat(q[:, :-1], *pq[1:], q[:, 1:])
         j1 = ca.horzcat(q1[:, :-1], *p1[1:], q1[:, 1:])
         j2 = ca.horzcat(q2[:, :-1], *p2[1:], q2[:, 1:])
         ju = ca.repmat(u, 1, subpoints + 2)
-        th3 = jerk_fn(jq, j1, j2, ju)
+        th3 = jerk_fn(jq, j1, j2, ju, ca.repmat(sigma, 1, jq.shape[1]))
         lim = robot.limits
         vmax, amax, jmax = (np.asarray(v, dtype=float) * LIMIT_FACTOR for v in (
             lim.max_velocity_rad_s, lim.max_acceleration_rad_s2, lim.max_jerk_rad_s3))
@@ -211,15 +212,15 @@ class Problem:
                                                                 "max_iter": MAX_ITER, "tol": TOL}})
         self.build_ms = (time.perf_counter() - t0) * 1e3
 
-    def solve(self, start: Any, goal: Any, guess: npl.PlanResult) -> tuple[Solution, np.ndarray | None]:
-        """One request, started from ``guess`` (a plan of it): the :class:`Solution` (not yet
-        verified) and the solution's vector (T, then the states (9, n + 1) and the jerks
-        (3, n), column-major), None when IPOPT failed."""
+    def solve(self, start: Any, goal: Any, mode: str, guess: npl.PlanResult) -> tuple[Solution, np.ndarray | None]:
+        """One request in ``mode``, started from ``guess`` (a plan of it): the
+        :class:`Solution` (not yet verified) and the solution's vector (T, then the states
+        (9, n + 1) and the jerks (3, n), column-major), None when IPOPT failed."""
         robot, n = self.robot, self.n
         rho = robot.platform_rho_mm
         a, b = kin.as_pose(start, "start"), kin.as_pose(goal, "goal")
         scale = np.array([1.0, 1.0, rho])
-        sign = float(np.sign(kin.type2_index(robot, a, self.mode)))
+        sign = float(np.sign(kin.type2_index(robot, a, mode)))
         total0, x0, u0 = _guess(guess, rho, n)
         w0 = np.concatenate([[total0], np.ravel(x0, "F"), np.ravel(u0, "F")])
         xs = np.maximum(np.max(np.abs(x0), axis=1), 1.0)
@@ -235,7 +236,8 @@ class Problem:
         lbg = np.concatenate([lbg, np.full(self.n_idx, side[0])])
         ubg = np.concatenate([ubg, np.full(self.n_idx, side[1])])
         t0 = time.perf_counter()
-        out = self.solver(x0=w0 / p, p=p, lbx=lbx / p, ubx=ubx / p, lbg=lbg, ubg=ubg)
+        out = self.solver(x0=w0 / p, p=np.concatenate([p, kin.parse_mode(mode)]), lbx=lbx / p, ubx=ubx / p,
+                          lbg=lbg, ubg=ubg)
         solve_ms = (time.perf_counter() - t0) * 1e3
         stats = self.solver.stats()
         found = bool(stats.get("success", False))
@@ -275,14 +277,14 @@ def motion(robot: npl.Robot, vec: np.ndarray, start: Any, goal: Any, mode: str, 
     return npl.Samples(t, q, theta, th1, th2, th3)
 
 
-_PROBLEMS: dict[tuple[int, str, int], Problem] = {}
+_PROBLEMS: dict[tuple[int, int], Problem] = {}
 
 
-def problem(robot: npl.Robot, mode: str, intervals: int = INTERVALS) -> Problem:
-    """The :class:`Problem` of ``robot`` in ``mode``, built on first use and kept."""
-    key = (id(robot), mode, intervals)
+def problem(robot: npl.Robot, intervals: int = INTERVALS) -> Problem:
+    """The :class:`Problem` of ``robot``, built on first use and kept."""
+    key = (id(robot), intervals)
     if key not in _PROBLEMS:
-        _PROBLEMS[key] = Problem(robot, mode, intervals)
+        _PROBLEMS[key] = Problem(robot, intervals)
     return _PROBLEMS[key]
 
 
@@ -292,10 +294,10 @@ def reference(robot: npl.Robot, start: Any, goal: Any, mode: str, guesses: list[
     (else the shortest found), each checked at every rate of CHECK_RATES_HZ."""
     a, b = kin.as_pose(start, "start"), kin.as_pose(goal, "goal")
     sign = float(np.sign(kin.type2_index(robot, a, mode)))
-    prob = problem(robot, mode, intervals)
+    prob = problem(robot, intervals)
     best: Solution | None = None
     for g in guesses:
-        sol, vec = prob.solve(a, b, g)
+        sol, vec = prob.solve(a, b, mode, g)
         if vec is not None:
             for rate in CHECK_RATES_HZ:
                 rep = npl.verify(robot, motion(robot, vec, a, b, mode, rate, intervals), mode=mode, start=a,
