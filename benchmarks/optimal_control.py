@@ -75,6 +75,7 @@ class Solution:
     status: str
     accepted: dict[str, bool] = field(default_factory=dict)     # rate -> npl.verify ok
     broken: dict[str, list[str]] = field(default_factory=dict)  # rate -> constraints broken
+    all_solve_ms: float = math.nan                               # every guess's solve together
 
     @property
     def ok(self) -> bool:
@@ -111,9 +112,52 @@ def _legs(robot: npl.Robot, sigma: Any, q: Any) -> tuple[list[Any], list[Any], A
     return theta, dsq, type2_determinant(u, e, rho)
 
 
+def _dot(a: tuple[Any, Any], b: tuple[Any, Any]) -> Any:
+    return a[0] * b[0] + a[1] * b[1]
+
+
 def _functions(robot: npl.Robot) -> tuple[ca.Function, ca.Function]:
     """``node(q, q1, q2, sigma) -> (theta', theta'', d_sq, index)`` and ``jerk(q, q1, q2, q3,
-    sigma) -> theta'''`` (primes: derivatives along the curve, by the Taylor expansion in e)."""
+    sigma) -> theta'''`` (primes: derivatives along the curve), by the closed-form chain rule
+    of :func:`needleplan.kinematics.joint_path_derivatives` (differentiating each leg's
+    closure ``t.t - 2 l1 t.e + l1**2 - l2**2 = 0``), written in CasADi. It is several times
+    smaller than the Taylor form of :func:`_taylor_functions`, which cross-checks it
+    (:func:`chain_rule_gap`)."""
+    q, q1, q2, q3, sigma = (ca.SX.sym(n, 3) for n in ("q", "q1", "q2", "q3", "sigma"))
+    rho = robot.platform_rho_mm
+    phi, w1, w2, w3 = q[2] / rho, q1[2] / rho, q2[2] / rho, q3[2] / rho
+    c, s = ca.cos(phi), ca.sin(phi)
+    theta, dsq, idx = _legs(robot, sigma, q)
+    d1, d2, d3 = [], [], []
+    for i in range(3):
+        bx, by = (float(v) for v in robot.platform_xy[i])
+        r = (c * bx - s * by, s * bx + c * by)                 # Rot(phi) b_i
+        rp = (-r[1], r[0])
+        tx, ty = q[0] + r[0] - float(robot.base_xy[i, 0]), q[1] + r[1] - float(robot.base_xy[i, 1])
+        t = (tx, ty)
+        t1 = (q1[0] + w1 * rp[0], q1[1] + w1 * rp[1])
+        t2 = (q2[0] + w2 * rp[0] - w1 ** 2 * r[0], q2[1] + w2 * rp[1] - w1 ** 2 * r[1])
+        t3 = tuple(q3[k] + w3 * rp[k] - 3 * w1 * w2 * r[k] - w1 ** 3 * rp[k] for k in range(2))
+        l1 = float(robot.l1[i])
+        e = (ca.cos(theta[i]), ca.sin(theta[i]))
+        ep = (-e[1], e[0])
+        a, cc = _dot(t, e), _dot(t, ep)
+        den = l1 * cc
+        v = (_dot(t1, t) - l1 * _dot(t1, e)) / den
+        acc = (_dot(t1, t1) + _dot(t, t2) - l1 * (_dot(t2, e) + 2 * v * _dot(t1, ep) - v ** 2 * a)) / den
+        jk = (3 * _dot(t1, t2) + _dot(t, t3) - l1 * (_dot(t3, e) + 3 * v * _dot(t2, ep) + 3 * acc * _dot(t1, ep)
+                                                    - 3 * v ** 2 * _dot(t1, e) - 3 * v * acc * a - v ** 3 * cc)) / den
+        d1.append(v)
+        d2.append(acc)
+        d3.append(jk)
+    node = ca.Function("node", [q, q1, q2, sigma], [ca.vertcat(*d1), ca.vertcat(*d2), ca.vertcat(*dsq), idx])
+    jerk = ca.Function("jerk", [q, q1, q2, q3, sigma], [ca.vertcat(*d3)])
+    return node, jerk
+
+
+def _taylor_functions(robot: npl.Robot) -> tuple[ca.Function, ca.Function]:
+    """The same functions as :func:`_functions` by the Taylor expansion of theta(q(tau + e))
+    in e (nested derivatives in e at e = 0): exact, and independent of the closed form."""
     q, q1, q2, q3, sigma = (ca.SX.sym(n, 3) for n in ("q", "q1", "q2", "q3", "sigma"))
     eps = ca.SX.sym("e")
     theta, dsq, idx = _legs(robot, sigma, q + eps * q1 + eps ** 2 / 2 * q2 + eps ** 3 / 6 * q3)
@@ -296,8 +340,10 @@ def reference(robot: npl.Robot, start: Any, goal: Any, mode: str, guesses: list[
     sign = float(np.sign(kin.type2_index(robot, a, mode)))
     prob = problem(robot, intervals)
     best: Solution | None = None
+    spent = 0.0
     for g in guesses:
         sol, vec = prob.solve(a, b, mode, g)
+        spent += sol.solve_ms
         if vec is not None:
             for rate in CHECK_RATES_HZ:
                 rep = npl.verify(robot, motion(robot, vec, a, b, mode, rate, intervals), mode=mode, start=a,
@@ -307,12 +353,39 @@ def reference(robot: npl.Robot, start: Any, goal: Any, mode: str, guesses: list[
         if best is None or (sol.ok, -sol.duration_s) > (best.ok, -best.duration_s):
             best = sol
     assert best is not None
+    best.all_solve_ms = spent
     return best
 
 
 def has_objective() -> bool:
     """Whether this needleplan's PlanOptions has an ``objective`` field."""
     return "objective" in {f.name for f in dataclasses.fields(npl.PlanOptions)}
+
+
+def chain_rule_gap(robot: npl.Robot, points: int = 200, seed: int = 3) -> float:
+    """Largest difference between the closed-form and the Taylor-form joint derivatives
+    (first to third, relative to their magnitude plus one) over random poses and curve
+    derivatives in every mode, at reachable poses (reach margins >= 5 mm)."""
+    rng = np.random.default_rng(seed)
+    closed, taylor = _functions(robot), _taylor_functions(robot)
+    rho = robot.platform_rho_mm
+    poses = rng.uniform([-100, -100, -0.8], [100, 100, 0.8], (4 * points, 3))
+    poses = poses[np.min(kin.reach_margins(robot, poses), axis=1) >= 5.0][:points]   # away from type 1
+    points = len(poses)
+    q = poses * np.array([1.0, 1.0, rho])
+    d = [rng.normal(0.0, 50.0, (points, 3)) for _ in range(3)]
+    worst = 0.0
+    for mode in kin.MODES:
+        sig = np.tile(kin.parse_mode(mode).astype(float), (points, 1)).T
+        args = [q.T, d[0].T, d[1].T, sig]
+        jargs = [q.T, d[0].T, d[1].T, d[2].T, sig]
+        got = [closed[0].map(points)(*args), taylor[0].map(points)(*args)]
+        pairs = [(np.array(got[0][k]), np.array(got[1][k])) for k in (0, 1)]
+        pairs.append((np.array(closed[1].map(points)(*jargs)), np.array(taylor[1].map(points)(*jargs))))
+        for x, y in pairs:
+            ok = np.isfinite(x) & np.isfinite(y)
+            worst = max(worst, float(np.max(np.abs(x - y)[ok] / (np.abs(y[ok]) + 1.0))))
+    return worst
 
 
 def plan_or_none(robot: npl.Robot, start: Any, goal: Any, mode: str,
