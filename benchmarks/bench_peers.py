@@ -154,10 +154,12 @@ def measure(pairs: int = 20, short: int = 15, reference: bool = True, log: Any =
     fast, fast_name = time_options()
     have_ompl = ompl_pipeline.available()
     build_s = math.nan
+    gap = math.nan
     if reference:
         t0 = time.perf_counter()
         optimal_control.problem(robot)
         build_s = time.perf_counter() - t0
+        gap = optimal_control.chain_rule_gap(robot)
     per: list[dict[str, Outcome | None]] = []
     for i, req in enumerate(reqs):
         smooth, r_smooth = run_needleplan(robot, req, None)
@@ -174,7 +176,7 @@ def measure(pairs: int = 20, short: int = 15, reference: bool = True, log: Any =
                          for r in reqs],
             "outcomes": [{m: (None if o is None else o.__dict__) for m, o in row.items()} for row in per],
             "summary": summary(reqs, per), "time_option": fast_name, "ompl_missing": have_ompl,
-            "reference_build_s": build_s, "requests_s": t_requests, "wall_s": time.perf_counter() - t_start,
+            "reference_build_s": build_s, "chain_rule_gap": gap, "requests_s": t_requests, "wall_s": time.perf_counter() - t_start,
             "counts": {k: sum(r.kind == k for r in reqs) for k in ("seed", "pair", "short")}}
 
 
@@ -213,6 +215,32 @@ def summary(reqs: list[Request], per: list[dict[str, Outcome | None]]) -> dict[s
                         for k in kinds},
         }
     return out
+
+
+def note(f: dict[str, Any]) -> str:
+    """One line for the benchmark's notes: ratios per kind of request, what the invalid
+    trajectories broke, and the section's time."""
+    parts = []
+    for method, s in f["summary"].items():
+        kinds = []
+        for kind, r in s["by_kind"].items():
+            ref, smooth = r["vs_reference"], r["vs_smooth"]
+            if ref or smooth:
+                kinds.append(f"{kind} " + " and ".join(
+                    f"{x['median']:.3f}/{x['max']:.3f} vs {who}" for x, who in ((ref, "reference"), (smooth, "smooth"))
+                    if x))
+        broken: dict[str, int] = {}
+        for row in f["outcomes"]:
+            o = row.get(method)
+            for c in (o or {}).get("broken", []):
+                broken[c] = broken.get(c, 0) + 1
+        why = ", ".join(f"{c} on {n}" for c, n in sorted(broken.items()))
+        parts.append(f"{method}: " + "; ".join(kinds) + (f"; broken: {why}" if why else ""))
+    build = f["reference_build_s"]
+    tail = (f" The reference's problem was built once in {build:.1f} s; its closed-form chain rule agrees with the "
+            f"Taylor form to {f['chain_rule_gap']:.1e}." if not math.isnan(build) else "")
+    return (f"Peers, duration ratios (median/max) per kind of request: " + " | ".join(parts)
+            + f". The section took {f['wall_s']:.0f} s (requests generated in {f['requests_s']:.1f} s)." + tail)
 
 
 def main() -> None:

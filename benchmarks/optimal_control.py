@@ -55,6 +55,10 @@ CHECK_RATES_HZ = (1000.0, 100.0)
 #: IPOPT's iteration limit and tolerance.
 MAX_ITER = 1000
 TOL = 1e-7
+#: IPOPT's first barrier parameter: small, as the start (a plan) is feasible and near the
+#: optimum (the default 0.1 lets the barrier of the thousands of limit rows outweigh the
+#: duration, and IPOPT lengthens the motion)
+MU_INIT = 1e-3
 #: End pose within this of the request (mm, rho rad) is taken as the request (an equality
 #: constraint of the problem, met to IPOPT's tolerance).
 SNAP_MM = 1e-6
@@ -253,7 +257,8 @@ class Problem:
                                    np.tile(hi, dsq.shape[1])])
         self.solver = ca.nlpsol("reference", "ipopt", {"x": ws, "p": p, "f": total / p[0], "g": g},
                                 {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes",
-                                                                "max_iter": MAX_ITER, "tol": TOL}})
+                                                                "max_iter": MAX_ITER, "tol": TOL,
+                                                                "mu_init": MU_INIT}})
         self.build_ms = (time.perf_counter() - t0) * 1e3
 
     def solve(self, start: Any, goal: Any, mode: str, guess: npl.PlanResult) -> tuple[Solution, np.ndarray | None]:

@@ -2,7 +2,7 @@
 
 Run from the repository root::
 
-    python benchmarks/run_all.py [--quick] [--out benchmarks/RESULTS.md] [--json figures.json]
+    python benchmarks/run_all.py [--quick] [--no-peers] [--out benchmarks/RESULTS.md] [--json figures.json]
                                  [--readme README.md --readme benchmarks/README.md]
 
 One process runs the in-process benchmarks one after another (IK, workspace, planner, insertion)
@@ -14,7 +14,10 @@ Markdown table (what, figure, goal, baseline/ratio, status) is printed and writt
 under a header with the UTC date, the machine, the versions and this command. ``--readme`` (repeatable) also
 replaces the block between ``<!-- bench-table:begin -->`` and ``<!-- bench-table:end -->`` in that
 file. ``--quick`` runs small counts for a smoke test (well under a minute); the figures are then
-noisier, but the table has the same rows.
+noisier, but the table has the same rows. The peers section (benchmarks/bench_peers.py: OMPL +
+TOPP-RA and the optimal-control reference on the same requests) takes minutes; ``--no-peers``
+skips it, ``--quick`` runs it without the reference, and without the bench extra its OMPL rows
+say "not measured".
 
 The exit status is 1 when a benchmark raised (its rows then say ERROR), else 0: a goal that is
 missed is a figure, not a failure.
@@ -52,6 +55,7 @@ import bench_batch  # noqa: E402
 import bench_ik  # noqa: E402
 import bench_insertion  # noqa: E402
 import bench_motion  # noqa: E402
+import bench_peers  # noqa: E402
 import bench_plan  # noqa: E402
 import bench_timing  # noqa: E402
 import bench_workspace  # noqa: E402
@@ -76,6 +80,11 @@ ROWS = (
     "Duration / TOPP-RA optimum, short moves",
     "Duration / TOPP-RA optimum, short moves the jerk limits allow under 1.3",
     "Duration / jerk-limited optimum",
+    "Peers: needleplan, smooth objective",
+    "Peers: needleplan, time objective",
+    "Peers: OMPL RRTConnect + TOPP-RA",
+    "Peers: OMPL RRTConnect + TOPP-RA, stretched for jerk",
+    "Peers: optimal-control reference",
     "Option minimum_time=True",
     "Time law, one limit raised",
     "Time law, jerk limit 100 times",
@@ -102,7 +111,7 @@ COUNTS = {
     "ws_repeat": (20, 3), "ws_port_step": (6, 15), "ws_port_repeat": (3, 1),
     "plan_repeats": (30, 5), "pairs": (60, 4), "topp_pairs": (20, 4), "short_moves": (30, 3), "cli_repeats": (5, 3),
     "ins_repeats": (15, 3), "motion_repeats": (30, 4), "monotonicity": (200, 6), "branch_limit_sets": (4, 0),
-    "anim_repeats": (3, 1), "batch_requests": (1000, 40),
+    "anim_repeats": (3, 1), "batch_requests": (1000, 40), "peer_pairs": (20, 0), "peer_short": (15, 1),
 }
 
 
@@ -412,6 +421,48 @@ def time_law_rows(mono: dict[str, Any], jerk: dict[str, Any] | None, br: dict[st
     return rows
 
 
+PEER_LABELS = {
+    "needleplan smooth": "Peers: needleplan, smooth objective",
+    "needleplan time": "Peers: needleplan, time objective",
+    "OMPL + TOPP-RA": "Peers: OMPL RRTConnect + TOPP-RA",
+    "OMPL + TOPP-RA stretched": "Peers: OMPL RRTConnect + TOPP-RA, stretched for jerk",
+    "reference": "Peers: optimal-control reference",
+}
+TIME_GOAL = 1.05                 # issue 16: the time objective within 5 % of the reference
+
+
+def _ratio(r: dict[str, float] | None) -> str:
+    return "—" if r is None else f"median {r['median']:.3f}, max {r['max']:.3f} ({r['n']})"
+
+
+def peers_rows(f: dict[str, Any] | None, skipped: str) -> list[Row]:
+    """One row per method: valid / run, planning time, duration ratios; ``skipped`` says why
+    a method was not measured."""
+    methods = {} if f is None else f["summary"]
+    c = {} if f is None else f["counts"]
+    what = (f"({c.get('seed', 0)} seed moves, {c.get('pair', 0)} connected-but-not-straight pairs, "
+            f"{c.get('short', 0)} short moves; verified at 1 kHz, jerk included)")
+    rows = []
+    for method, name in PEER_LABELS.items():
+        s = methods.get(method)
+        text = name
+        if method == "needleplan time" and f is not None and "minimum_time" in f["time_option"]:
+            text += ' (objective="time" not in this needleplan yet: PlanOptions(minimum_time=True))'
+        goal = f"≤ {TIME_GOAL:g} × reference" if method == "needleplan time" else "none set"
+        if s is None:
+            why = skipped or (f["ompl_missing"] if method.startswith("OMPL") else "not run")
+            rows.append(Row(text, "not measured", goal, why, "not measured"))
+            continue
+        ran = "seed moves and pairs" if method == "reference" else "every request"
+        figure = f"{s['valid']}/{s['ran']} valid ({ran}); {s['time_ms_median']:,.0f} ms median"
+        ratios = f"duration / reference {_ratio(s['vs_reference'])}; / needleplan smooth {_ratio(s['vs_smooth'])}"
+        verdict = "info"
+        if method == "needleplan time" and s["vs_reference"] is not None:
+            verdict = status(s["vs_reference"]["max"], TIME_GOAL)
+        rows.append(Row(f"{text} {what}", figure, goal, ratios, verdict))
+    return rows
+
+
 def error_rows(labels: tuple[str, ...], exc: BaseException) -> list[Row]:
     msg = f"{type(exc).__name__}: {exc}".replace("|", "/").replace("\n", " ")[:160]
     return [Row(label, "—", "—", msg, "ERROR") for label in labels]
@@ -422,7 +473,7 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
+def run(quick: bool, with_peers: bool = True) -> tuple[list[Row], dict[str, Any], list[str]]:
     k = {name: pair[1 if quick else 0] for name, pair in COUNTS.items()}
     rows: list[Row] = []
     figures: dict[str, Any] = {"counts": k}
@@ -561,6 +612,14 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
     def batch() -> list[Row]:
         return batch_rows(figures.setdefault("batch", bench_batch.measure(k["batch_requests"], _CALLER_ENV)))
 
+    def peers() -> list[Row]:
+        if not with_peers:
+            return peers_rows(None, "skipped (--no-peers)")
+        reference = not quick            # its problem takes seconds to build and each solve seconds
+        f = figures["peers"] = bench_peers.measure(k["peer_pairs"], k["peer_short"], reference, log=_log)
+        notes.append(bench_peers.note(f))
+        return peers_rows(f, "" if reference else "skipped with --quick (seconds per solve)")
+
     def labels(*starts: str) -> tuple[str, ...]:
         return tuple(label(x) for x in starts)
 
@@ -589,6 +648,8 @@ def run(quick: bool) -> tuple[list[Row], dict[str, Any], list[str]]:
     section("jerk-limited optimum", labels("Duration / TOPP-RA optimum, short moves",
                                            "Duration / TOPP-RA optimum, short moves the jerk limits allow under 1.3",
                                            "Duration / jerk-limited optimum"), references)
+    # after every timing of needleplan's own: IPOPT runs for minutes
+    section("peers", tuple(PEER_LABELS.values()), peers)
     # subprocesses on both cores: last, so that they disturb no in-process timing
     section("batch (subprocesses)", labels("Batch, 2 workers / 1 worker throughput"), batch)
     rss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -615,6 +676,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="small counts, for a smoke test (under a minute)")
     ap.add_argument("--out", default=os.path.join("benchmarks", "RESULTS.md"), help="Markdown file to write")
+    ap.add_argument("--no-peers", action="store_true",
+                    help="skip the peers section (OMPL + TOPP-RA and the optimal-control reference: minutes)")
     ap.add_argument("--json", help="also write the raw figures to this JSON file")
     ap.add_argument("--readme", action="append", default=[],
                     help="replace the bench-table block of this Markdown file with the table (repeatable)")
@@ -624,7 +687,7 @@ def main() -> None:
     load0 = os.getloadavg()
     started = datetime.datetime.now(datetime.UTC)
     busy0, own0, t0 = _busy_cpu_s(), _own_cpu_s(), time.perf_counter()
-    rows, figures, notes = run(args.quick)
+    rows, figures, notes = run(args.quick, not args.no_peers)
     wall = time.perf_counter() - t0
     others = (_busy_cpu_s() - busy0) - (_own_cpu_s() - own0)   # CPU s other processes used meanwhile
     load1 = os.getloadavg()
