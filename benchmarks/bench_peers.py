@@ -239,7 +239,7 @@ def note(f: dict[str, Any]) -> str:
     build = f["reference_build_s"]
     tail = (f" The reference's problem was built once in {build:.1f} s; its closed-form chain rule agrees with the "
             f"Taylor form to {f['chain_rule_gap']:.1e}." if not math.isnan(build) else "")
-    return (f"Peers, duration ratios (median/max) per kind of request: " + " | ".join(parts)
+    return ("Peers, duration ratios (median/max) per kind of request: " + " | ".join(parts)
             + f". The section took {f['wall_s']:.0f} s (requests generated in {f['requests_s']:.1f} s)." + tail)
 
 

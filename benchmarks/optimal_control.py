@@ -27,11 +27,9 @@ needleplan never imports it, and it needs nothing beyond needleplan's own depend
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
-from types import SimpleNamespace
 from typing import Any
 
 import casadi as ca
@@ -39,8 +37,12 @@ import numpy as np
 
 import needleplan as npl
 from needleplan import kinematics as kin
-from needleplan.errors import InfeasibleError
-from needleplan.kinematics.formulas import elbow_cosine, platform_point, proximal_direction, type2_determinant
+from needleplan.kinematics.formulas import (
+    elbow_cosine,
+    platform_point,
+    proximal_direction,
+    type2_determinant,
+)
 from needleplan.samples import sample_times
 
 #: Intervals of constant pose jerk.
@@ -62,8 +64,6 @@ MU_INIT = 1e-3
 #: End pose within this of the request (mm, rho rad) is taken as the request (an equality
 #: constraint of the problem, met to IPOPT's tolerance).
 SNAP_MM = 1e-6
-CASADI_OPS = SimpleNamespace(sin=ca.sin, cos=ca.cos, sqrt=ca.sqrt, atan2=ca.atan2, fmin=ca.fmin,
-                             fmax=ca.fmax, fabs=ca.fabs)
 
 
 @dataclass
@@ -362,11 +362,6 @@ def reference(robot: npl.Robot, start: Any, goal: Any, mode: str, guesses: list[
     return best
 
 
-def has_objective() -> bool:
-    """Whether this needleplan's PlanOptions has an ``objective`` field."""
-    return "objective" in {f.name for f in dataclasses.fields(npl.PlanOptions)}
-
-
 def chain_rule_gap(robot: npl.Robot, points: int = 200, seed: int = 3) -> float:
     """Largest difference between the closed-form and the Taylor-form joint derivatives
     (first to third, relative to their magnitude plus one) over random poses and curve
@@ -391,12 +386,3 @@ def chain_rule_gap(robot: npl.Robot, points: int = 200, seed: int = 3) -> float:
             ok = np.isfinite(x) & np.isfinite(y)
             worst = max(worst, float(np.max(np.abs(x - y)[ok] / (np.abs(y[ok]) + 1.0))))
     return worst
-
-
-def plan_or_none(robot: npl.Robot, start: Any, goal: Any, mode: str,
-                 options: npl.PlanOptions | None) -> npl.PlanResult | None:
-    """needleplan's plan of the request with ``options``, None when it refuses."""
-    try:
-        return npl.plan(robot, start, goal, mode=mode, options=options)
-    except InfeasibleError:
-        return None
