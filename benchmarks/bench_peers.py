@@ -250,7 +250,7 @@ def main() -> None:
     ap.add_argument("--no-reference", action="store_true", help="skip the optimal-control reference")
     ap.add_argument("--json", help="write the outcomes and the summary to this file")
     args = ap.parse_args()
-    f = measure(args.pairs, args.short, not args.no_reference, log=print)
+    f = measure(args.pairs, args.short, not args.no_reference, log=lambda s: print(s, flush=True))
     print(json.dumps(f["summary"], indent=2, default=str))
     print(f"wall {f['wall_s']:.0f} s (reference build {f['reference_build_s']:.0f} s)")
     if args.json:

@@ -4,25 +4,30 @@ motion can be at all under the joint limits and needleplan's rules, whatever the
     minimise T  over the pose q(t) = (x, y, rho phi) (mm), its jerk piecewise constant on
     :data:`INTERVALS` equal intervals (the control), q, q_dot, q_ddot continuous,
     from the start to the goal at rest at both ends,
-    and at every node (every interval boundary and :data:`SUBPOINTS` points inside each):
+    and at every constraint point (every interval boundary and :data:`SUBPOINTS` points
+    inside each):
       every joint's |theta_dot| <= v_max, |theta_ddot| <= a_max, |theta_dddot| <= j_max
       (the chain rule through the analytic IK in the working mode; the jerk on either side
-      of a boundary), every leg's reach margin >= ``robot.planning.reach_margin_mm`` and
-      the type-2 index on the start's side with |index| >= ``robot.planning.type2_min``.
+      of a boundary; each limit times :data:`LIMIT_FACTOR`), every leg's reach margin
+      >= ``robot.planning.reach_margin_mm`` and the type-2 index on the start's side with
+      |index| >= ``robot.planning.type2_min``.
 
-Written with CasADi's Opti in normalised time tau = t / T (the dynamics are then linear
-and T appears only in the limits: |theta'| <= v_max T, |theta''| <= a_max T**2,
-|theta'''| <= j_max T**3, primes in tau), solved by IPOPT and started from a needleplan plan
-of the same request (its poses and their derivatives at the nodes). The joint derivatives
-come from the Taylor expansion of theta(q(tau + e)) in e, so the chain rule is exact. The
-leg formulas are needleplan's shared ones (:mod:`needleplan.kinematics.formulas`, with
-CasADi's operations); the solution is judged by the independent verifier ``npl.verify``
-on the exact piecewise-cubic motion sampled at 100 Hz and at 1 kHz (numpy kinematics, joint
-derivatives by :func:`needleplan.kinematics.joint_path_derivatives`).
+Written as one CasADi SX problem per robot (:class:`Problem`, built once: the working mode
+is a parameter, the start, goal and type-2 side are bounds) in normalised time tau = t / T
+(the dynamics are then linear and T appears only in the limits: |theta'| <= v_max T,
+|theta''| <= a_max T**2, |theta'''| <= j_max T**3, primes in tau), solved by IPOPT and
+started from needleplan plans of the same request (their poses and derivatives at the
+nodes). The joint derivatives follow the closed-form chain rule, cross-checked against the
+Taylor expansion of theta(q(tau + e)) in e (:func:`chain_rule_gap`). The leg formulas are
+needleplan's shared ones (:mod:`needleplan.kinematics.formulas`, with CasADi's operations);
+the solution is judged by the independent verifier ``npl.verify`` on the exact
+piecewise-cubic motion sampled at 1 kHz and at 100 Hz (numpy kinematics, joint derivatives
+by :func:`needleplan.kinematics.joint_path_derivatives`).
 
-It is a local optimum from that start, and the limits are imposed at the nodes only (the
-samples in between are the verifier's business): a reference, not a bound. Benchmark-only;
-needleplan never imports it, and it needs nothing beyond needleplan's own dependencies.
+It is a local optimum from those starts, and the limits are imposed at the constraint points
+only (the samples in between are the verifier's business): a reference, not a bound.
+Benchmark-only; needleplan never imports it, and it needs nothing beyond needleplan's own
+dependencies (CasADi with IPOPT).
 """
 
 from __future__ import annotations

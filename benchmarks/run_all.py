@@ -450,7 +450,12 @@ def peers_rows(f: dict[str, Any] | None, skipped: str) -> list[Row]:
             text += ' (objective="time" not in this needleplan yet: PlanOptions(minimum_time=True))'
         goal = f"≤ {TIME_GOAL:g} × reference" if method == "needleplan time" else "none set"
         if s is None:
-            why = skipped or (f["ompl_missing"] if method.startswith("OMPL") else "not run")
+            if f is None:
+                why = skipped
+            elif method.startswith("OMPL"):
+                why = f["ompl_missing"] or "not run"
+            else:
+                why = skipped or "not run"
             rows.append(Row(text, "not measured", goal, why, "not measured"))
             continue
         ran = "seed moves and pairs" if method == "reference" else "every request"
@@ -618,7 +623,7 @@ def run(quick: bool, with_peers: bool = True) -> tuple[list[Row], dict[str, Any]
         reference = not quick            # its problem takes seconds to build and each solve seconds
         f = figures["peers"] = bench_peers.measure(k["peer_pairs"], k["peer_short"], reference, log=_log)
         notes.append(bench_peers.note(f))
-        return peers_rows(f, "" if reference else "skipped with --quick (seconds per solve)")
+        return peers_rows(f, "" if reference else "skipped with --quick (its solves take seconds each)")
 
     def labels(*starts: str) -> tuple[str, ...]:
         return tuple(label(x) for x in starts)
