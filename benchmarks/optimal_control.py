@@ -10,7 +10,8 @@ motion can be at all under the joint limits and needleplan's rules, whatever the
       (the chain rule through the analytic IK in the working mode; the jerk on either side
       of a boundary; each limit times :data:`LIMIT_FACTOR`), every leg's reach margin
       >= ``robot.planning.reach_margin_mm`` and the type-2 index on the start's side with
-      |index| >= ``robot.planning.type2_min``.
+      |index| >= ``robot.planning.type2_min`` (each plus a slack, :data:`REACH_SLACK_MM`,
+      :data:`TYPE2_SLACK`).
 
 Written as one CasADi SX problem per robot (:class:`Problem`, built once: the working mode
 is a parameter, the start, goal and type-2 side are bounds) in normalised time tau = t / T
@@ -57,10 +58,14 @@ SUBPOINTS = 3
 #: The joint limits the problem imposes, as a fraction of the robot's: the limits hold at
 #: the constraint points only, and this leaves room for the samples between them.
 LIMIT_FACTOR = 0.99
+#: Likewise, the reach margin and the type-2 bound the problem imposes exceed the robot's by
+#: these (mm; index units).
+REACH_SLACK_MM = 0.5
+TYPE2_SLACK = 0.02
 #: Sampling rates (Hz) at which the verifier judges each solution; the first decides.
 CHECK_RATES_HZ = (1000.0, 100.0)
 #: IPOPT's iteration limit and tolerance.
-MAX_ITER = 1000
+MAX_ITER = 400
 TOL = 1e-7
 #: IPOPT's first barrier parameter: small, as the start (a plan) is feasible and near the
 #: optimum (the default 0.1 lets the barrier of the thousands of limit rows outweigh the
@@ -248,8 +253,9 @@ class Problem:
         for d, lm, k in ((th1, vmax, 1), (th2, amax, 2), (th3, jmax, 3)):
             scaled = d / ca.repmat(ca.DM(lm), 1, d.shape[1])
             rows += [ca.vec(scaled) - total ** k, ca.vec(scaled) + total ** k]
-        lo = (np.abs(robot.l1 - robot.l2) + robot.planning.reach_margin_mm) ** 2
-        hi = (robot.l1 + robot.l2 - robot.planning.reach_margin_mm) ** 2
+        margin = robot.planning.reach_margin_mm + REACH_SLACK_MM
+        lo = (np.abs(robot.l1 - robot.l2) + margin) ** 2
+        hi = (robot.l1 + robot.l2 - margin) ** 2
         g = ca.vertcat(ca.vec(dyn), rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], ca.vec(dsq), ca.vec(idx))
         m1, m3 = th1.numel(), th3.numel()
         self.n_dyn, self.n_idx = dyn.numel(), idx.numel()
@@ -286,7 +292,8 @@ class Problem:
         for row, pose in ((0, a), (n, b)):                 # at the pose, at rest
             x_lo[row] = x_hi[row] = np.concatenate([pose * scale, np.zeros(6)])
         lbg, ubg = self.lbg.copy(), self.ubg.copy()
-        side = np.array([robot.planning.type2_min, np.inf]) if sign > 0 else np.array([-np.inf, -robot.planning.type2_min])
+        bound = robot.planning.type2_min + TYPE2_SLACK
+        side = np.array([bound, np.inf]) if sign > 0 else np.array([-np.inf, -bound])
         lbg = np.concatenate([lbg, np.full(self.n_idx, side[0])])
         ubg = np.concatenate([ubg, np.full(self.n_idx, side[1])])
         t0 = time.perf_counter()
