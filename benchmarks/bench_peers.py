@@ -5,14 +5,15 @@ for the jerk limit) and the free-end-time optimal-control reference
 
 The requests (default robot, the working mode fixed for every method):
 
-* the seed move (0, 0, 0) -> (60 mm, 60 mm, 30 deg) in +++ and in ++-;
+* the reference move (0, 0, 0) -> (60 mm, 60 mm, 30 deg) in +++ and in ++-;
 * connected-but-not-straight pairs (:func:`moves.hard_pairs`, seed 7);
 * short moves of 5-20 mm in x-y (:func:`short_requests`, seed 13), in the mode that
   needleplan's automatic choice picks.
 
 Every trajectory is judged by the independent verifier ``npl.verify`` at 1 kHz, jerk
-included, in the request's mode and type-2 side. The reference runs on the seed move and the
-pairs only (each solve takes seconds); its problem is built once for all of them.
+included, in the request's mode and type-2 side. The optimal-control reference runs on the
+reference move and the pairs only (each solve takes seconds); its problem is built once for
+all of them.
 
 Run alone (from the repository root)::
 
@@ -41,15 +42,15 @@ import needleplan as npl
 from needleplan import kinematics as kin
 from needleplan.errors import InfeasibleError, InputError
 
-SEED_MOVE = ((0.0, 0.0, 0.0), (60.0, 60.0, 30.0))        # mm, mm, deg
-SEED_MODES = ("+++", "++-")
+REFERENCE_MOVE = ((0.0, 0.0, 0.0), (60.0, 60.0, 30.0))        # mm, mm, deg
+REFERENCE_MODES = ("+++", "++-")
 METHODS = ("needleplan smooth", "needleplan time", "OMPL + TOPP-RA", "OMPL + TOPP-RA stretched", "reference")
 VERIFY_HZ = 1000.0
 
 
 @dataclass
 class Request:
-    kind: str                     # "seed", "pair" or "short"
+    kind: str                     # "ref_move" (the reference move), "pair" or "short"
     start: np.ndarray             # (3,) mm, mm, rad
     goal: np.ndarray
     mode: str
@@ -94,9 +95,10 @@ def short_requests(robot: npl.Robot, count: int, seed: int = 13) -> list[Request
 
 
 def requests(robot: npl.Robot, pairs: int, short: int) -> list[Request]:
-    """The seed move in each of SEED_MODES, then ``pairs`` hard pairs, then ``short`` short moves."""
-    a, b = (npl.Pose.from_deg(*p).as_array() for p in SEED_MOVE)
-    out = [Request("seed", a, b, m) for m in SEED_MODES]
+    """The reference move in each of REFERENCE_MODES, then ``pairs`` hard pairs, then ``short``
+    short moves."""
+    a, b = (npl.Pose.from_deg(*p).as_array() for p in REFERENCE_MOVE)
+    out = [Request("ref_move", a, b, m) for m in REFERENCE_MODES]
     out += [Request("pair", s, g, m) for s, g, m in hard_pairs(robot, pairs)]
     return out + short_requests(robot, short)
 
@@ -177,7 +179,7 @@ def measure(pairs: int = 20, short: int = 15, reference: bool = True, log: Any =
             "outcomes": [{m: (None if o is None else o.__dict__) for m, o in row.items()} for row in per],
             "summary": summary(reqs, per), "time_option": fast_name, "ompl_missing": have_ompl,
             "reference_build_s": build_s, "chain_rule_gap": gap, "requests_s": t_requests, "wall_s": time.perf_counter() - t_start,
-            "counts": {k: sum(r.kind == k for r in reqs) for k in ("seed", "pair", "short")}}
+            "counts": {k: sum(r.kind == k for r in reqs) for k in ("ref_move", "pair", "short")}}
 
 
 def _ratios(per: list[dict[str, Outcome | None]], method: str, against: str,
@@ -197,7 +199,7 @@ def summary(reqs: list[Request], per: list[dict[str, Outcome | None]]) -> dict[s
     duration ratios against the reference and needleplan's smooth objective, overall and per
     kind of request."""
     out: dict[str, Any] = {}
-    kinds = ("seed", "pair", "short")
+    kinds = ("ref_move", "pair", "short")
     for method in METHODS:
         ran = [row[method] for row in per if row.get(method) is not None]
         if not ran:

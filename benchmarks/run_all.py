@@ -440,7 +440,7 @@ def peers_rows(f: dict[str, Any] | None, skipped: str) -> list[Row]:
     a method was not measured."""
     methods = {} if f is None else f["summary"]
     c = {} if f is None else f["counts"]
-    what = (f"({c.get('seed', 0)} seed moves, {c.get('pair', 0)} connected-but-not-straight pairs, "
+    what = (f"({c.get('ref_move', 0)} reference moves, {c.get('pair', 0)} connected-but-not-straight pairs, "
             f"{c.get('short', 0)} short moves; verified at 1 kHz, jerk included)")
     rows = []
     for method, name in PEER_LABELS.items():
@@ -458,7 +458,7 @@ def peers_rows(f: dict[str, Any] | None, skipped: str) -> list[Row]:
                 why = skipped or "not run"
             rows.append(Row(text, "not measured", goal, why, "not measured"))
             continue
-        ran = "seed moves and pairs" if method == "reference" else "every request"
+        ran = "reference moves and pairs" if method == "reference" else "every request"
         figure = f"{s['valid']}/{s['ran']} valid ({ran}); {s['time_ms_median']:,.0f} ms median"
         ratios = f"duration / reference {_ratio(s['vs_reference'])}; / needleplan smooth {_ratio(s['vs_smooth'])}"
         verdict = "info"

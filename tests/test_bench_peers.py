@@ -31,7 +31,7 @@ def test_peers_run_without_the_bench_extra() -> None:
     assert done.returncode == 0, done.stderr[-3000:]
     out = json.loads(done.stdout.splitlines()[-1])
     assert out["missing"] == "ompl and toppra not installed: pip install -e '.[bench]'"
-    assert out["counts"] == {"seed": 2, "pair": 0, "short": 1}
+    assert out["counts"] == {"ref_move": 2, "pair": 0, "short": 1}
     assert set(out["summary"]) == {"needleplan smooth", "needleplan time"}
     for method in ("needleplan smooth", "needleplan time"):
         s = out["summary"][method]
