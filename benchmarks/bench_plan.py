@@ -121,9 +121,16 @@ def run_child(cmd: list[str], env: dict[str, str] | None = None) -> dict[str, ob
 
 
 def cli_runs(repeats: int = 5, env: dict[str, str] | None = None) -> dict[str, object]:
-    """Wall time and peak memory of the CLI plan over ``repeats`` fresh processes, against a bare
-    interpreter start (``python -c pass``) run the same way."""
+    """Wall time and peak memory of the CLI plan over ``repeats`` fresh processes (after one
+    untimed run that writes the byte code), against a bare interpreter start (``python -c
+    pass``) run the same way."""
     cmd = cli_command()
+    # as on an installed package, the modules' byte code exists: one untimed run writes it
+    # (an environment with PYTHONDONTWRITEBYTECODE would otherwise compile every module in
+    # every timed run)
+    first = dict(os.environ if env is None else env)
+    first.pop("PYTHONDONTWRITEBYTECODE", None)
+    run_child(cmd, first)
     runs = [run_child(cmd, env) for _ in range(repeats)]
     bare = [run_child([sys.executable, "-c", "pass"], env) for _ in range(repeats)]
     return {"command": " ".join(["needleplan", *CLI_ARGS]) if cmd[0].endswith("needleplan") else " ".join(cmd),
