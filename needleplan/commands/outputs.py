@@ -356,3 +356,17 @@ def motion_summary(motion: Any, samples: Samples, files: dict[str, str], headlin
     for attr, path in files.items():
         lines.append(f"  wrote {path} ({attr.replace('_', ' ')})")
     return "\n".join(lines)
+
+
+def emit_motion(args: Any, result: Any, rate_hz: float, paths: dict[str, str], topts: TrajectoryOutputs,
+                headline: str) -> None:
+    """Write a motion's outputs (``retime``, ``stop``) and print its ``--json`` report or its
+    summary under ``headline``. ``rate_hz``: the asked rate (lowered for a long motion)."""
+    rate = common.output_rate(result.duration_s, rate_hz)     # a long motion: sparser, not millions of rows
+    samples = result.sample_rate(rate)
+    figures = render_figures(result, paths)
+    files = write_outputs(paths, samples, figures, result, topts)
+    if args.json:
+        common.emit_json(args, motion_report(result, samples, rate, files))
+    else:
+        print(motion_summary(result, samples, files, headline))

@@ -41,14 +41,7 @@ def run(args: argparse.Namespace) -> int:
     robot = common.load_robot(args.robot) if args.robot is not None else None
     motion = load_plan(args.plan.strip(), robot)
     result = retime(motion, scaling)
-    rate = common.output_rate(result.duration_s, rate)     # a long motion: sparser, not millions of rows
-    samples = result.sample_rate(rate)
-    figures = outputs.render_figures(result, paths)
-    files = outputs.write_outputs(paths, samples, figures, result, topts)
-    if args.json:
-        common.emit_json(args, outputs.motion_report(result, samples, rate, files))
-    else:
-        print(outputs.motion_summary(result, samples, files,
-                                     f"re-timed: {motion.duration_s:.3f} s -> {result.duration_s:.3f} s "
-                                     f"({result.duration_s / motion.duration_s if motion.duration_s else 1.0:.4g} times)"))
+    outputs.emit_motion(args, result, rate, paths, topts,
+                        f"re-timed: {motion.duration_s:.3f} s -> {result.duration_s:.3f} s "
+                        f"({result.duration_s / motion.duration_s if motion.duration_s else 1.0:.4g} times)")
     return 0

@@ -50,14 +50,7 @@ def run(args: argparse.Namespace) -> int:
     if not 0.0 <= at <= motion.duration_s:
         raise InputError(f"--at: {at:g} s is outside the plan (0 to {motion.duration_s:.6g} s)")
     result = stop(motion, at)
-    rate = common.output_rate(result.duration_s, rate)     # a long motion: sparser, not millions of rows
-    samples = result.sample_rate(rate)
-    figures = outputs.render_figures(result, paths)
-    files = outputs.write_outputs(paths, samples, figures, result, topts)
-    if args.json:
-        common.emit_json(args, outputs.motion_report(result, samples, rate, files))
-    else:
-        print(outputs.motion_summary(result, samples, files,
-                                     f"stopped: at t = {at:g} s of {motion.duration_s:.3f} s, at rest "
-                                     f"{result.duration_s:.3f} s later"))
+    outputs.emit_motion(args, result, rate, paths, topts,
+                        f"stopped: at t = {at:g} s of {motion.duration_s:.3f} s, at rest "
+                        f"{result.duration_s:.3f} s later")
     return 0
