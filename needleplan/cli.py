@@ -80,7 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (the console script passes it to sys.exit)."""
     args_in = sys.argv[1:] if argv is None else list(argv)
     wants_json = "--json" in args_in
-    with _sigterm_raises():
+    with _signals_raise():
         try:
             code = _run(args_in, wants_json)
             sys.stdout.flush()
@@ -144,21 +144,58 @@ def _json_error(status: str, command: str | None, error: str, reason: str, viola
     print_json(doc)
 
 
+#: How often a signal that came during an import is looked at again, s.
+_DEFER_S = 0.01
+
+
+def _importing(frame: Any) -> bool:
+    """Whether ``frame`` or a caller of it is importing a module."""
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib._bootstrap"):
+            return True
+        frame = frame.f_back
+    return False
+
+
 @contextmanager
-def _sigterm_raises() -> Iterator[None]:
-    """SIGTERM raises :class:`Terminated` while the CLI runs (main thread only)."""
+def _signals_raise() -> Iterator[None]:
+    """SIGTERM raises :class:`Terminated` and SIGINT KeyboardInterrupt while the CLI runs
+    (main thread only), each once no module is being imported: an exception raised inside
+    an extension module's initialisation (ruckig, casadi and matplotlib are imported on
+    first use) fails the import ("initialization failed") or aborts the process. A signal
+    that comes during an import is raised when the import is done (SIGALRM looks again
+    every ``_DEFER_S``)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    pending: list[BaseException] = []
 
-    def handler(signum: int, frame: object) -> None:
-        raise Terminated()
+    def deliver(frame: Any) -> None:
+        if _importing(frame):
+            signal.setitimer(signal.ITIMER_REAL, _DEFER_S)
+            return
+        exc = pending.pop()
+        pending.clear()
+        raise exc
 
-    previous = signal.signal(signal.SIGTERM, handler)
+    def on_signal(signum: int, frame: Any) -> None:
+        pending.append(Terminated() if signum == signal.SIGTERM else KeyboardInterrupt())
+        deliver(frame)
+
+    def on_alarm(signum: int, frame: Any) -> None:
+        if pending:
+            deliver(frame)
+
+    wanted = [(signal.SIGTERM, on_signal), (signal.SIGALRM, on_alarm)]
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:     # a background job keeps ignoring it
+        wanted.append((signal.SIGINT, on_signal))
+    previous = {s: signal.signal(s, h) for s, h in wanted}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        for s, h in previous.items():
+            signal.signal(s, h)
 
 
 def _one_line(exc: BaseException) -> str:

@@ -130,3 +130,36 @@ def test_a_terminated_batch_leaves_the_previous_results(tmp_path: Path) -> None:
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=120) == 128 + signal.SIGTERM
     assert contents(out) == before
+
+
+_IMPORT_KILL = """
+import os, signal, sys, time
+sys.path.insert(0, sys.argv[1])
+import needleplan.cli as cli
+try:
+    with cli._signals_raise():
+        import kills_itself          # sends SIGTERM (or SIGINT) to this process while it is imported
+        print("imported", kills_itself.DONE, flush=True)
+        time.sleep(5.0)
+        print("not interrupted", flush=True)
+except (cli.Terminated, KeyboardInterrupt) as exc:
+    print("raised", type(exc).__name__, flush=True)
+"""
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+def test_a_signal_during_an_import_is_raised_once_the_import_is_done(sig: str, tmp_path: Path) -> None:
+    # ruckig, casadi and matplotlib are imported on first use; an exception raised inside an
+    # extension module's initialisation failed the import ("initialization failed", exit 1)
+    # or aborted the process
+    (tmp_path / "kills_itself.py").write_text(
+        "import os, signal, time\n"
+        f"os.kill(os.getpid(), signal.{sig})\n"
+        "t = time.perf_counter()\n"
+        "while time.perf_counter() - t < 0.1:\n"
+        "    sum(range(100))          # Python code runs here, so a handler would run here too\n"
+        "DONE = True\n")
+    done = subprocess.run([sys.executable, "-c", _IMPORT_KILL, str(tmp_path)], capture_output=True, text=True,
+                          timeout=60, env={**os.environ, "PYTHONPATH": str(REPO)})
+    expected = "Terminated" if sig == "SIGTERM" else "KeyboardInterrupt"
+    assert done.stdout.split("\n")[:2] == ["imported True", f"raised {expected}"], (done.stdout, done.stderr)

@@ -5,6 +5,7 @@ step."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -240,6 +241,43 @@ def test_the_vectorised_phase_plane_equals_the_loop(n: int, seed: int) -> None:
     loop = phase_plane.optimal_speed_loop(u, cap, lo, slope, hi)
     np.testing.assert_allclose(phase_plane.optimal_speed(u, cap, lo, slope, hi), loop, rtol=1e-8,
                                atol=1e-12 * float(np.max(loop, initial=1.0)))
+
+
+def test_the_acceleration_share_search_looks_below_a_plateau() -> None:
+    # T + tau constant above a0 (no share binds there), with its optimum well below: the
+    # search must not stop on the plateau
+    a0, best = 0.6, 0.15
+
+    def evaluate(alpha: float) -> tuple[float, float]:
+        a = min(alpha, a0)
+        return 1.0 + (math.log(a / best)) ** 2, 0.0
+
+    chosen = phase_plane.choose_alpha(evaluate)
+    assert evaluate(chosen)[0] <= 1.01 * evaluate(best)[0], chosen
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2 ** 31 - 1), joint=st.integers(0, 2), factor=st.floats(1.5, 20.0))
+def test_raising_one_acceleration_limit_never_slows_the_phase_plane_law(seed: int, joint: int, factor: float) -> None:
+    # with a share of each limit, a raised limit made every other coordinate use less
+    # (the window is set by the largest acceleration / jerk ratio)
+    rng = np.random.default_rng(seed)
+    q = np.stack([rng.uniform(-40.0, 40.0, 3) * [1.0, 1.0, 0.005] for _ in range(3)])
+    path = Path(polyline_control_points(q, 10))
+    u = np.linspace(0.0, path.spans, 200)
+    assume(np.min(kin.reach_margins(SEED, path.evaluate(u))) > 6.0)
+    assume(np.all(kin.type2_index(SEED, path.evaluate(u), "+++") > 0.3))
+    acc = np.array(SEED.limits.max_acceleration_rad_s2) * rng.uniform(0.5, 2.0, 3)
+    jerk = np.array(SEED.limits.max_jerk_rad_s3) * rng.uniform(0.5, 2.0, 3)
+    raised = acc.copy()
+    raised[joint] *= factor
+
+    def duration(a: np.ndarray) -> float:
+        limits = dataclasses.replace(SEED.limits, max_acceleration_rad_s2=tuple(a), max_jerk_rad_s3=tuple(jerk))
+        problem = TimingProblem.create(dataclasses.replace(SEED, limits=limits), path, "+++")
+        return phase_plane.PhasePlane().propose(problem, None).law.duration_s
+
+    assert duration(raised) <= 1.01 * duration(acc)
 
 
 def test_the_box_filter_averages_the_acceleration_over_its_window() -> None:

@@ -1,7 +1,10 @@
 """The CasADi NLP that plans a platform path: built once per (robot, size), solved many times.
 
 Decision variables: the interior control points Q[1..n-2] of a clamped cubic B-spline
-(:mod:`needleplan.path`); Q[0] and Q[n-1] are the start and goal (parameters). The analytic
+(:mod:`needleplan.path`); Q[0] and Q[n-1] are the start and goal (parameters). The poses at
+the collocation points are variables too, tied to the control points by linear equalities
+(``c = B Q``): each nonlinear row below then depends on three variables, which keeps the
+derivatives sparse (faster to build and to evaluate; the solutions are the same). The analytic
 IK of :mod:`needleplan.kinematics` gives the constraints at ``M`` collocation points per
 knot span (the end points excluded: they are checked before any optimisation):
 
@@ -162,6 +165,67 @@ def leg_terms(robot: Robot, i: int, x: Any, y: Any, cos_phi: Any, sin_phi: Any, 
     return px, py, d_sq, ux, uy
 
 
+def _point_function(robot: Robot, limited: list[bool], slots: int) -> Any:
+    """The rows and cost terms of one collocation pose, as a CasADi function
+    ``(pose (3), p[6:18] (12), slot numbers (slots * SLOT_WIDTH)) -> (d_sq (3), type-2 row,
+    joint rows (one per limited joint), guard row, slot rows (slots), clearance cost, the
+    proximal directions (6))``; p as :meth:`PathNLP.parameters`."""
+    import casadi as ca
+
+    ops = casadi_ops()
+    pose = ca.SX.sym("pose", 3)
+    prm = ca.SX.sym("prm", 12)
+    slot_par = ca.SX.sym("slot", slots * SLOT_WIDTH)
+    x, y, phi = pose[0], pose[1], pose[2]
+    sigma, t2sign = prm[0:3], prm[3]
+    plane_n, plane_c, guard_pt = prm[4:6], prm[6], prm[7:9]
+    ref_c, ref_s = ca.cos(prm[9:12]), ca.sin(prm[9:12])
+    l1, l2 = robot.l1, robot.l2
+    m_soft = robot.planning.reach_margin_mm + REACH_SOFT_MM
+    t_soft = robot.planning.type2_min + TYPE2_SOFT
+    cphi, sphi = ops.cos(phi), ops.sin(phi)
+    u_dist, e_vec, dirs, elbows, d_sqs, joint = [], [], [], [], [], []
+    clear: Any = 0
+    for i in range(3):
+        px, py, d_sq, ux, uy = leg_terms(robot, i, x, y, cphi, sphi, sigma[i], ops)
+        dirs += [ux, uy]
+        mx, my = robot.base_xy[i, 0] + l1[i] * ux, robot.base_xy[i, 1] + l1[i] * uy
+        elbows.append((mx, my))
+        u_dist.append(((px - mx) / l2[i], (py - my) / l2[i]))
+        e_vec.append((px - x, py - y))
+        d_sqs.append(d_sq)
+        d = ops.sqrt(d_sq + EPS_SQRT)
+        outer, inner = kin.reach_terms(d, l1[i], l2[i], ops)
+        clear += _soft_hinge_sq(m_soft - outer, 1.0, ops) + _soft_hinge_sq(m_soft - inner, 1.0, ops)
+        if limited[i]:
+            cm, sm = ref_c[i], ref_s[i]
+            joint.append(ops.atan2(cm * uy - sm * ux, cm * ux + sm * uy))
+    gx, gy = kin.platform_point(x, y, cphi, sphi, guard_pt[0], guard_pt[1])
+    guard = plane_n[0] * gx + plane_n[1] * gy - plane_c
+    idx = kin.type2_determinant(u_dist, e_vec, robot.platform_rho_mm)
+    clear += (W_TYPE2 / W_REACH) * _soft_hinge_sq(t_soft - t2sign * idx, 0.02, ops)
+    rows = [slot_residual([slot_par[j * SLOT_WIDTH + w] for w in range(SLOT_WIDTH)], elbows, x, y, cphi, sphi)
+            for j in range(slots)]
+    return ca.Function("point", [pose, prm, slot_par],
+                       [ca.vertcat(*d_sqs), t2sign * idx, ca.vertcat(*joint), guard, ca.vertcat(*rows), clear,
+                        ca.vertcat(*dirs)])
+
+
+def _directions_function(robot: Robot) -> Any:
+    """The proximal links' unit directions at a pose, as a CasADi function
+    ``(pose (3), sigma (3)) -> (6,)``."""
+    import casadi as ca
+
+    ops = casadi_ops()
+    pose, sigma = ca.SX.sym("pose", 3), ca.SX.sym("sigma", 3)
+    cphi, sphi = ops.cos(pose[2]), ops.sin(pose[2])
+    dirs = []
+    for i in range(3):
+        _, _, _, ux, uy = leg_terms(robot, i, pose[0], pose[1], cphi, sphi, sigma[i], ops)
+        dirs += [ux, uy]
+    return ca.Function("directions", [pose, sigma], [ca.vertcat(*dirs)])
+
+
 def casadi_ops() -> SimpleNamespace:
     import casadi as ca
 
@@ -187,7 +251,6 @@ class PathNLP:
         self.size = size
         self.slots = int(slots)
         self._lock = threading.Lock()
-        ops = casadi_ops()
         n = size.n_ctrl
         rho = robot.platform_rho_mm
         self._rho = rho
@@ -196,18 +259,23 @@ class PathNLP:
         # start(3), goal(3), sigma(3), type-2 sign(1), guard normal(2), offset(1), point(2),
         # start joint angles(3)
         par = ca.SX.sym("p", N_PARAMS)
-        start, goal, sigma, t2sign = par[0:3], par[3:6], par[6:9], par[9]
-        plane_n, plane_c, guard_pt = par[10:12], par[12], par[13:15]
-        ref_c, ref_s = ca.cos(par[15:18]), ca.sin(par[15:18])
-        n_slot_par = size.collocation_u().size * self.slots * SLOT_WIDTH
+        start, goal, sigma = par[0:3], par[3:6], par[6:9]
+        u_c = size.collocation_u()
+        ncol = u_c.size
+        n_slot_par = ncol * self.slots * SLOT_WIDTH
         slot_par = ca.SX.sym("s", n_slot_par)
         rows = [start.T] + [z[3 * j: 3 * j + 3].T for j in range(n - 2)] + [goal.T]
         q = ca.vertcat(*rows)             # (n, 3)
-
-        u_c = size.collocation_u()
-        bmat = ca.DM(basis_matrix(n, u_c))
-        c = ca.mtimes(bmat, q)            # (C, 3) collocation poses
-        ncol = u_c.size
+        # The collocation poses are variables of their own, tied to the control points by
+        # linear equalities: every nonlinear row then depends on one pose (three variables),
+        # so the derivatives CasADi builds and IPOPT evaluates are sparse; written in the
+        # control points, each row would depend on twelve and the Hessian be dense.
+        cvar = ca.SX.sym("c", ncol * 3)
+        c = ca.reshape(cvar, 3, ncol).T   # (C, 3) collocation poses
+        c_of_q = ca.mtimes(ca.DM(basis_matrix(n, u_c)), q)
+        limited = [robot.limits.position_limited(i) for i in range(3)]
+        point = _point_function(robot, limited, self.slots)
+        ends = _directions_function(robot)
 
         g_reach: list[Any] = []
         g_guard: list[Any] = []
@@ -216,56 +284,31 @@ class PathNLP:
         g_slot: list[Any] = []
         cost_joint: Any = 0
         cost_clear: Any = 0
-        l1, l2 = robot.l1, robot.l2
-        limited = [robot.limits.position_limited(i) for i in range(3)]
-        m_soft = robot.planning.reach_margin_mm + REACH_SOFT_MM
-        t_soft = robot.planning.type2_min + TYPE2_SOFT
+        l1 = robot.l1
         # start, collocation points, goal: the joint-motion term runs over all of them,
         # the constraints over the collocation points only (the ends are fixed).
-        points = [(start[0], start[1], start[2])] + [(c[k, 0], c[k, 1], c[k, 2]) for k in range(ncol)] \
-            + [(goal[0], goal[1], goal[2])]
         # the extra end points constrain only: the objective sees the regular points, so that
         # they do not reshape the path
-        extra = {k + 1 for k in range(ncol) if size.is_end_point(float(u_c[k]))}
-        prev_dir: list[tuple[Any, Any]] | None = None
-        for k, (x, y, phi) in enumerate(points):
-            constrained = 0 < k < len(points) - 1
-            counts = k not in extra
-            cphi, sphi = ops.cos(phi), ops.sin(phi)
-            u_dist, e_vec, dirs, elbows = [], [], [], []
-            for i in range(3):
-                px, py, d_sq, ux, uy = leg_terms(robot, i, x, y, cphi, sphi, sigma[i], ops)
-                dirs.append((ux, uy))
-                if not constrained:
-                    continue
-                mx, my = robot.base_xy[i, 0] + l1[i] * ux, robot.base_xy[i, 1] + l1[i] * uy
-                elbows.append((mx, my))
-                u_dist.append(((px - mx) / l2[i], (py - my) / l2[i]))
-                e_vec.append((px - x, py - y))
+        prev_dir: Any = ends(start, sigma)
+        for k in range(ncol + 1):
+            if k == ncol:
+                dirs = ends(goal, sigma)
+            else:
+                sp = slot_par[k * self.slots * SLOT_WIDTH: (k + 1) * self.slots * SLOT_WIDTH]
+                d_sq, t2, joint, guard_row, slot_rows, clear, dirs = point(c[k, :].T, par[6:18], sp)
                 g_reach.append(d_sq)
-                d = ops.sqrt(d_sq + EPS_SQRT)
-                outer, inner = kin.reach_terms(d, l1[i], l2[i], ops)
-                if counts:
-                    cost_clear += _soft_hinge_sq(m_soft - outer, 1.0, ops) + _soft_hinge_sq(m_soft - inner, 1.0, ops)
-                if limited[i]:
-                    cm, sm = ref_c[i], ref_s[i]
-                    g_joint.append(ops.atan2(cm * uy - sm * ux, cm * ux + sm * uy))
-            if constrained:
-                gx, gy = kin.platform_point(x, y, cphi, sphi, guard_pt[0], guard_pt[1])
-                g_guard.append(plane_n[0] * gx + plane_n[1] * gy - plane_c)
-                idx = kin.type2_determinant(u_dist, e_vec, rho)
-                g_t2.append(t2sign * idx)
-                if counts:
-                    cost_clear += (W_TYPE2 / W_REACH) * _soft_hinge_sq(t_soft - t2sign * idx, 0.02, ops)
-                for j in range(self.slots):
-                    off = ((k - 1) * self.slots + j) * SLOT_WIDTH
-                    sp = [slot_par[off + w] for w in range(SLOT_WIDTH)]
-                    g_slot.append(slot_residual(sp, elbows, x, y, cphi, sphi))
-            if not counts:
-                continue
-            if prev_dir is not None:
-                for i in range(3):
-                    cost_joint += (l1[i] ** 2) * ((dirs[i][0] - prev_dir[i][0]) ** 2 + (dirs[i][1] - prev_dir[i][1]) ** 2)
+                g_t2.append(t2)
+                g_guard.append(guard_row)
+                if any(limited):
+                    g_joint.append(joint)
+                if self.slots:
+                    g_slot.append(slot_rows)
+                if size.is_end_point(float(u_c[k])):
+                    continue
+                cost_clear += clear
+            for i in range(3):
+                cost_joint += (l1[i] ** 2) * ((dirs[2 * i] - prev_dir[2 * i]) ** 2
+                                              + (dirs[2 * i + 1] - prev_dir[2 * i + 1]) ** 2)
             prev_dir = dirs
 
         # Derivative control points dq_j = 3 (Q[j+1] - Q[j]) / den_j, den_j = t[j+4] - t[j+1],
@@ -284,11 +327,12 @@ class PathNLP:
         g_step_xy = dq[:, 0] ** 2 + dq[:, 1] ** 2
         g_step_rot = dq[:, 2] ** 2
         g = ca.vertcat(*g_reach, *g_t2, *g_joint, g_step_xy, g_step_rot, *g_guard, *g_slot)
-        self._n_joint = len(g_joint)
+        self._n_joint = sum(limited) * ncol
         self._limited = np.array(limited)
-        self._n_guard = len(g_guard)
+        self._n_guard = ncol
         self._n_step = n - 1
         self._n_slot_par = n_slot_par
+        self._n_tie = 3 * ncol
         par = ca.vertcat(par, slot_par)
         opts: dict[str, Any] = {
             "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
@@ -301,8 +345,14 @@ class PathNLP:
             # IPOPT's adaptive default on the benchmark's moves, as many planned)
             "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-2,
         }
-        self._solver = ca.nlpsol("path_nlp", "ipopt", {"x": z, "p": par, "f": cost, "g": g}, opts)
-        self._g_fun = ca.Function("g", [z, par], [g, cost])
+        tie = cvar - ca.reshape(c_of_q.T, ncol * 3, 1)
+        self._solver = ca.nlpsol("path_nlp", "ipopt", {"x": ca.vertcat(z, cvar), "p": par, "f": cost,
+                                                         "g": ca.vertcat(g, tie)}, opts)
+        lifted = ca.Function("g_lifted", [z, cvar, par], [g, cost])
+        self._colloc = ca.Function("colloc", [z, par], [ca.reshape(c_of_q.T, ncol * 3, 1)])
+        zs, ps = ca.SX.sym("z", z.numel()), ca.SX.sym("p", par.numel())
+        g_z, cost_z = lifted(zs, self._colloc(zs, ps), ps)
+        self._g_fun = ca.Function("g", [zs, ps], [g_z, cost_z])
 
     @property
     def constraints(self) -> Any:
@@ -394,11 +444,13 @@ class PathNLP:
                                "ill-posed bounds", 0, 0.0, float("inf"))
         t0 = time.perf_counter()
         with self._lock:
-            res = self._solver(x0=x0, p=par, lbg=lbg, ubg=ubg)
+            w0 = np.concatenate([x0, np.asarray(self._colloc(x0, par)).ravel()])
+            tie = np.zeros(self._n_tie)
+            res = self._solver(x0=w0, p=par, lbg=np.concatenate([lbg, tie]), ubg=np.concatenate([ubg, tie]))
             stats = self._solver.stats()
         ms = (time.perf_counter() - t0) * 1e3
-        z = np.asarray(res["x"]).ravel()
-        g = np.asarray(res["g"]).ravel()
+        z = np.asarray(res["x"]).ravel()[: x0.size]
+        g = np.asarray(self._g_fun(z, par)[0]).ravel()
         viol = float(np.max(np.concatenate([[0.0], lbg - g, g - ubg])))
         status = str(stats.get("return_status", "unknown"))
         # A primal-feasible last iterate is a usable path even when IPOPT stopped before

@@ -27,7 +27,7 @@ dominated by the jerk limit the ruckig sections and the minimum-time NLP do bett
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -52,8 +52,10 @@ VELOCITY_SHARE = 0.995
 JERK_CRUISE_SHARE = 0.5
 #: Share of each jerk limit the filter's ramps may use.
 JERK_FILTER_SHARE = 0.9
-#: Largest number of bisection steps for the filter's window, and its relative precision.
-TAU_STEPS = 10
+#: Largest number of search rounds for the filter's window, windows tried per round, and
+#: the relative precision.
+TAU_STEPS = 6
+TAU_PER_ROUND = 8
 TAU_RTOL = 2e-3
 #: Grid points per knot span of the path.
 PER_SPAN = 16
@@ -301,7 +303,7 @@ class ConstantAcceleration:
 
 def filter_window(law: ConstantAcceleration, d1: np.ndarray, d2: np.ndarray, jerk: np.ndarray) -> float:
     """The shortest window tau over which no coordinate's acceleration changes by more than
-    ``JERK_FILTER_SHARE J tau`` (geometric bisection between sure bounds).
+    ``JERK_FILTER_SHARE J tau`` (a geometric search between sure bounds, several windows at once).
 
     Each coordinate's acceleration ``d1 u_ddot + d2 u_dot**2`` is taken linear over each
     interval (its end values), so the largest change over a window is found where either
@@ -325,20 +327,27 @@ def filter_window(law: ConstantAcceleration, d1: np.ndarray, d2: np.ndarray, jer
 
     at_edges = acc_at(edges)
 
-    def fits(tau: float) -> bool:
-        return bool(np.max(np.abs(acc_at(edges - tau) - at_edges)) <= tau
-                    and np.max(np.abs(acc_at(edges + tau) - at_edges)) <= tau)
+    def fits(taus: np.ndarray) -> np.ndarray:
+        """Whether each window (K,) keeps the budget, shape (K,): all windows in one pass."""
+        shifted = (edges[None, :] + np.concatenate([-taus, taus])[:, None]).ravel()
+        change = np.abs(acc_at(shifted).reshape(jerk.size, 2 * taus.size, -1) - at_edges[:, None, :])
+        worst = np.max(change, axis=(0, 2))
+        return np.maximum(worst[: taus.size], worst[taus.size:]) <= taus
 
     peak = float(np.max(np.abs(at_edges)))
     jump = float(np.max(np.maximum(np.abs(acc_start[0]), np.abs(acc_end[-1]))))
     lo, hi = max(jump, 1e-9 * total), max(2.0 * peak, 2e-9 * total)   # hi always fits
-    if fits(lo):
+    if fits(np.array([lo]))[0]:
         return lo
     for _ in range(TAU_STEPS):
         if hi <= lo * (1.0 + TAU_RTOL):
             break
-        mid = math.sqrt(lo * hi)
-        lo, hi = (lo, mid) if fits(mid) else (mid, hi)
+        # TAU_PER_ROUND windows between the bounds, geometrically spaced: the smallest that
+        # fits is the new upper bound, the one below it the new lower bound
+        grid = np.geomspace(lo, hi, TAU_PER_ROUND + 2)[1:-1]
+        ok = np.flatnonzero(fits(grid))
+        k = int(ok[0]) if ok.size else grid.size
+        lo, hi = (float(grid[k - 1]) if k > 0 else lo), (float(grid[k]) if k < grid.size else hi)
     return hi
 
 
@@ -359,24 +368,23 @@ class PhasePlane(Generator):
         d3_abs[PER_SPAN::PER_SPAN][: spans - 1] = np.maximum(d3_abs[PER_SPAN::PER_SPAN][: spans - 1], np.abs(d3_left))
         d3_abs = np.maximum(d3_abs, np.maximum(np.vstack([d3_abs[1:], d3_abs[-1:]]), np.vstack([d3_abs[:1], d3_abs[:-1]])))
         vcap = velocity_caps(d1, d3_abs, VELOCITY_SHARE * lim.velocity, lim.jerk)
-        lo1, slope, hi1 = interval_bounds(u, d1, d2, lim.acceleration)
-        acap1 = acceleration_cap(lo1, slope, hi1)
+        bounds = _ShareBounds(u, d1, d2, lim.acceleration, lim.jerk)
         tried: dict[float, tuple[ConstantAcceleration, float]] = {}
 
         def evaluate(alpha: float) -> tuple[float, float]:
             """(T(alpha), tau(alpha)), s; (inf, inf) where the phase plane fails."""
             if alpha not in tried:
-                # the acceleration bounds and their pairwise cap scale with alpha
-                cap = np.append(np.minimum(vcap[:-1], alpha * acap1), 0.0)
+                lo, slope, hi, acap = bounds(alpha)
+                cap = np.append(np.minimum(vcap[:-1], acap), 0.0)
                 try:
-                    law = ConstantAcceleration(u, optimal_speed(u, cap, alpha * lo1, slope, alpha * hi1))
+                    law = ConstantAcceleration(u, optimal_speed(u, cap, lo, slope, hi))
                 except NoProposal:
                     return math.inf, math.inf
                 tried[alpha] = (law, filter_window(law, d1, d2, lim.jerk))
             law, tau = tried[alpha]
             return law.duration_s, tau
 
-        best_alpha = choose_alpha(evaluate)
+        best_alpha = choose_alpha(evaluate, bounds.breakpoints)
         if best_alpha not in tried:
             raise NoProposal("phase plane: the speed bound reaches zero inside the path")
         law, tau = tried[best_alpha]
@@ -384,13 +392,55 @@ class PhasePlane(Generator):
         # the cap dips: time again under the cap eroded by the distance a window covers.
         eroded = erode(u, vcap, np.append(law.v0, 0.0) * tau / 2.0)
         if np.any(eroded < vcap * (1.0 - 1e-6)):
-            cap = np.append(np.minimum(eroded[:-1], best_alpha * acap1), 0.0)
+            lo, slope, hi, acap = bounds(best_alpha)
+            cap = np.append(np.minimum(eroded[:-1], acap), 0.0)
             try:
-                again = ConstantAcceleration(u, optimal_speed(u, cap, best_alpha * lo1, slope, best_alpha * hi1))
+                again = ConstantAcceleration(u, optimal_speed(u, cap, lo, slope, hi))
                 law, tau = again, filter_window(again, d1, d2, lim.jerk)
             except NoProposal:
                 pass
         return Proposal(self.name, Reparam.identity(law.u_end), law.filtered(tau))
+
+
+class _ShareBounds:
+    """The acceleration bounds of each grid interval (:func:`interval_bounds`) and their
+    pairwise cap (:func:`acceleration_cap`) for an acceleration share alpha.
+
+    Coordinate i may use ``min(A_i, alpha s J_i)``, with ``s = max_i(A_i / J_i)`` (s): a
+    share of the time constant rather than of each limit. The filter's window grows with
+    every coordinate's ``acceleration / J_i``, so the coordinate with the largest ratio sets
+    it; with a share of each limit, raising one coordinate's acceleration limit would force
+    a smaller share on all the others and make the move slower. Where every ratio is the
+    same this is alpha A, and the bounds at alpha 1 are scaled.
+    """
+
+    def __init__(self, u: np.ndarray, d1: np.ndarray, d2: np.ndarray, acc: np.ndarray, jerk: np.ndarray) -> None:
+        self._u, self._d1, self._d2, self._acc = u, d1, d2, acc
+        self._per_share = jerk * float(np.max(acc / jerk))
+        self._full = self._bounds(acc)
+        self._uniform = bool(np.allclose(self._per_share, acc, rtol=1e-12, atol=0.0))
+
+    @property
+    def breakpoints(self) -> tuple[float, ...]:
+        """The shares below 1 at which one more coordinate's full limit comes into use,
+        ``(A_i / J_i) / s``: where a coordinate's limit was raised, the share that gave the
+        others their old bounds is one of them."""
+        shares = sorted_unique(np.round(self._acc / self._per_share, 12))
+        return tuple(float(a) for a in shares if a < 1.0 - 1e-9)
+
+    def _bounds(self, acc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        lo, slope, hi = interval_bounds(self._u, self._d1, self._d2, acc)
+        return lo, slope, hi, acceleration_cap(lo, slope, hi)
+
+    def __call__(self, alpha: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(lo, slope, hi, cap) for share alpha in (0, 1]; shapes as :func:`interval_bounds`
+        and (G-1,)."""
+        if alpha >= 1.0:
+            return self._full
+        if self._uniform:       # every bound and the cap scale with alpha
+            lo, slope, hi, cap = self._full
+            return alpha * lo, slope, alpha * hi, alpha * cap
+        return self._bounds(np.minimum(self._acc, alpha * self._per_share))
 
 
 def erode(u: np.ndarray, cap: np.ndarray, half_width: np.ndarray) -> np.ndarray:
@@ -400,14 +450,15 @@ def erode(u: np.ndarray, cap: np.ndarray, half_width: np.ndarray) -> np.ndarray:
     return np.min(np.where(near, cap[None, :], np.inf), axis=1)
 
 
-def choose_alpha(evaluate: Callable[[float], tuple[float, float]]) -> float:
+def choose_alpha(evaluate: Callable[[float], tuple[float, float]], also: Sequence[float] = ()) -> float:
     """The acceleration share alpha with the shortest T(alpha) + tau(alpha).
 
     ``evaluate(alpha)`` gives the phase-plane duration T and the filter window tau: T falls
     and tau grows with alpha. Alpha 1 and 1/2 are tried first; where 1/2 is better (a move
     the jerk limit dominates), a coarse scan of ``ALPHA_SCAN`` follows, since the total can
     have several local minima there. A parabola in log(alpha) through the best and its two
-    neighbours then refines the choice, ``REFINE_STEPS`` times.
+    neighbours then refines the choice, ``REFINE_STEPS`` times (halfway down instead where
+    the best begins a plateau of equal totals). The shares in ``also`` are tried first too.
     """
     totals: dict[float, float] = {}
 
@@ -417,15 +468,21 @@ def choose_alpha(evaluate: Callable[[float], tuple[float, float]]) -> float:
             totals[alpha] = t + tau
         return totals[alpha]
 
-    if total(0.5) < total(1.0):
+    for a in also:
+        total(a)
+    if total(0.5) <= total(1.0):     # equal: no coordinate used its full share, look further down
         for a in ALPHA_SCAN:
             total(a)
     for _ in range(REFINE_STEPS):
         ordered = sorted(totals)
-        k = ordered.index(min(totals, key=totals.__getitem__))
+        k = ordered.index(_best(totals))
         if k == 0 or k == len(ordered) - 1:
             lo, hi = ordered[max(k - 1, 0)], ordered[min(k + 1, len(ordered) - 1)]
             guess = math.sqrt(lo * hi) if lo != hi else lo       # halfway to the neighbour
+        elif totals[ordered[k + 1]] <= totals[ordered[k]] * (1.0 + 1e-9):
+            # the best is where a plateau begins (no share binds above it): the optimum is
+            # below, where the parabola cannot see it
+            guess = math.sqrt(ordered[k - 1] * ordered[k])
         else:
             x = np.log(ordered[k - 1: k + 2])
             y = np.array([totals[v] for v in ordered[k - 1: k + 2]])
@@ -437,4 +494,10 @@ def choose_alpha(evaluate: Callable[[float], tuple[float, float]]) -> float:
         if any(abs(guess / v - 1.0) < 1e-3 for v in totals):
             break
         total(guess)
-    return min(totals, key=totals.__getitem__)
+    return _best(totals)
+
+
+def _best(totals: dict[float, float]) -> float:
+    """The smallest share whose total is the shortest (to 1e-9)."""
+    low = min(totals.values())
+    return min(a for a, t in totals.items() if t <= low * (1.0 + 1e-9))
