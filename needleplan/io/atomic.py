@@ -11,7 +11,6 @@ from __future__ import annotations
 import contextlib
 import os
 import re
-import secrets
 import shutil
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -33,7 +32,7 @@ NEW_FILE_MODE = 0o666 & ~_UMASK
 
 def temporary_name(target: Path) -> Path:
     """A fresh temporary name beside ``target`` that names this process."""
-    return target.with_name(f".{target.name}.np{os.getpid()}-{secrets.token_hex(4)}.tmp")
+    return target.with_name(f".{target.name}.np{os.getpid()}-{os.urandom(4).hex()}.tmp")
 
 
 def _pid_alive(pid: int) -> bool:

@@ -9,7 +9,7 @@ instead. Detours via well-conditioned hub poses (:func:`hubs`) come last.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
@@ -80,10 +80,11 @@ DETOUR_GUESS = "detour via"
 
 
 def initial_guesses(robot: Robot, start: np.ndarray, goal: np.ndarray, mode: str, sign: float, n_ctrl: int,
-                    hub_poses: np.ndarray, max_hubs: int,
+                    hub_poses: Callable[[], np.ndarray], max_hubs: int,
                     previous: Path | None = None) -> Iterator[tuple[str, np.ndarray]]:
     """(name, control points (n_ctrl, 3)) of each initial guess, in order (see the module
-    docstring); ``hub_poses``: the candidates of :func:`hubs`, picked by :func:`pick_hubs`."""
+    docstring); ``hub_poses()``: the candidates of :func:`hubs`, picked by :func:`pick_hubs`
+    (called only when the detours are reached)."""
     if previous is not None and previous.control_points.shape[0] == n_ctrl:
         q = previous.control_points.copy()
         g = np.linspace(0.0, 1.0, n_ctrl)[:, None]
@@ -99,11 +100,11 @@ def initial_guesses(robot: Robot, start: np.ndarray, goal: np.ndarray, mode: str
     if not nearly:
         yield "straight line", straight
     b = robot.base_xy
-    hub_poses = pick_hubs(hub_poses, start, goal, float(np.max(np.linalg.norm(b - b.mean(axis=0), axis=1))))
-    if hub_poses.size:
+    picked = pick_hubs(hub_poses(), start, goal, float(np.max(np.linalg.norm(b - b.mean(axis=0), axis=1))))
+    if picked.size:
         w = np.array([1.0, 1.0, robot.platform_rho_mm])
-        detour = np.linalg.norm((hub_poses - start) * w, axis=1) + np.linalg.norm((goal - hub_poses) * w, axis=1)
+        detour = np.linalg.norm((picked - start) * w, axis=1) + np.linalg.norm((goal - picked) * w, axis=1)
         for k in np.argsort(detour)[:max_hubs]:
-            h = hub_poses[k]
+            h = picked[k]
             yield (f"{DETOUR_GUESS} ({h[0]:.0f}, {h[1]:.0f}, {math.degrees(h[2]):.0f} deg)",
                    polyline_control_points(np.stack([start, h, goal]), n_ctrl))

@@ -430,7 +430,7 @@ class Planner:
         sigma = kin.parse_mode(side.mode)
         opt = self.options
         guesses = initial_guesses(self.robot, req.start, req.goal, side.mode, side.sign, opt.size.n_ctrl,
-                                  self._hubs.get((side.mode, side.sign)), opt.max_hubs, initial)
+                                  lambda: self._hubs.get((side.mode, side.sign)), opt.max_hubs, initial)
         nlp = self.nlp_for(req.obstacles)
         gridded = False
         for name, guess in guesses:
