@@ -18,11 +18,12 @@ Run:  python benchmarks/bench_timing.py [--monotonicity 200] [--json out.json]
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import statistics
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -30,7 +31,7 @@ import numpy as np
 import needleplan as npl
 from needleplan import kinematics as kin
 from needleplan.path import Path, polyline_control_points
-from needleplan.timing import Generator
+from needleplan.timing import Generator, parameterize
 from needleplan.timing.phase_plane import PhasePlane
 from needleplan.timing.sections import RuckigSections
 
@@ -107,11 +108,13 @@ def jerk_to_infinity(plans: Sequence[npl.PlanResult], topp: Callable[[npl.Robot,
 
 @dataclasses.dataclass(frozen=True)
 class Branch:
-    """A time law with one branch removed: its generators and minimum-time policy."""
+    """A time law with one branch removed: its generators, minimum-time policy and the share
+    within which base laws are refined (None: the default)."""
 
     name: str
     generators: tuple[Generator, ...] | None
     minimum_time: bool | None = None
+    refine_within: float | None = None
 
 
 BRANCHES = (
@@ -122,7 +125,19 @@ BRANCHES = (
     Branch("sections merged at the ends", (PhasePlane(), RuckigSections(merge=(False,)))),
     Branch("sections left unmerged", (PhasePlane(), RuckigSections(merge=(True,)))),
     Branch("minimum-time refinement of short moves", None, minimum_time=False),
+    Branch("minimum-time refinement of the other base laws within 5 %", None, refine_within=0.0),
 )
+
+
+@contextlib.contextmanager
+def refining_within(share: float | None) -> Iterator[None]:
+    """Base laws within ``share`` of the fastest refined meanwhile (None: unchanged)."""
+    old = parameterize.REFINE_WITHIN
+    parameterize.REFINE_WITHIN = old if share is None else share
+    try:
+        yield
+    finally:
+        parameterize.REFINE_WITHIN = old
 
 
 def limit_sets(count: int, seed: int = 5) -> list[np.ndarray]:
@@ -155,8 +170,9 @@ def branches(cases: Sequence[tuple[npl.Robot, Path, str]]) -> dict[str, Any]:
         gains, ms = [], []
         for (r, path, mode), full in zip(cases, whole, strict=True):
             t0 = time.perf_counter()
-            without = npl.time_parameterize(r, path, mode, generators=b.generators,
-                                            minimum_time=b.minimum_time).duration_s
+            with refining_within(b.refine_within):
+                without = npl.time_parameterize(r, path, mode, generators=b.generators,
+                                                minimum_time=b.minimum_time).duration_s
             ms.append((time.perf_counter() - t0) * 1e3)
             gains.append(without / full)
         g = np.array(gains)

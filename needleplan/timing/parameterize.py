@@ -41,6 +41,10 @@ SHORT_MOVE_S = 1.0
 #: had to be slowed by more than this factor to be certified: its proposal broke a limit
 #: somewhere, and the minimum-time NLP, which keeps the limits at its nodes, gains there.
 REFINE_SLOWDOWN = 1.01
+#: Base laws certified within this share of the fastest are refined too: which start
+#: refines best differs from path to path, but one slower by more seldom refines better
+#: (benchmarks/RESULTS.md, the branch rows).
+REFINE_WITHIN = 0.05
 #: A proposal estimated within this share of the fastest certified law is certified too
 #: (the estimate reads the derivatives between grid points by interpolation).
 ESTIMATE_MARGIN = 0.01
@@ -176,7 +180,8 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
     check_rate_hz : float
         Rate of the certify step's samples (returned as ``Timing.samples``).
     minimum_time : bool or None
-        Refine the certified base laws by the minimum-time NLP: always (True), never
+        Refine the certified base laws (those within ``REFINE_WITHIN`` of the fastest) by
+        the minimum-time NLP: always (True), never
         (False), or (None) for short moves, those whose :func:`cruise_time_s` is at most
         ``SHORT_MOVE_S``, and for moves whose fastest base law was slowed by more than
         ``REFINE_SLOWDOWN`` to be certified.
@@ -226,6 +231,8 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
                 r.certify(problem, start_theta_rad)
         bases = sorted((r.certified for r in runs if r.certified is not None), key=lambda c: c.duration_s)
         for base in bases:
+            if base.duration_s > bases[0].duration_s * (1.0 + REFINE_WITHIN):
+                break
             run = _Run(f"{MinimumTime.name} from {base.proposal.generator}")
             runs.append(run)
             run.propose(MinimumTime(), problem, base)
