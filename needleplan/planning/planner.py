@@ -40,6 +40,7 @@ from ..kinematics import MODES, JointState, Pose, PoseLike
 from ..path import Path, straight_control_points
 from ..robot import Robot
 from ..timing import time_parameterize
+from ..timing.minimum_time import build_nlp as build_minimum_time_nlp
 from ..timing.parameterize import SHORT_MOVE_S
 from ..verification import check_samples
 from . import roadmap
@@ -114,9 +115,10 @@ class Planner:
     def warm_up(self, modes: tuple[str, ...] = MODES) -> None:
         """Build now what plans would build on first use: the path NLP, and per working mode
         and type-2 side the feasibility grid and the detour hubs (a planner in service pays
-        this once, at start-up, instead of in its first plans); with the time objective, its
-        NLP too."""
+        this once, at start-up, instead of in its first plans); the time law's minimum-time
+        NLP; with the time objective, its NLP too."""
         _ = self.nlp
+        build_minimum_time_nlp()
         if self.options.objective == "time":
             get_time_nlp(self.robot, self.options.size)
         for mode in modes:

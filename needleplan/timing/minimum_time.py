@@ -134,6 +134,12 @@ def motion_at(law: TimeLaw, w_nodes: np.ndarray) -> MotionAtNodes:
     return MotionAtNodes(dt, v, a, np.diff(a) / dt)
 
 
+def build_nlp(coordinates: int = 3) -> None:
+    """Build the minimum-time NLP for ``coordinates`` now (else on first use): a planner in
+    service pays this at start-up (:meth:`~needleplan.planning.Planner.warm_up`)."""
+    minimum_time_nlp(PIECES, coordinates)
+
+
 class MinimumTime(Generator):
     """The minimum-time NLP through nodes fixed in the incumbent's timing parameter.
 
