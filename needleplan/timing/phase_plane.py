@@ -5,11 +5,12 @@ box-filtered to a jerk limit.
    coordinate's velocity limit ``|d1| sqrt(x) <= V``, a share of its jerk limit for the
    motion along the path's curvature ``|d3| x**(3/2) <= JERK_CRUISE_SHARE J``, and
    acceleration feasibility: for every pair of coordinates, the interval of path
-   accelerations u_ddot that keeps ``|d2 x + d1 u_ddot| <= alpha A`` is not empty.
+   accelerations u_ddot that keeps ``|d2 x + d1 u_ddot| <= A'`` is not empty, A' the share
+   of step 4.
 2. A backward pass finds, at each grid point, the largest x from which the end can still
    be reached at rest; a forward pass accelerates as hard as allowed within that set (the
    discretisation of TOPP-RA: constant u_ddot per grid interval, the acceleration limits
-   imposed at its start). The result is the velocity-and-acceleration optimum for alpha A.
+   imposed at its start). The result is the velocity-and-acceleration optimum for A'.
 3. Its path acceleration jumps between intervals (infinite jerk). A moving average over
    a window tau (a box filter, as CNC controllers smooth a trapezoid into an S-curve)
    turns every jump into a constant-jerk ramp: the filtered law is exactly a sequence of
@@ -18,6 +19,10 @@ box-filtered to a jerk limit.
    window (its jerk after filtering).
 4. The acceleration share alpha trades the filter's window against the optimum's
    duration: a few shares are tried and the shortest ``T(alpha) + tau(alpha)`` proposed.
+   Coordinate i may use ``min(A_i, alpha s J_i)`` with ``s = max_i(A_i / J_i)``: a share of
+   the time constant A / J, which sets the window, rather than of each limit: at a given
+   time constant, raising one coordinate's limit takes no acceleration from the others
+   (the shares at which a coordinate's own ratio is reached are tried too).
 
 The law moves w = u (:meth:`~needleplan.timing.reparam.Reparam.identity`). It is near
 the optimum when the jerk limit is generous (tau small) and on long moves; on short moves
