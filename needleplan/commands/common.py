@@ -40,18 +40,24 @@ def numbers(text: str, count: int, what: str, sep: str = ",") -> tuple[float, ..
 MAX_RATE_HZ = 100_000.0
 
 
-def rate_arg(text: str) -> float:
-    """'--rate' text to a finite rate in (0, MAX_RATE_HZ] Hz (InputError otherwise)."""
+def positive_number(text: str, flag: str, most: float, unit: str = "") -> float:
+    """Option text to a finite number in (0, most] (``unit`` for the message, e.g. " Hz");
+    InputError naming ``flag`` and the range otherwise."""
     from needleplan.errors import InputError
 
     t = text.strip()
     try:
-        r = float(t)
+        v = float(t)
     except ValueError:
-        raise InputError(f"--rate: {t!r} is not a number (Hz)") from None
-    if not (math.isfinite(r) and 0.0 < r <= MAX_RATE_HZ):
-        raise InputError(f"--rate: must be a finite number in (0, {MAX_RATE_HZ:g}] Hz, got {t!r}")
-    return r
+        raise InputError(f"{flag}: {t!r} is not a number (a number in (0, {most:g}]{unit})") from None
+    if not (math.isfinite(v) and 0.0 < v <= most):
+        raise InputError(f"{flag}: must be a number in (0, {most:g}]{unit}, got {t!r}")
+    return v
+
+
+def rate_arg(text: str) -> float:
+    """'--rate' text to a finite rate in (0, MAX_RATE_HZ] Hz (InputError otherwise)."""
+    return positive_number(text, "--rate", MAX_RATE_HZ, " Hz")
 
 
 #: Most rows of a written trajectory (CSV, JSON): a longer motion is written at a lower
@@ -228,19 +234,7 @@ def add_scaling_options(p: argparse.ArgumentParser) -> None:
 
 def scaling_args(args: argparse.Namespace) -> dict[str, Any]:
     """The scaling options as PlanOptions keywords (InputError outside (0, 1])."""
-    from needleplan.errors import InputError
-
-    out = {}
-    for flag, attr in SCALING_OPTIONS:
-        t = getattr(args, attr).strip()
-        try:
-            v = float(t)
-        except ValueError:
-            raise InputError(f"{flag}: {t!r} is not a number") from None
-        if not (math.isfinite(v) and 0.0 < v <= 1.0):
-            raise InputError(f"{flag}: must be a number in (0, 1], got {t!r}")
-        out[attr] = v
-    return out
+    return {attr: positive_number(getattr(args, attr), flag, 1.0) for flag, attr in SCALING_OPTIONS}
 
 
 #: The command line's deadline for one plan, s (the library has none by default).
@@ -249,16 +243,7 @@ DEFAULT_DEADLINE_S = 60.0
 
 def deadline_arg(text: str) -> float:
     """'--deadline' text to seconds in (0, 1e6] (InputError otherwise)."""
-    from needleplan.errors import InputError
-
-    t = text.strip()
-    try:
-        v = float(t)
-    except ValueError:
-        raise InputError(f"--deadline: {t!r} is not a number of seconds") from None
-    if not (math.isfinite(v) and 0.0 < v <= 1e6):
-        raise InputError(f"--deadline: must be a number of seconds in (0, 1e6], got {t!r}")
-    return v
+    return positive_number(text, "--deadline", 1e6, " s")
 
 
 def objective_arg(text: str) -> str:
