@@ -218,3 +218,19 @@ def test_cli_refusals_name_the_target_and_write_nothing(capsys: pytest.CaptureFi
     f.write_text("[[target]]\nat_mm = [0]\n")
     code, out, err = run(capsys, "session", str(f))
     assert code == 2 and "target[0].at_mm" in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_session_figure_numbers_each_target_once_in_the_close_up(fastest: npl.SessionResult) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from needleplan.plots.needle import plot_session
+
+    fig = plot_session(fastest)
+    whole, close = fig.axes[:2]
+    numbers = sorted(t.get_text() for t in close.texts if t.get_text().startswith("#"))
+    assert numbers == sorted(f"#{k + 1}" for k in range(len(fastest.targets)))
+    # at the whole robot's scale they overlapped
+    assert not [t for t in whole.texts if t.get_text().startswith("#")]
+    one = plot_session(fastest, ax=fig.add_subplot(3, 3, 9))      # a single axes keeps them
+    assert len([t for t in one.axes[-1].texts if t.get_text().startswith("#")]) == len(fastest.targets)

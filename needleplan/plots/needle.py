@@ -303,8 +303,9 @@ def _shaded(plot: Any, what: str, result: InsertionResult, samples: Samples | No
     return out
 
 
-def _session_scene(ax: Any, result: SessionResult, s: Samples, robots: bool) -> list[Any]:
-    """A session's obstacles, lines, targets and paths on one axes; returns the legend handles."""
+def _session_scene(ax: Any, result: SessionResult, s: Samples, robots: bool, numbers: bool = True) -> list[Any]:
+    """A session's obstacles, lines, targets and paths on one axes (each target numbered by
+    its place in the order when ``numbers``); returns the legend handles."""
     from matplotlib.lines import Line2D
 
     from ..needle import tip_position
@@ -327,8 +328,9 @@ def _session_scene(ax: Any, result: SessionResult, s: Samples, robots: bool) -> 
         ax.plot([e[0], g[0]], [e[1], g[1]], color="black", lw=1.0, zorder=9)
         ax.plot([e[0]], [e[1]], ls="none", marker="o", ms=5, mfc="white", mec="black", zorder=10)
         ax.plot([g[0]], [g[1]], ls="none", marker="*", ms=11, mfc="gold", mec="black", zorder=10)
-        ax.annotate(f"#{k + 1}", g, xytext=(6, -10), textcoords="offset points", fontsize=8, zorder=11,
-                    bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "0.5", "lw": 0.5})
+        if numbers:
+            ax.annotate(f"#{k + 1}", g, xytext=(6, -10), textcoords="offset points", fontsize=8, zorder=11,
+                        bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "0.5", "lw": 0.5})
     handles += [Line2D([], [], color="tab:blue", lw=1.2, label="platform centre"),
                 Line2D([], [], color="0.3", lw=0.8, ls=":", label="needle tip"),
                 Line2D([], [], color="black", lw=1.0, label="needle lines (entry o)"),
@@ -357,7 +359,8 @@ def plot_session(result: SessionResult, ax: Any = None, *, rate_hz: float = PATH
     else:
         fig, full = new_axes(ax)
         zoom = None
-    handles = _session_scene(full, result, s, robots=True)
+    # at the whole robot's scale the numbers would overlap: the close-up carries them
+    handles = _session_scene(full, result, s, robots=True, numbers=zoom is None)
     head = title if title is not None else (
         f"Session: {len(result.targets)} targets, order {result.order_kind}, working mode {result.mode}, "
         f"{result.duration_s:.1f} s")
