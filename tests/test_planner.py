@@ -25,7 +25,7 @@ from needleplan.errors import (
 from needleplan.path import straight_control_points
 from needleplan.planning import Planner, PlanOptions, check_path, get_planner, plan
 from needleplan.planning.path_nlp import get_nlp
-from needleplan.robot import JointLimits, Robot
+from needleplan.robot import JointLimits, Robot, coursework_layout
 from needleplan.verification import verify
 
 SEED = Robot.default()
@@ -329,3 +329,30 @@ def test_a_mode_goes_on_to_its_next_guess_when_the_dense_check_rejects_a_solutio
     assert "straight line" in guesses[rejected:]
     later = [a for a in attempts[rejected:] if a.guess == "straight line" or a.guess.startswith("detour via")]
     assert later and all(a.iterations > 0 for a in later)
+
+
+# Two requests from a campaign (benchmarks/campaign.py, 4,000 requests, seed 7).
+LONG_DISTAL = Robot(coursework_layout(290.0), coursework_layout(130.0), (170.0,) * 3, (160.0,) * 3)
+
+
+def test_a_mode_whose_plan_costs_far_above_its_bound_tries_its_next_guess() -> None:
+    # -+- plans first from the feasibility grid, a long way round (its objective over ten
+    # times its lower bound); its straight line plans much shorter and faster
+    r = plan(LONG_DISTAL, npl.Pose.from_deg(164.71529876738268, -29.230403332086507, 15.25508186995016),
+             npl.Pose.from_deg(-23.603617022600545, 98.08922433525153, 4.40924067800151), "auto")
+    assert not reverify(LONG_DISTAL, r)
+    guesses = [(a.mode, a.guess, a.success) for a in r.attempts]
+    grid = guesses.index(("-+-", "grid search", True))
+    assert ("-+-", "straight line", True) in guesses[grid:]
+    assert r.mode == "-+-" and r.cost < 0.2 * r.attempts[grid].cost
+    assert r.path.length_mm(LONG_DISTAL.platform_rho_mm) < 1.05 * math.dist(
+        *(np.array([p.x_mm, p.y_mm]) for p in (r.start, r.goal))) + 60.0
+
+
+def test_a_request_in_one_mode_gets_a_third_solution_before_it_is_refused() -> None:
+    # in a fixed mode no other mode can answer: two solutions rejected by the dense check
+    # (and their tightenings failed), a third guess plans
+    r = plan(IRREGULAR, npl.Pose.from_deg(17.609609663580603, 135.1898966911439, -5.692626025207062),
+             npl.Pose.from_deg(-23.48391627566262, 118.8363346631052, 30.12201483705644), "+-+")
+    assert not reverify(IRREGULAR, r)
+    assert sum(a.status == "rejected" for a in r.attempts) >= 2

@@ -71,6 +71,10 @@ LOCAL_TIGHTENINGS = 3
 #: tightenings) before it gives up: the next guess often passes where one failed, but a
 #: mode that fails twice seldom plans at all and each rejection costs several solves.
 REJECTED_PER_MODE = 2
+#: The same when the request has one working mode (no other mode can answer it).
+REJECTED_ALONE = 3
+#: A mode whose plan costs more than this times its lower bound tries one more guess.
+FAR_ABOVE_BOUND = 3.0
 LOCAL_WIDTH_SPANS = 0.6
 RESOLVE_GROWTH = (3.0, 10.0)
 #: With obstacles: the first re-solves only move the collision slots to the last solution.
@@ -239,11 +243,14 @@ class Planner:
         # breadth first: one NLP solve per mode and pass, so that a mode whose straight line
         # plans is found before another mode's detours are tried, and a mode that cannot beat
         # the best plan so far (by its lower bound) is dropped; a mode whose solution the
-        # dense check rejects goes on to its next guess
+        # dense check rejects goes on to its next guess, and so does (once) a mode whose plan
+        # costs far more than its bound
         def settled() -> bool:
             return best is not None
 
         rejected: dict[str, int] = {}
+        give_up = REJECTED_PER_MODE if len(order) > 1 else REJECTED_ALONE
+        further: set[str] = set()
         active = [(lb, side, self._solutions(req, side, initial_path, attempts, settled)) for lb, side in order]
         while active:
             going = []
@@ -256,23 +263,32 @@ class Planner:
                     sol = next(solutions)
                 except StopIteration:
                     continue
+                last_try = side.mode in further        # this mode planned: one more guess only
                 if sol is None:
-                    going.append((lb, side, solutions))
+                    if not last_try:
+                        going.append((lb, side, solutions))
                     continue
-                mode_costs[side.mode] = sol.cost
+                mode_costs[side.mode] = min(sol.cost, mode_costs.get(side.mode, math.inf))
                 if best is not None and sol.cost >= best[0].cost:
                     continue
                 checked = self._checked(req, side, sol, attempts)
                 if checked is None:
                     rejected[side.mode] = rejected.get(side.mode, 0) + 1
-                    if rejected[side.mode] < REJECTED_PER_MODE:
+                    if last_try:
+                        continue
+                    if rejected[side.mode] < give_up:
                         going.append((lb, side, solutions))
                     else:
                         attempts.append(Attempt(side.mode, "-", False, "given up", sol.cost, 0, 0.0,
-                                                f"{REJECTED_PER_MODE} solutions rejected by the dense check"))
+                                                f"{give_up} solutions rejected by the dense check"))
                     continue
                 best = (checked[0], side, checked[1])
                 mode_costs[side.mode] = checked[0].cost
+                if checked[0].cost > FAR_ABOVE_BOUND * lb and side.mode not in further:
+                    # a detour-like path (e.g. from the grid) far above the mode's bound: its
+                    # next guess (often the straight line) may plan much shorter
+                    further.add(side.mode)
+                    going.append((lb, side, solutions))
             active = going
         if best is None:
             tried = "; ".join(f"{a.mode} from {a.guess}: {a.status}{' (' + a.note + ')' if a.note else ''}"

@@ -37,7 +37,7 @@ from .trajectory import Trajectory
 #: the minimum-time NLP when ``minimum_time`` is None: their start and stop phases are all
 #: of the move, where the other generators lose most.
 SHORT_MOVE_S = 1.0
-#: Longer moves are refined too when ``minimum_time`` is None if even the fastest base law
+#: Longer moves are refined too when ``minimum_time`` is None if a base law near the fastest
 #: had to be slowed by more than this factor to be certified: its proposal broke a limit
 #: somewhere, and the minimum-time NLP, which keeps the limits at its nodes, gains there.
 REFINE_SLOWDOWN = 1.01
@@ -183,8 +183,8 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
         Refine the certified base laws (those within ``REFINE_WITHIN`` of the fastest) by
         the minimum-time NLP: always (True), never
         (False), or (None) for short moves, those whose :func:`cruise_time_s` is at most
-        ``SHORT_MOVE_S``, and for moves whose fastest base law was slowed by more than
-        ``REFINE_SLOWDOWN`` to be certified.
+        ``SHORT_MOVE_S``, and for moves where a base law within ``REFINE_WITHIN`` of the
+        fastest was slowed by more than ``REFINE_SLOWDOWN`` to be certified.
     limits : Limits, optional
         Bounds of every coordinate (joints, then extras); default the robot's joint limits
         and each extra's.
@@ -223,7 +223,7 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
         runs[-1].propose(gen, problem, None)
     best = _certify_best(problem, runs, start_theta_rad)
     if best is not None and (minimum_time or (minimum_time is None and (
-            cruise_time_s(problem) <= SHORT_MOVE_S or best.slowdown > REFINE_SLOWDOWN))):
+            cruise_time_s(problem) <= SHORT_MOVE_S or _slowed(runs, best)))):
         # refined from each base law: the nodes sit in its timing parameter, and which
         # start refines best differs from path to path
         for r in runs[:]:
@@ -330,6 +330,15 @@ def _certify_best(problem: TimingProblem, runs: list[_Run], start_theta_rad: np.
         if best is not None and nxt.estimate_s >= best.duration_s * (1.0 + ESTIMATE_MARGIN):
             return best
         nxt.certify(problem, start_theta_rad)
+
+
+def _slowed(runs: list[_Run], best: Certified) -> bool:
+    """Whether a certified law within ``REFINE_WITHIN`` of ``best`` had to be slowed by more
+    than ``REFINE_SLOWDOWN``: its proposal broke a limit, where the minimum-time NLP gains
+    (any of them: which law comes first among near equals is chance)."""
+    near = [r.certified for r in runs if r.certified is not None
+            and r.certified.duration_s <= best.duration_s * (1.0 + REFINE_WITHIN)]
+    return any(c.slowdown > REFINE_SLOWDOWN for c in near)
 
 
 def cruise_time_s(problem: TimingProblem) -> float:

@@ -57,10 +57,8 @@ VELOCITY_SHARE = 0.995
 JERK_CRUISE_SHARE = 0.5
 #: Share of each jerk limit the filter's ramps may use.
 JERK_FILTER_SHARE = 0.9
-#: Largest number of search rounds for the filter's window, windows tried per round, and
-#: the relative precision.
-TAU_STEPS = 6
-TAU_PER_ROUND = 8
+#: Largest number of bisection steps for the filter's window, and its relative precision.
+TAU_STEPS = 10
 TAU_RTOL = 2e-3
 #: Grid points per knot span of the path.
 PER_SPAN = 16
@@ -308,7 +306,7 @@ class ConstantAcceleration:
 
 def filter_window(law: ConstantAcceleration, d1: np.ndarray, d2: np.ndarray, jerk: np.ndarray) -> float:
     """The shortest window tau over which no coordinate's acceleration changes by more than
-    ``JERK_FILTER_SHARE J tau`` (a geometric search between sure bounds, several windows at once).
+    ``JERK_FILTER_SHARE J tau`` (geometric bisection between sure bounds).
 
     Each coordinate's acceleration ``d1 u_ddot + d2 u_dot**2`` is taken linear over each
     interval (its end values), so the largest change over a window is found where either
@@ -332,27 +330,20 @@ def filter_window(law: ConstantAcceleration, d1: np.ndarray, d2: np.ndarray, jer
 
     at_edges = acc_at(edges)
 
-    def fits(taus: np.ndarray) -> np.ndarray:
-        """Whether each window (K,) keeps the budget, shape (K,): all windows in one pass."""
-        shifted = (edges[None, :] + np.concatenate([-taus, taus])[:, None]).ravel()
-        change = np.abs(acc_at(shifted).reshape(jerk.size, 2 * taus.size, -1) - at_edges[:, None, :])
-        worst = np.max(change, axis=(0, 2))
-        return np.maximum(worst[: taus.size], worst[taus.size:]) <= taus
+    def fits(tau: float) -> bool:
+        return bool(np.max(np.abs(acc_at(edges - tau) - at_edges)) <= tau
+                    and np.max(np.abs(acc_at(edges + tau) - at_edges)) <= tau)
 
     peak = float(np.max(np.abs(at_edges)))
     jump = float(np.max(np.maximum(np.abs(acc_start[0]), np.abs(acc_end[-1]))))
     lo, hi = max(jump, 1e-9 * total), max(2.0 * peak, 2e-9 * total)   # hi always fits
-    if fits(np.array([lo]))[0]:
+    if fits(lo):
         return lo
     for _ in range(TAU_STEPS):
         if hi <= lo * (1.0 + TAU_RTOL):
             break
-        # TAU_PER_ROUND windows between the bounds, geometrically spaced: the smallest that
-        # fits is the new upper bound, the one below it the new lower bound
-        grid = np.geomspace(lo, hi, TAU_PER_ROUND + 2)[1:-1]
-        ok = np.flatnonzero(fits(grid))
-        k = int(ok[0]) if ok.size else grid.size
-        lo, hi = (float(grid[k - 1]) if k > 0 else lo), (float(grid[k]) if k < grid.size else hi)
+        mid = math.sqrt(lo * hi)
+        lo, hi = (lo, mid) if fits(mid) else (mid, hi)
     return hi
 
 
