@@ -23,6 +23,8 @@ from needleplan import kinematics as kin
 from needleplan.robot import Robot
 
 GOAL_PER_S = 5e6
+#: Issue 16 raised the goal of kinematics.ik (all three legs of each pose).
+IK_GOAL_PER_S = 20e6
 
 
 def _best_time(fn: Callable[[], object], repeat: int) -> float:

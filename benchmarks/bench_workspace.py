@@ -30,7 +30,8 @@ from _machine import cpu_model  # noqa: E402 - a sibling script module
 import needleplan as npl  # noqa: E402
 from needleplan.workspace_analysis import orientation_workspace, workspace  # noqa: E402
 
-BUDGET_S = 0.15
+#: Issue 16 raised the budget from 150 ms.
+BUDGET_S = 0.05
 
 
 # ---------------------------------------------------------------------------------------

@@ -77,6 +77,7 @@ ROWS = (
     "NLP per solve, reference move, warm median",
     "NLP per plan, reference move, warm median",
     "Whole plan(), reference move, warm median",
+    "Whole plan(), reference move in its mode, warm median",
     "Duration / TOPP-RA optimum, median",
     "Duration / TOPP-RA optimum, max",
     "Duration / TOPP-RA optimum, short moves",
@@ -212,14 +213,16 @@ def machine_line() -> str:
 # ---------------------------------------------------------------------------------------------
 def ik_rows(f: dict[str, Any]) -> list[Row]:
     base = f["baseline_per_s"]
-    goal = f"≥ {bench_ik.GOAL_PER_S / 1e6:g} M leg solutions/s, one core"
     out = []
-    for what, key, detail in ((label("IK throughput, kinematics.ik"), "ik_per_s", "3 legs per pose"),
-                              (label("IK throughput, kinematics.leg_ik"), "leg_ik_per_s", "1 leg, 2 branches")):
+    # issue 16 raised kinematics.ik's goal; leg_ik keeps the first one
+    for what, key, detail, limit in ((label("IK throughput, kinematics.ik"), "ik_per_s", "3 legs per pose",
+                                      bench_ik.IK_GOAL_PER_S),
+                                     (label("IK throughput, kinematics.leg_ik"), "leg_ik_per_s", "1 leg, 2 branches",
+                                      bench_ik.GOAL_PER_S)):
         out.append(Row(f"{what} ({detail}; {f['poses']:,} per batch, best of {f['repeat']})",
-                       f"{f[key] / 1e6:.2f} M/s", goal,
+                       f"{f[key] / 1e6:.2f} M/s", f"≥ {limit / 1e6:g} M leg solutions/s, one core",
                        f"the coursework report's IK.m in pure Python: {base / 1e6:.2f} M/s; **{f[key] / base:.1f}×**",
-                       status(f[key], bench_ik.GOAL_PER_S, at_least=True)))
+                       status(f[key], limit, at_least=True)))
     return out
 
 
@@ -239,7 +242,12 @@ def workspace_rows(f: dict[str, Any]) -> list[Row]:
     return rows
 
 
-def seed_rows(f: dict[str, Any]) -> list[Row]:
+#: Issue 16's goals: plan() of the reference move in a fixed mode, and the CLI.
+FIXED_PLAN_GOAL_MS = 10.0
+CLI_GOAL_S = 0.3
+
+
+def seed_rows(f: dict[str, Any], fixed: dict[str, Any] | None = None) -> list[Row]:
     move = "(0,0,0) → (60 mm, 60 mm, 30°), mode auto"
     warm = f["warm_plan_ms_median"]
     return [
@@ -255,7 +263,11 @@ def seed_rows(f: dict[str, Any]) -> list[Row]:
             status(f["warm_nlp_per_plan_ms_median"], 10.0)),
         Row(f"{label('Whole plan(), reference move, warm median')} (NLP, timing, verification)", f"{warm:.1f} ms", "≤ 30 ms median",
             f"cold plan {f['cold_plan_ms']:.0f} ms", status(warm, 30.0)),
-    ]
+    ] + ([] if fixed is None else [
+        Row(f"{label('Whole plan(), reference move in its mode, warm median')} ({fixed['mode']} fixed, no auto choice; "
+            f"NLP {fixed['warm_nlp_per_plan_ms_median']:.1f} ms of it)", f"{fixed['warm_plan_ms_median']:.1f} ms",
+            f"≤ {FIXED_PLAN_GOAL_MS:g} ms median", f"mode auto: {warm:.1f} ms",
+            status(fixed["warm_plan_ms_median"], FIXED_PLAN_GOAL_MS))])
 
 
 def topp_rows(tr: dict[str, float] | None, n_plans: int) -> list[Row]:
@@ -335,8 +347,8 @@ def cli_rows(c: dict[str, Any]) -> list[Row]:
     mib = c["maxrss_kib_max"] / 1024
     return [
         Row(f"{label('CLI wall time')}: `{c['command']}` (median of {c['repeats']} fresh processes)",
-            f"{c['wall_s_median']:.2f} s", "≤ 1 s",
-            f"bare `python -c pass`: {c['bare_python_wall_s_median']:.3f} s", status(c["wall_s_median"], 1.0)),
+            f"{c['wall_s_median']:.2f} s", f"≤ {CLI_GOAL_S:g} s",
+            f"bare `python -c pass`: {c['bare_python_wall_s_median']:.3f} s", status(c["wall_s_median"], CLI_GOAL_S)),
         Row(f"{label('Peak memory, CLI plan process')} (ru_maxrss of the `needleplan plan` child, max over its runs)",
             f"{mib:.0f} MiB", "none set",
             f"bare `python -c pass`: {c['bare_python_maxrss_kib_max'] / 1024:.0f} MiB (both started by a "
@@ -565,7 +577,7 @@ def run(quick: bool, with_peers: bool = True) -> tuple[list[Row], dict[str, Any]
         notes.append(f"Reference move in its mode {f['mode']} fixed (no auto choice): plan() warm median "
                      f"{fixed['warm_plan_ms_median']:.1f} ms, NLP per plan {fixed['warm_nlp_per_plan_ms_median']:.1f} ms "
                      f"(auto: {f['warm_plan_ms_median']:.1f} and {f['warm_nlp_per_plan_ms_median']:.1f} ms).")
-        return seed_rows(f)
+        return seed_rows(f, fixed)
 
     def cli() -> list[Row]:
         return cli_rows(figures.setdefault("cli", bench_plan.cli_runs(k["cli_repeats"], _CALLER_ENV)))
@@ -686,7 +698,8 @@ def run(quick: bool, with_peers: bool = True) -> tuple[list[Row], dict[str, Any]
     # first plan() in the process: the cold figure
     section("plan, reference move", labels("Plan cold, reference move", "NLP per solve, reference move, warm median",
                                            "NLP per plan, reference move, warm median",
-                                           "Whole plan(), reference move, warm median"), seed)
+                                           "Whole plan(), reference move, warm median",
+                                           "Whole plan(), reference move in its mode, warm median"), seed)
     section("CLI (subprocesses)", labels("CLI wall time", "Peak memory, CLI plan process"), cli)
     section("connected-but-not-straight pairs", labels("Connected-but-not-straight pairs, success",
                                                        "Connected-but-not-straight pairs, median time"), pairs)
