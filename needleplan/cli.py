@@ -80,7 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (the console script passes it to sys.exit)."""
     args_in = sys.argv[1:] if argv is None else list(argv)
     wants_json = "--json" in args_in
-    with _signals_raise():
+    with _signals_raise() as pending:
         try:
             code = _run(args_in, wants_json)
             sys.stdout.flush()
@@ -91,6 +91,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             os.dup2(devnull, sys.stdout.fileno())
             os.close(devnull)
             return EXIT_OK
+    if pending:          # a signal during an import at the very end, not yet raised
+        terminated = any(isinstance(e, Terminated) for e in pending)
+        sys.stderr.write("needleplan: terminated\n" if terminated else "needleplan: interrupted\n")
+        return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
     return code
 
 
@@ -158,23 +162,28 @@ def _importing(frame: Any) -> bool:
 
 
 @contextmanager
-def _signals_raise() -> Iterator[None]:
+def _signals_raise() -> Iterator[list[BaseException]]:
     """SIGTERM raises :class:`Terminated` and SIGINT KeyboardInterrupt while the CLI runs
     (main thread only), each once no module is being imported: an exception raised inside
     an extension module's initialisation (ruckig, casadi and matplotlib are imported on
     first use) fails the import ("initialization failed") or aborts the process. A signal
     that comes during an import is raised when the import is done (SIGALRM looks again
-    every ``_DEFER_S``)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
+    every ``_DEFER_S``; SIGALRM and its timer are taken only then). The yielded list holds
+    a signal still waiting when the context ends (the caller reports it)."""
     pending: list[BaseException] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield pending
+        return
+    alarm: list[Any] = []            # SIGALRM's previous handler, once taken
 
     def deliver(frame: Any) -> None:
         if _importing(frame):
+            if not alarm:
+                alarm.append(signal.signal(signal.SIGALRM, on_alarm))
             signal.setitimer(signal.ITIMER_REAL, _DEFER_S)
             return
-        exc = pending.pop()
+        # SIGTERM first: two signals during one import end the run as terminated
+        exc = next((e for e in pending if isinstance(e, Terminated)), pending[-1])
         pending.clear()
         raise exc
 
@@ -186,14 +195,16 @@ def _signals_raise() -> Iterator[None]:
         if pending:
             deliver(frame)
 
-    wanted = [(signal.SIGTERM, on_signal), (signal.SIGALRM, on_alarm)]
+    wanted = [(signal.SIGTERM, on_signal)]
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:     # a background job keeps ignoring it
         wanted.append((signal.SIGINT, on_signal))
     previous = {s: signal.signal(s, h) for s, h in wanted}
     try:
-        yield
+        yield pending
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        if alarm:
+            signal.setitimer(signal.ITIMER_REAL, 0.0)
+            signal.signal(signal.SIGALRM, alarm[0])
         for s, h in previous.items():
             signal.signal(s, h)
 

@@ -163,3 +163,22 @@ def test_a_signal_during_an_import_is_raised_once_the_import_is_done(sig: str, t
                           timeout=60, env={**os.environ, "PYTHONPATH": str(REPO)})
     expected = "Terminated" if sig == "SIGTERM" else "KeyboardInterrupt"
     assert done.stdout.split("\n")[:2] == ["imported True", f"raised {expected}"], (done.stdout, done.stderr)
+
+
+_IMPORT_KILL_AT_END = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import needleplan.cli as cli
+with cli._signals_raise() as pending:
+    import kills_itself          # sends SIGTERM while it is imported; the context ends at once
+print("pending", [type(e).__name__ for e in pending], flush=True)
+"""
+
+
+def test_a_signal_during_a_last_import_is_kept_for_the_caller(tmp_path: Path) -> None:
+    # main() reports it (exit 143) instead of losing it
+    (tmp_path / "kills_itself.py").write_text("import os, signal\nos.kill(os.getpid(), signal.SIGTERM)\nDONE = True\n")
+    done = subprocess.run([sys.executable, "-c", _IMPORT_KILL_AT_END, str(tmp_path)], capture_output=True,
+                          text=True, timeout=60, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert done.stdout.strip() == "pending ['Terminated']", (done.stdout, done.stderr)
+    assert done.returncode == 0

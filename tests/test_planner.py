@@ -356,3 +356,13 @@ def test_a_request_in_one_mode_gets_a_third_solution_before_it_is_refused() -> N
              npl.Pose.from_deg(-23.48391627566262, 118.8363346631052, 30.12201483705644), "+-+")
     assert not reverify(IRREGULAR, r)
     assert sum(a.status == "rejected" for a in r.attempts) >= 2
+
+
+def test_the_plan_returned_is_the_cheapest_verified_one() -> None:
+    # ++- solved below +--'s verified plan, but the dense check's re-solve raised its cost
+    # above it: the cheaper verified plan stays
+    robot = Robot.default()
+    r = plan(robot, npl.Pose(6.724358721092813, -17.11608833739799, -0.7446811297498219),
+             npl.Pose(0.24249089863402418, 53.64195639828105, 0.32114458866020135), "auto")
+    assert not reverify(robot, r)
+    assert r.cost <= min(r.mode_costs.values()) + 1e-9

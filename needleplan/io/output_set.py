@@ -197,13 +197,14 @@ def _replace_folder(tmp: Path, target: Path) -> None:
 
 @contextmanager
 def _signals_held() -> Iterator[None]:
-    """Hold SIGINT and SIGTERM back for the duration (main thread only; elsewhere Python
-    delivers no signals anyway), then deliver what arrived."""
+    """Hold SIGINT, SIGTERM and SIGALRM back for the duration (main thread only; elsewhere
+    Python delivers no signals anyway), then deliver what arrived. SIGALRM too: the CLI
+    delivers a signal that came during an import on its next alarm."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     arrived: list[int] = []
-    held = (signal.SIGINT, signal.SIGTERM)
+    held = (signal.SIGINT, signal.SIGTERM, signal.SIGALRM)
     previous: dict[int, Any] = {}
 
     def remember(signum: int, frame: object) -> None:

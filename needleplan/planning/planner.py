@@ -268,7 +268,8 @@ class Planner:
                     if not last_try:
                         going.append((lb, side, solutions))
                     continue
-                mode_costs[side.mode] = min(sol.cost, mode_costs.get(side.mode, math.inf))
+                if not last_try:         # a planned mode keeps the cost of its plan
+                    mode_costs[side.mode] = sol.cost
                 if best is not None and sol.cost >= best[0].cost:
                     continue
                 checked = self._checked(req, side, sol, attempts)
@@ -282,6 +283,10 @@ class Planner:
                         attempts.append(Attempt(side.mode, "-", False, "given up", sol.cost, 0, 0.0,
                                                 f"{give_up} solutions rejected by the dense check"))
                     continue
+                if not last_try:
+                    mode_costs[side.mode] = checked[0].cost
+                if best is not None and checked[0].cost >= best[0].cost:
+                    continue             # tightened by the dense check past the best plan
                 best = (checked[0], side, checked[1])
                 mode_costs[side.mode] = checked[0].cost
                 if checked[0].cost > FAR_ABOVE_BOUND * lb and side.mode not in further:
