@@ -4,7 +4,8 @@ Decision variables: the interior control points Q[1..n-2] of a clamped cubic B-s
 (:mod:`needleplan.path`); Q[0] and Q[n-1] are the start and goal (parameters). The poses at
 the collocation points are variables too, tied to the control points by linear equalities
 (``c = B Q``): each nonlinear row below then depends on three variables, which keeps the
-derivatives sparse (faster to build and to evaluate; the solutions are the same). The analytic
+derivatives sparse (faster to build and to evaluate). The problem is the same; IPOPT's steps
+are scaled differently, so on a hard request it may end in another local optimum. The analytic
 IK of :mod:`needleplan.kinematics` gives the constraints at ``M`` collocation points per
 knot span (the end points excluded: they are checked before any optimisation):
 
@@ -167,14 +168,15 @@ def leg_terms(robot: Robot, i: int, x: Any, y: Any, cos_phi: Any, sin_phi: Any, 
 
 def _point_function(robot: Robot, limited: list[bool], slots: int) -> Any:
     """The rows and cost terms of one collocation pose, as a CasADi function
-    ``(pose (3), p[6:18] (12), slot numbers (slots * SLOT_WIDTH)) -> (d_sq (3), type-2 row,
+    ``(pose (3), p[6:N_PARAMS], slot numbers (slots * SLOT_WIDTH)) -> (d_sq (3), type-2 row,
     joint rows (one per limited joint), guard row, slot rows (slots), clearance cost, the
-    proximal directions (6))``; p as :meth:`PathNLP.parameters`."""
+    proximal directions (6))``; p as :meth:`PathNLP.parameters` (here without the ends: the
+    branch signs, the type-2 side, the guard and the start's joint angles)."""
     import casadi as ca
 
     ops = casadi_ops()
     pose = ca.SX.sym("pose", 3)
-    prm = ca.SX.sym("prm", 12)
+    prm = ca.SX.sym("prm", N_PARAMS - 6)       # p without the ends
     slot_par = ca.SX.sym("slot", slots * SLOT_WIDTH)
     x, y, phi = pose[0], pose[1], pose[2]
     sigma, t2sign = prm[0:3], prm[3]
@@ -295,7 +297,7 @@ class PathNLP:
                 dirs = ends(goal, sigma)
             else:
                 sp = slot_par[k * self.slots * SLOT_WIDTH: (k + 1) * self.slots * SLOT_WIDTH]
-                d_sq, t2, joint, guard_row, slot_rows, clear, dirs = point(c[k, :].T, par[6:18], sp)
+                d_sq, t2, joint, guard_row, slot_rows, clear, dirs = point(c[k, :].T, par[6:N_PARAMS], sp)
                 g_reach.append(d_sq)
                 g_t2.append(t2)
                 g_guard.append(guard_row)

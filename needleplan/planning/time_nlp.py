@@ -174,7 +174,7 @@ class TimeNLP:
             "ipopt.hessian_approximation": "limited-memory",
         }
         # common subexpressions merged first: the joint-rate rows' Jacobian (fourth derivatives
-        # of the IK) has about 40 % fewer operations to build and to evaluate
+        # of the IK) repeats many of them, and CasADi builds the Jacobian of the graph it gets
         g = ca.cse(ca.vertcat(g_path, g_kin))
         self._solver = ca.nlpsol("time_nlp", "ipopt", {"x": x, "p": ca.vertcat(par, ca.vec(law)), "f": lam,
                                                        "g": g}, opts)
