@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     from .errors import (
         AssemblyError,
         CollisionError,
+        DeadlineError,
         InfeasibleError,
         InputError,
         InsertionError,
@@ -110,7 +111,7 @@ if TYPE_CHECKING:
 _EXPORTS = {
     **dict.fromkeys(("PathObstacles", "Polygon", "Scene", "SceneRules"), "collision"),
     **dict.fromkeys(("PathObstacles", "Polygon", "Scene", "SceneRules"), "collision"),
-    **dict.fromkeys(("AssemblyError", "CollisionError", "InfeasibleError", "InputError", "InsertionError", "MarginError",
+    **dict.fromkeys(("AssemblyError", "CollisionError", "DeadlineError", "InfeasibleError", "InputError", "InsertionError", "MarginError",
                      "NeedlePlanError", "NoFeasibleModeError", "PlanningFailedError", "RobotFileError",
                      "SingularityError", "UnreachableError", "VerificationError", "Violation"), "errors"),
     "plan_many": "batch",
@@ -138,7 +139,7 @@ _EXPORTS = {
 
 __all__ = [
     "Assembly", "AssemblyConfig", "AssemblyError", "Attempt", "Candidate", "Closest", "CollisionError",
-    "CollisionModel", "Dwell", "EntryCandidate", "EntryChoice", "PathObstacles", "Polygon", "Scene", "SceneRules",
+    "CollisionModel", "DeadlineError", "Dwell", "EntryCandidate", "EntryChoice", "PathObstacles", "Polygon", "Scene", "SceneRules",
     "SessionResult", "SessionSpec", "SessionTarget", "plan_session", "read_session",
     "ExtraCoordinate", "Generator", "HalfPlaneGuard", "IKResult", "InfeasibleError", "InputError",
     "InsertionError", "InsertionResult", "JointLimits", "JointState", "KeepOut", "Limits", "MODES", "MarginError",

@@ -149,6 +149,12 @@ class PlanningFailedError(InfeasibleError):
         self.attempts = tuple(attempts)
 
 
+class DeadlineError(PlanningFailedError):
+    """The planning deadline (``PlanOptions.deadline_s``) passed before any path had passed
+    the dense check; the message and ``attempts`` say what was tried. (Once one has, the
+    deadline only ends the search for a better one: that path is timed and returned.)"""
+
+
 class VerificationError(InfeasibleError):
     """A trajectory failed the independent verifier; ``violations`` lists every reason."""
 

@@ -264,6 +264,7 @@ def _leg_offsets(robot: Robot, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray,
 class _ReachFields(NamedTuple):
     margin: np.ndarray       # (nphi, ny, nx) smallest leg margin, mm
     reachable: np.ndarray    # (nphi, ny, nx) margin > 0
+    cells: np.ndarray        # (nphi,) reachable cells per orientation
     counts: np.ndarray       # (ny, nx) orientations reachable
     first: np.ndarray        # (ny, nx) index of the first reachable orientation (0 where none)
     last: np.ndarray         # (ny, nx) index of the last reachable orientation (0 where none)
@@ -274,8 +275,9 @@ def _reach_fields(robot: Robot, x: np.ndarray, y: np.ndarray, phi: np.ndarray) -
 
     ``P_i - B_i = (x + ox_i(phi), y + oy_i(phi))``: the squared distance separates into an
     x part (nphi, 3, nx) and a y part (nphi, 3, ny), added by broadcasting per block of
-    ``_ROW_BLOCK`` rows (small blocks keep the temporaries in cache, and the counts and
-    first and last reachable orientations are updated while a block is there). Legs of
+    ``_ROW_BLOCK`` rows (small blocks keep the temporaries in cache, and the counts, the
+    first and last reachable orientations and the cells per orientation are updated while a
+    block is there). Legs of
     equal link lengths share one evaluation: their smallest margin is ``min(l1 + l2 -
     max d, min d - |l1 - l2|)``, and since the square root and the subtractions are
     monotone in floating point, it equals the smallest of the legs' own margins exactly,
@@ -289,7 +291,11 @@ def _reach_fields(robot: Robot, x: np.ndarray, y: np.ndarray, phi: np.ndarray) -
         groups.setdefault((float(robot.l1[i]), float(robot.l2[i])), []).append(i)
     out = np.empty((phi.size, y.size, x.size))
     reachable = np.empty(out.shape, dtype=bool)
-    count, first, last = (np.zeros((y.size, x.size), dtype=np.int32) for _ in range(3))
+    # the narrowest integers that hold an orientation index: the per-block updates are the
+    # loop's cheapest passes when their arrays are small
+    index_type = np.int16 if phi.size < np.iinfo(np.int16).max else np.int32
+    count, first, last = (np.zeros((y.size, x.size), dtype=index_type) for _ in range(3))
+    cells = np.zeros(phi.size, dtype=np.intp)
     rows = min(_ROW_BLOCK, y.size)
     hi_b, lo_b, d_b = (np.empty((rows, x.size)) for _ in range(3))
     new_b = np.empty((rows, x.size), dtype=bool)
@@ -319,7 +325,8 @@ def _reach_fields(robot: Robot, x: np.ndarray, y: np.ndarray, phi: np.ndarray) -
             np.copyto(first[r0:r1], k, where=new)            # orientations ascending
             np.copyto(last[r0:r1], k, where=r)
             np.add(c, r, out=c)
-    return _ReachFields(out, reachable, count.astype(np.intp), first.astype(np.intp), last.astype(np.intp))
+            cells[k] += np.count_nonzero(r)                   # while the block is in cache
+    return _ReachFields(out, reachable, cells, count.astype(np.intp), first, last)
 
 
 def _type2_field(robot: Robot, x: np.ndarray, y: np.ndarray, phi: np.ndarray, mode: str,
@@ -396,15 +403,16 @@ def workspace(robot: Robot, phi_rad: float | Sequence[float] | np.ndarray = 0.0,
             "use a coarser grid or fewer orientations"
         )
     y = x.copy()
-    margin, reachable, count, first, last = _reach_fields(robot, x, y, phi)
+    margin, reachable, per_phi, count, first, last = _reach_fields(robot, x, y, phi)
     cell = step * step
-    area = np.count_nonzero(reachable, axis=(1, 2)) * cell
+    area = per_phi * cell
     anyr = count > 0
-    nan = np.float64(np.nan)
-    phi_min = np.where(anyr, phi[first], nan)
-    phi_max = np.where(anyr, phi[last], nan)
+    # index phi.size is NaN: the cells that no orientation reaches
+    phi_or_nan = np.append(phi, np.nan)
+    phi_min = phi_or_nan[np.where(anyr, first, phi.size)]
+    phi_max = phi_or_nan[np.where(anyr, last, phi.size)]
     # the largest |phi| of a set of orientations is that of its smallest or its largest
-    max_abs = np.where(anyr, np.maximum(np.abs(phi[first]), np.abs(phi[last])), nan)
+    max_abs = np.maximum(np.abs(phi_min), np.abs(phi_max))
 
     t2 = free = free_area = None
     t2_min = sgn = None

@@ -262,7 +262,8 @@ def add_planning_options(p: argparse.ArgumentParser) -> None:
     ``--objective`` and the speed scalings."""
     p.add_argument("--deadline", metavar="S", default=str(DEFAULT_DEADLINE_S),
                    help=f"give up with exit 3 (\"no plan within S s\", with what was tried) after S seconds "
-                   f"of planning (default {DEFAULT_DEADLINE_S:g})")
+                   f"of planning, unless a path has passed the dense check: that one is then timed and "
+                   f"returned (default {DEFAULT_DEADLINE_S:g})")
     p.add_argument("--strict-start", action="store_true",
                    help="refuse a start inside its reach or type-2 margin instead of planning out of it")
     p.add_argument("--objective", metavar="{smooth,time}", default="smooth",

@@ -49,9 +49,12 @@ class PlanOptions:
         passes every check and is faster, else the smooth plan is (never slower by
         construction; ``PlanResult.kept_smooth`` says which).
     deadline_s : float or None
-        End the search with a PlanningFailedError "no plan within S s" (with what was tried)
-        once it has run this long; checked between the planner's steps, so a plan may
-        overrun it by one NLP solve. None: no deadline.
+        End the search once it has run this long; checked between the planner's steps, so a
+        plan may overrun it by one NLP solve, or by its timing and verification. When no path
+        has passed the dense check yet, a DeadlineError "no plan within S s" (a
+        PlanningFailedError, with what was tried); else the best checked path so far is timed,
+        verified and returned (``PlanResult.attempts`` records a ``"deadline"``), without the
+        straight-line and time-objective refinements. None: no deadline.
 
     Raises
     ------

@@ -61,20 +61,13 @@ from .path_nlp import NLPSolution, PathNLP, get_nlp
 from .recovery import RAMP_SPANS, floors_at
 from .request import Deadline, Request, check_guard_ends, clear_ends, continuous_start
 from .result import Attempt, PlanResult
+from .search import search_modes
 from .start import resolve_start
 from .time_nlp import get_time_nlp
 
 #: After a dense check fails: re-solves with a local buffer around each failure (how many,
 #: and the buffer's width in knot spans), then with every buffer grown by these factors.
 LOCAL_TIGHTENINGS = 3
-#: Converged solutions a mode may have rejected by the dense check (each after its
-#: tightenings) before it gives up: the next guess often passes where one failed, but a
-#: mode that fails twice seldom plans at all and each rejection costs several solves.
-REJECTED_PER_MODE = 2
-#: The same when the request has one working mode (no other mode can answer it).
-REJECTED_ALONE = 3
-#: A mode whose plan costs more than this times its lower bound tries one more guess.
-FAR_ABOVE_BOUND = 3.0
 LOCAL_WIDTH_SPANS = 0.6
 RESOLVE_GROWTH = (3.0, 10.0)
 #: With obstacles: the first re-solves only move the collision slots to the last solution.
@@ -239,62 +232,10 @@ class Planner:
         order = sorted(((nlp.cost_lower_bound(s, g, c.mode), c) for c in candidates), key=lambda x: x[0])
         attempts: list[Attempt] = []
         mode_costs: dict[str, float] = {}
-        best: tuple[NLPSolution, ModeSide, PathCheck] | None = None
-        # breadth first: one NLP solve per mode and pass, so that a mode whose straight line
-        # plans is found before another mode's detours are tried, and a mode that cannot beat
-        # the best plan so far (by its lower bound) is dropped; a mode whose solution the
-        # dense check rejects goes on to its next guess, and so does (once) a mode whose plan
-        # costs far more than its bound
-        def settled() -> bool:
-            return best is not None
-
-        rejected: dict[str, int] = {}
-        give_up = REJECTED_PER_MODE if len(order) > 1 else REJECTED_ALONE
-        further: set[str] = set()
-        active = [(lb, side, self._solutions(req, side, initial_path, attempts, settled)) for lb, side in order]
-        while active:
-            going = []
-            for lb, side, solutions in active:
-                if best is not None and lb >= best[0].cost:
-                    attempts.append(Attempt(side.mode, "-", False, "skipped", lb, 0, 0.0,
-                                            f"lower bound {lb:.1f} >= best objective {best[0].cost:.1f}"))
-                    continue
-                try:
-                    sol = next(solutions)
-                except StopIteration:
-                    continue
-                last_try = side.mode in further        # this mode planned: one more guess only
-                if sol is None:
-                    if not last_try:
-                        going.append((lb, side, solutions))
-                    continue
-                if not last_try:         # a planned mode keeps the cost of its plan
-                    mode_costs[side.mode] = sol.cost
-                if best is not None and sol.cost >= best[0].cost:
-                    continue
-                checked = self._checked(req, side, sol, attempts)
-                if checked is None:
-                    rejected[side.mode] = rejected.get(side.mode, 0) + 1
-                    if last_try:
-                        continue
-                    if rejected[side.mode] < give_up:
-                        going.append((lb, side, solutions))
-                    else:
-                        attempts.append(Attempt(side.mode, "-", False, "given up", sol.cost, 0, 0.0,
-                                                f"{give_up} solutions rejected by the dense check"))
-                    continue
-                if not last_try:
-                    mode_costs[side.mode] = checked[0].cost
-                if best is not None and checked[0].cost >= best[0].cost:
-                    continue             # tightened by the dense check past the best plan
-                best = (checked[0], side, checked[1])
-                mode_costs[side.mode] = checked[0].cost
-                if checked[0].cost > FAR_ABOVE_BOUND * lb and side.mode not in further:
-                    # a detour-like path (e.g. from the grid) far above the mode's bound: its
-                    # next guess (often the straight line) may plan much shorter
-                    further.add(side.mode)
-                    going.append((lb, side, solutions))
-            active = going
+        best = search_modes(order, lambda side, settled: self._solutions(req, side, initial_path, attempts,
+                                                                        settled),
+                            lambda side, sol: self._checked(req, side, sol, attempts), attempts, mode_costs,
+                            self.options.deadline_s)
         if best is None:
             tried = "; ".join(f"{a.mode} from {a.guess}: {a.status}{' (' + a.note + ')' if a.note else ''}"
                               for a in attempts)
@@ -310,6 +251,7 @@ class Planner:
                        nlp_ms=sum(a.solve_ms for a in attempts))
 
     # -----------------------------------------------------------------------------------
+    # -----------------------------------------------------------------------------------
     def _straight_if_faster(self, req: Request, side: ModeSide, best: PlanResult, attempts: list[Attempt],
                             t0: float) -> PlanResult:
         """The straight line instead of the NLP's path where it keeps every margin with
@@ -322,6 +264,8 @@ class Planner:
         (the reference move: benchmarks/bench_objective.py)."""
         rho = self.robot.platform_rho_mm
         line = straight_control_points(req.start, req.goal, self.options.size.n_ctrl)
+        if req.deadline.passed():
+            return best
         if req.recovering(side.mode) or best.path.length_mm(rho) <= (1.0 + STRAIGHT_TOLERANCE) * \
                 Path(line).length_mm(rho):
             return best                   # already (nearly) straight: nothing to gain
@@ -360,6 +304,10 @@ class Planner:
         for _ in range(TIME_ROUNDS):
             if best.duration_s <= 0.0:
                 break
+            if req.deadline.passed():
+                attempts.append(Attempt(side.mode, "time objective", False, "deadline", math.nan, 0, 0.0,
+                                        f"not tried: the {self.options.deadline_s:g} s deadline has passed"))
+                break
             faster = self._time_round(req, side, best, attempts, t0)
             if faster is None:
                 break
@@ -371,7 +319,6 @@ class Planner:
         """The time NLP (:mod:`.time_nlp`) from ``warm``, its path densely checked, timed by the
         minimum-time law and verified like every plan; None when a step fails or the result
         is not faster than ``warm``."""
-        req.deadline.check("the time objective", attempts)
         mode, cp = side.mode, warm.path.control_points
         sigma = np.asarray(kin.parse_mode(mode), dtype=float)
         sp, sl = self._slots(req.obstacles, cp, mode, 1.0)
@@ -491,7 +438,6 @@ class Planner:
         steps: list[tuple[str, float]] = [("local", 1.0)] * LOCAL_TIGHTENINGS + [("global", g) for g in growth]
         k = 0
         while True:
-            req.deadline.check(f"the dense check in {side.mode}", attempts)
             chk = self._check(req, side, sol.control_points)
             why, where = (chk.violations[0].message, chk.worst_u) if not chk.ok else ("", math.nan)
             if chk.ok and req.obstacles is not None:
@@ -505,6 +451,7 @@ class Planner:
                                     f"{why} at u = {where:.2f}" if math.isfinite(where) else why))
             if req.recovering(side.mode) and math.isfinite(chk.worst_u):
                 ramp = max(min(ramp, chk.worst_u) / 2.0, 0.25)
+            req.deadline.check(f"re-solving a rejected path in {side.mode}", attempts)
             kind, grow = steps[k]
             k += 1
             if kind == "local" and not chk.ok:
@@ -549,7 +496,6 @@ class Planner:
             if not chk.ok:  # pragma: no cover - a still path at a feasible pose always passes
                 raise PlanningFailedError("; ".join(v.message for v in chk.violations))
         opt = self.options
-        req.deadline.check("timing the path", attempts)
         timing = time_parameterize(robot, path, side.mode, check_rate_hz=opt.verify_rate_hz,
                                    minimum_time=minimum_time or opt.minimum_time, start_theta_rad=req.first.theta_rad,
                                    scaling=opt.scaling)

@@ -9,7 +9,7 @@ import numpy as np
 
 from .. import kinematics as kin
 from ..collision import PathObstacles
-from ..errors import CollisionError, MarginError, PlanningFailedError, Violation
+from ..errors import CollisionError, DeadlineError, MarginError, Violation
 from ..robot import Robot
 from .diagnosis import ModeSide, fmt_pose
 from .guards import HalfPlaneGuard
@@ -24,15 +24,19 @@ class Deadline:
     def __init__(self, limit_s: float | None, t0: float) -> None:
         self.limit_s, self.t0 = limit_s, t0
 
+    def passed(self) -> bool:
+        """True once the deadline has passed (never without one)."""
+        return self.limit_s is not None and time.perf_counter() - self.t0 > self.limit_s
+
     def check(self, doing: str, attempts: list[Attempt]) -> None:
-        """Raise PlanningFailedError when the deadline has passed, saying what was about to
-        run and how the attempts so far went."""
-        if self.limit_s is None or time.perf_counter() - self.t0 <= self.limit_s:
+        """Raise DeadlineError when the deadline has passed, saying what was about to run and
+        how the attempts so far went."""
+        if not self.passed():
             return
         tried = "; ".join(f"{a.mode} from {a.guess}: {a.status}{' (' + a.note + ')' if a.note else ''}"
                           for a in attempts) or "nothing finished"
-        raise PlanningFailedError(f"no plan within {self.limit_s:g} s (stopped before {doing}); tried: {tried}",
-                                  attempts=tuple(attempts))
+        raise DeadlineError(f"no plan within {self.limit_s:g} s (stopped before {doing}); tried: {tried}",
+                            attempts=tuple(attempts))
 
 
 class Request:

@@ -136,8 +136,11 @@ class MinimumTimeNLP:
             "show_eval_warnings": False, "calc_lam_p": False,
             # the first law is feasible, so a small monotone barrier suffices; feasibility is
             # tight so that the pieces join up to rounding (the law is checked to 1e-9)
-            "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-3, "ipopt.tol": 1e-4,
+            "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-4, "ipopt.tol": 1e-4,
             "ipopt.constr_viol_tol": 1e-10,
+            # the problem is solved in O(1) units, so MUMPS's own scaling and permutation for
+            # scaling only cost time: without them each factorisation is cheaper, same iterates
+            "ipopt.mumps_scaling": 0, "ipopt.mumps_permuting_scaling": 0,
         }
         self._solver = ca.nlpsol("minimum_time", "ipopt", {"x": x, "p": p, "f": ca.sum1(dt), "g": g}, opts)
         self._lock = threading.Lock()
