@@ -7,8 +7,10 @@ chosen step of the search whatever the machine's speed."""
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 from conftest import reverify
@@ -61,9 +63,11 @@ def test_a_deadline_after_a_checked_path_returns_that_plan_verified(clock: Jumpi
     # before another mode's NLP, and there the deadline ends the search
     free = npl.plan(SEED, START, GOAL, "auto")
     cut = planned_within(1)
-    assert [a.status for a in cut.attempts].count("deadline") == 1
-    stop = next(a for a in cut.attempts if a.status == "deadline")
-    assert "search stopped at the 150 s deadline" in stop.note
+    # the search stopped, and the straight-line replacement was not tried
+    stops = [a for a in cut.attempts if a.status == "deadline"]
+    assert [a.guess for a in stops] == ["-", "straight line"]
+    assert "search stopped at the 150 s deadline" in stops[0].note
+    assert cut.deadline_reached and not free.deadline_reached
     assert not reverify(SEED, cut)
     # fewer NLP solves than the free search, so it really was cut short
     solves = [a for a in cut.attempts if a.iterations > 0]
@@ -71,45 +75,100 @@ def test_a_deadline_after_a_checked_path_returns_that_plan_verified(clock: Jumpi
     assert cut.mode in cut.mode_costs
 
 
-@pytest.mark.parametrize(("mode", "objective"), [("auto", "smooth"), ("+++", "smooth"), ("+++", "time")])
-def test_every_deadline_step_gives_a_refusal_or_a_verified_plan(clock: JumpingClock, mode: str,
+IRREGULAR = npl.Robot(base_points_mm=((240.0, -160.0), (-265.0, -120.0), (20.0, 300.0)),
+                      platform_points_mm=((105.0, -70.0), (-120.0, -55.0), (10.0, 125.0)),
+                      proximal_mm=(175.0, 165.0, 170.0), distal_mm=(135.0, 125.0, 140.0))
+#: (robot, start, goal, mode, objective): the reference move; two requests whose first
+#: solution the dense check rejects, so that the deadline also passes between re-solves.
+WALKS = [
+    (SEED, START, GOAL, "auto", "smooth"),
+    (SEED, START, GOAL, "+++", "smooth"),
+    (SEED, START, GOAL, "+++", "time"),
+    (SEED, npl.Pose(6.724358721092813, -17.11608833739799, -0.7446811297498219),
+     npl.Pose(0.24249089863402418, 53.64195639828105, 0.32114458866020135), "auto", "smooth"),
+    (IRREGULAR, npl.Pose.from_deg(17.609609663580603, 135.1898966911439, -5.692626025207062),
+     npl.Pose.from_deg(-23.48391627566262, 118.8363346631052, 30.12201483705644), "+-+", "smooth"),
+]
+
+
+@pytest.mark.parametrize(("robot", "start", "goal", "mode", "objective"), WALKS)
+def test_every_deadline_step_gives_a_refusal_or_a_verified_plan(clock: JumpingClock, robot: npl.Robot,
+                                                                start: npl.Pose, goal: npl.Pose, mode: str,
                                                                 objective: str) -> None:
     """Walk the deadline through the search one reading at a time: each request ends with a
-    DeadlineError while no path has been checked, else with a plan that verifies; a deadline
-    late enough gives the undisturbed plan."""
-    free = npl.plan(SEED, START, GOAL, mode, options=npl.PlanOptions(objective=objective))
-    outcomes = []
-    for readings in range(12):
+    DeadlineError while no path has been checked, else with a plan that verifies; once the
+    deadline outlasts every reading, the undisturbed plan."""
+    free = npl.plan(robot, start, goal, mode, options=npl.PlanOptions(objective=objective))
+    outcomes: list[str] = []
+    for readings in range(60):
         clock.readings = 0
+        opts = npl.PlanOptions(deadline_s=STEP_S * readings + STEP_S / 2, objective=objective)
         try:
-            r = planned_within(readings, mode, objective)
+            r = npl.plan(robot, start, goal, mode, options=opts)
         except npl.DeadlineError as e:
             assert not any(a.status == "deadline" for a in e.attempts)
+            assert str(e).startswith(f"no plan within {opts.deadline_s:g} s")
             outcomes.append("refused")
             continue
-        assert not reverify(SEED, r)
-        outcomes.append("cut" if any(a.status == "deadline" for a in r.attempts) else "free")
-        if outcomes[-1] == "free":
+        assert not reverify(robot, r)
+        assert r.deadline_reached == any(a.status == "deadline" for a in r.attempts)
+        outcomes.append("cut" if r.deadline_reached else "free")
+        if clock.readings <= readings:          # the deadline never passed: the plan is the free one
+            assert not r.deadline_reached
             assert r.duration_s == pytest.approx(free.duration_s, rel=1e-9)
             assert r.mode == free.mode
+            break
+    else:
+        pytest.fail(f"the walk did not reach the undisturbed plan: {outcomes}")
     # refusals come first, and no plan is refused once one was returned
     assert outcomes[0] == "refused"
     first_plan = next(i for i, o in enumerate(outcomes) if o != "refused")
     assert all(o != "refused" for o in outcomes[first_plan:])
-    assert outcomes[-1] == "free"
+    assert "cut" in outcomes                    # some step stopped the search with a plan
     if objective == "time":       # a cut plan keeps the smooth plan: the time rounds were not tried
         clock.readings = 0
-        cut = planned_within(first_plan, mode, objective)
-        assert cut.kept_smooth
+        cut = npl.plan(robot, start, goal, mode, options=npl.PlanOptions(
+            deadline_s=STEP_S * first_plan + STEP_S / 2, objective=objective))
+        assert cut.kept_smooth and cut.deadline_reached
         assert cut.duration_s > free.duration_s
 
 
-def test_cli_deadline_refusal_is_one_line_and_exit_3(capsys: pytest.CaptureFixture[str],
-                                                     tmp_path: pytest.TempPathFactory) -> None:
-    out = tmp_path / "plan.csv"  # type: ignore[operator]
+def test_a_walk_passes_the_deadline_between_re_solves(clock: JumpingClock) -> None:
+    """On the irregular request the dense check rejects the first solution; a deadline that
+    passes before its re-solve refuses (no path checked yet), which a deadline one reading
+    later does not."""
+    robot, start, goal, mode, _ = WALKS[-1]
+    free = npl.plan(robot, start, goal, mode)
+    assert any(a.status == "rejected" for a in free.attempts)
+    with pytest.raises(npl.DeadlineError, match="stopped before re-solving a rejected path"):
+        for readings in range(60):
+            clock.readings = 0
+            try:
+                npl.plan(robot, start, goal, mode, options=npl.PlanOptions(deadline_s=STEP_S * readings + STEP_S / 2))
+            except npl.DeadlineError as e:
+                if "re-solving" in str(e):
+                    raise
+                continue
+
+
+def test_cli_deadline_refusal_is_one_line_and_exit_3(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    out = tmp_path / "plan.csv"
     rc = main(["plan", "--from", "0,0,0", "--to", "60,60,30", "--deadline", "1e-6", "--out", str(out)])
     _, err = capsys.readouterr()
     assert rc == 3
     assert len(err.strip().splitlines()) == 1
     assert "no plan within 1e-06 s" in err
     assert not out.exists()                                    # nothing written on a refusal
+
+
+def test_cli_says_when_the_deadline_cut_the_search(clock: JumpingClock, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["plan", "--from", "0,0,0", "--to", "60,60,30", "--mode", "auto", "--deadline", "150"]
+    assert main([*argv, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["deadline_reached"] is True
+    clock.readings = 0
+    assert main(argv) == 0
+    assert "NOTE: the search stopped at the planning deadline" in capsys.readouterr().out
+    clock.readings = 0
+    assert main(["plan", "--from", "0,0,0", "--to", "60,60,30", "--deadline", "1e5", "--json"]) == 0   # not reached
+    assert json.loads(capsys.readouterr().out)["deadline_reached"] is False

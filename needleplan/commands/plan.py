@@ -115,6 +115,7 @@ def report(result: PlanResult, samples: Samples, rate_hz: float, *, chosen: str,
         "objective": result.objective,
         "smooth_duration_s": float(result.smooth_duration_s),
         "kept_smooth": bool(result.kept_smooth),
+        "deadline_reached": bool(result.deadline_reached),
         "path_length_mm": float(result.path_length_mm),
         "min_reach_margin_mm": margins,                  # per leg, as PlanResult.min_reach_margin_mm
         "min_type2_index": float(result.min_type2_index),
@@ -135,6 +136,8 @@ def report(result: PlanResult, samples: Samples, rate_hz: float, *, chosen: str,
 
 
 def _objective_line(result: PlanResult) -> str:
+    if result.kept_smooth and any(a.guess == "time objective" and a.status == "deadline" for a in result.attempts):
+        return "  objective time: kept the smooth plan (not tried: the deadline had passed)"
     if result.kept_smooth:
         return "  objective time: kept the smooth plan (no faster path passed every check)"
     return f"  objective time: {result.smooth_duration_s:.3f} s with the smooth objective"
@@ -162,12 +165,14 @@ def summary(result: PlanResult, samples: Samples, rate_hz: float, *, chosen: str
         solved = ", ".join(f"{m} {c:.1f}" for m, c in sorted(result.mode_costs.items(), key=lambda kv: kv[1]))
         how = f"auto; objective (mm^2) of the modes solved: {solved}" if solved else "auto"
     margins = ", ".join(f"{m:.2f}" for m in result.min_reach_margin_mm)
-    solves = sum(1 for a in result.attempts if a.status != "skipped")
+    solves = sum(1 for a in result.attempts if a.iterations > 0)
     lines = [
         f"planned: mode {result.mode} ({how})",
         *([f"  NOTE: the robot is assembled in mode {result.robot_mode}; this plan is for mode {result.mode}, "
            f"which the robot cannot reach without being reassembled"] if result.mode_differs else []),
         *([f"  recovered from a start inside its margins: {'; '.join(result.recovered)}"] if result.recovered else []),
+        *(["  NOTE: the search stopped at the planning deadline; this plan is verified, but a better path "
+           "may exist"] if result.deadline_reached else []),
         *([f"  speed scaling: velocity {result.scaling.velocity:g}, acceleration {result.scaling.acceleration:g}, "
            f"jerk {result.scaling.jerk:g}"] if not result.scaling.is_identity else []),
         f"  start: {_pose_text(result.start.as_array())}",

@@ -50,7 +50,7 @@ class PlanOptions:
         construction; ``PlanResult.kept_smooth`` says which).
     deadline_s : float or None
         End the search once it has run this long; checked between the planner's steps, so a
-        plan may overrun it by one NLP solve, or by its timing and verification. When no path
+        plan may overrun it by one NLP solve and its dense check, and by its timing and verification. When no path
         has passed the dense check yet, a DeadlineError "no plan within S s" (a
         PlanningFailedError, with what was tried); else the best checked path so far is timed,
         verified and returned (``PlanResult.attempts`` records a ``"deadline"``), without the

@@ -199,6 +199,10 @@ class Planner:
             An end pose puts a part into an obstacle in every candidate mode.
         PlanningFailedError
             The optimiser found no feasible path (the message lists what was tried).
+        DeadlineError
+            A PlanningFailedError: ``options.deadline_s`` passed before any path had passed
+            the dense check (after that, the deadline ends the search and the best checked
+            path is returned, ``PlanResult.deadline_reached``).
         """
         t0 = time.perf_counter()
         if mode is not None and mode != "auto":
@@ -251,7 +255,6 @@ class Planner:
                        nlp_ms=sum(a.solve_ms for a in attempts))
 
     # -----------------------------------------------------------------------------------
-    # -----------------------------------------------------------------------------------
     def _straight_if_faster(self, req: Request, side: ModeSide, best: PlanResult, attempts: list[Attempt],
                             t0: float) -> PlanResult:
         """The straight line instead of the NLP's path where it keeps every margin with
@@ -262,10 +265,12 @@ class Planner:
         along the line at its velocity limit within ``SHORT_MOVE_S``): timing a second path
         costs as much as the rest of a plan, and on longer moves the NLP's path is the faster
         (the reference move: benchmarks/bench_objective.py)."""
+        if req.deadline.passed():
+            attempts.append(Attempt(side.mode, "straight line", False, "deadline", math.nan, 0, 0.0,
+                                    f"not tried: the {self.options.deadline_s:g} s deadline has passed"))
+            return best
         rho = self.robot.platform_rho_mm
         line = straight_control_points(req.start, req.goal, self.options.size.n_ctrl)
-        if req.deadline.passed():
-            return best
         if req.recovering(side.mode) or best.path.length_mm(rho) <= (1.0 + STRAIGHT_TOLERANCE) * \
                 Path(line).length_mm(rho):
             return best                   # already (nearly) straight: nothing to gain

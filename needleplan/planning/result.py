@@ -24,7 +24,9 @@ class Attempt:
     mode, guess : str
     success : bool
     status : str
-        IPOPT's return status, ``"rejected"`` (dense check) or ``"skipped"`` (lower bound).
+        IPOPT's return status, ``"rejected"`` (dense check), ``"skipped"`` (lower bound),
+        ``"deadline"`` (a step not taken: the deadline had passed), or for the straight line
+        and the time objective ``"kept"`` or ``"slower"``.
     cost : float
         Objective (mm**2), or the lower bound for a skipped mode.
     iterations : int
@@ -116,6 +118,12 @@ class PlanResult:
     objective: str = "smooth"
     smooth_duration_s: float = float("nan")
     kept_smooth: bool = True
+
+    @property
+    def deadline_reached(self) -> bool:
+        """True when the planning deadline ended the search before it had tried everything: the
+        plan is verified, but a better path may exist (see ``PlanOptions.deadline_s``)."""
+        return any(a.status == "deadline" for a in self.attempts)
 
     @property
     def mode_differs(self) -> bool:
