@@ -172,6 +172,10 @@ class TimeNLP:
             # the exact Hessian of the jerk rows (third derivatives of the IK) costs far more
             # per iteration than the extra iterations of a quasi-Newton one
             "ipopt.hessian_approximation": "limited-memory",
+            # each quasi-Newton iteration solves with the KKT matrix several times: MUMPS's own
+            # scaling and a refinement step of every solve cost time and change no iterate here
+            # (IPOPT still refines a solve whose residual is too large)
+            "ipopt.mumps_scaling": 0, "ipopt.mumps_permuting_scaling": 0, "ipopt.min_refinement_steps": 0,
         }
         # common subexpressions merged first: the joint-rate rows' Jacobian (fourth derivatives
         # of the IK) repeats many of them, and CasADi builds the Jacobian of the graph it gets

@@ -139,8 +139,11 @@ class MinimumTimeNLP:
             "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-4, "ipopt.tol": 1e-4,
             "ipopt.constr_viol_tol": 1e-10,
             # the problem is solved in O(1) units, so MUMPS's own scaling and permutation for
-            # scaling only cost time: without them each factorisation is cheaper, same iterates
+            # scaling only cost time: without them each factorisation is cheaper, same iterates;
+            # so do a refinement step of every linear solve (IPOPT still refines one whose
+            # residual is too large) and the least-squares estimate of the first multipliers
             "ipopt.mumps_scaling": 0, "ipopt.mumps_permuting_scaling": 0,
+            "ipopt.min_refinement_steps": 0, "ipopt.constr_mult_init_max": 0,
         }
         self._solver = ca.nlpsol("minimum_time", "ipopt", {"x": x, "p": p, "f": ca.sum1(dt), "g": g}, opts)
         self._lock = threading.Lock()

@@ -12,7 +12,7 @@ from functools import cached_property
 
 import numpy as np
 
-from ..path import DEGREE, basis_matrix, span_coefficients, span_eval
+from ..path import DEGREE, basis_matrix, span_coefficients, span_eval, span_eval_all
 
 
 @dataclass(frozen=True)
@@ -56,6 +56,15 @@ class Reparam:
         x = uu * self._scale
         return span_eval(self._coefficients, x, deriv)[:, 0] * self._scale ** deriv
 
+    def w_all(self, u: np.ndarray, order: int) -> list[np.ndarray]:
+        """w and its derivatives in u up to ``order`` at parameters ``u`` (one span lookup),
+        each (G,)."""
+        uu = np.atleast_1d(np.asarray(u, dtype=float))
+        if self.is_identity:
+            return [self.w(uu, d) for d in range(order + 1)]
+        vals = span_eval_all(self._coefficients, uu * self._scale, order)
+        return [v[:, 0] * self._scale ** d for d, v in enumerate(vals)]
+
     @property
     def w_end(self) -> float:
         """w at the end of the path."""
@@ -75,14 +84,15 @@ class Reparam:
         tu, tw = self._table
         u = np.interp(wq, tw, tu)
         for _ in range(2):   # from the 64-per-span table, two steps reach ~1e-15
-            u = np.clip(u - (self.w(u) - wq) / self.w(u, 1), 0.0, self.u_end)
+            w0, w1 = self.w_all(u, 1)
+            u = np.clip(u - (w0 - wq) / w1, 0.0, self.u_end)
         uw, uww, uwww = self.inverse_derivatives(u)
         u = np.where(wq >= self.w_end, self.u_end, np.where(wq <= 0.0, 0.0, u))
         return u, uw, uww, uwww
 
     def inverse_derivatives(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """du/dw, d2u/dw2, d3u/dw3 of the inverse map at parameters ``u``, each (G,)."""
-        w1, w2, w3 = self.w(u, 1), self.w(u, 2), self.w(u, 3)
+        _, w1, w2, w3 = self.w_all(u, 3)
         uw = 1.0 / w1
         return uw, -w2 * uw ** 3, (3.0 * w2 * w2 - w1 * w3) * uw ** 5
 
