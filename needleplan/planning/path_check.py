@@ -10,12 +10,19 @@ joint angles get the same treatment with their rates of change estimated from th
 (doubled, the index's over the neighbouring intervals); a guarded point (:mod:`~needleplan.planning.guards`) moves at most as its own
 radius allows. A leg that keeps a positive margin cannot change branch.
 
+Where an interval's bound on a reach margin or the type-2 index falls short while both its
+samples keep the requirement, the bound, not the path, may be what fails (it is
+conservative: e.g. where a path leaves a margin it started inside, the index clears the
+required value by only the recovery slack): such an interval is split into
+``REFINE_SPLIT`` and checked again the same way, up to ``REFINE_LEVELS`` times.
+
 Units: millimetres and radians (messages in degrees).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +41,11 @@ MIN_SAMPLES, MAX_SAMPLES = 64, 200_000
 LOCAL_RATE = 4
 #: Travel from the start sampled finely when the path recovers from a start inside a margin, mm.
 RECOVERY_FINE_MM = 2.0
+#: Shortfalls below these count as none (mm; type-2 index).
+REACH_TOL_MM, TYPE2_TOL = 1e-9, 1e-12
+#: Sub-intervals of an interval whose bound fails while its samples pass, and the most
+#: times an interval is split (down to 1 / REFINE_SPLIT**REFINE_LEVELS of it).
+REFINE_SPLIT, REFINE_LEVELS = 8, 3
 
 
 @dataclass(frozen=True)
@@ -96,12 +108,20 @@ def check_path(robot: Robot, path: Path, mode: str, type2_sign: float,
     # what each interval must keep: the smaller requirement of its two ends
     req = required_floor(margins, need, RECOVERY_SLACK_MM) if recover else np.full_like(margins, need)
     req_i = np.minimum(req[1:], req[:-1])
+    short_all = req_i - interval                                      # (G - 1, 3)
+    k_ref = np.flatnonzero(np.any(short_all > REACH_TOL_MM, axis=1)
+                           & np.all(np.minimum(margins[1:], margins[:-1]) >= req_i, axis=1))
+    if k_ref.size:
+        short_all[k_ref] = refined_shortfall(
+            u[k_ref], u[k_ref + 1], req_i[k_ref], np.zeros((k_ref.size, 3)),
+            lambda uu: kin.reach_margins(robot, path.evaluate(uu)),
+            lambda us, _v, _parent: np.repeat((speed * np.diff(us, axis=1))[:, :, None], 3, axis=2), REACH_TOL_MM)
     bad: list[tuple[Violation, float]] = []
     for i in range(3):
-        short = req_i[:, i] - interval[:, i]
+        short = short_all[:, i]
         k = int(np.argmax(short))
-        worst = float(interval[k, i])
-        if short[k] > 1e-9:
+        worst = float(req_i[k, i] - short[k])
+        if short[k] > REACH_TOL_MM:
             bad.append((Violation("reach_margin", f"path: leg {i + 1} reach margin can drop to {worst:.3f} mm "
                                   f"(below {req_i[k, i]:.4g} mm by {short[k]:.3f} mm)", i + 1, float(short[k]), "mm"),
                         float(u_mid[k])))
@@ -120,9 +140,15 @@ def check_path(robot: Robot, path: Path, mode: str, type2_sign: float,
         t2_req = required_floor(idx, tmin, RECOVERY_SLACK_TYPE2) if recover else np.full_like(idx, tmin)
         need_t2 = np.minimum(t2_req[1:], t2_req[:-1])
         short_t2 = need_t2 - t2_interval
+        k_ref = np.flatnonzero((short_t2 > TYPE2_TOL) & (np.minimum(idx[1:], idx[:-1]) >= need_t2))
+        if k_ref.size:
+            short_t2[k_ref] = refined_shortfall(
+                u[k_ref], u[k_ref + 1], need_t2[k_ref, None], rate[k_ref, None],
+                lambda uu: (kin.type2_index(robot, path.evaluate(uu), mode) * type2_sign)[:, None],
+                _index_variation, TYPE2_TOL)[:, 0]
         k = int(np.argmax(short_t2))
-        if short_t2[k] > 1e-12:
-            bad.append((Violation("type2", f"path: type-2 index can drop to {t2_interval[k]:.4f} (below "
+        if short_t2[k] > TYPE2_TOL:
+            bad.append((Violation("type2", f"path: type-2 index can drop to {need_t2[k] - short_t2[k]:.4f} (below "
                                   f"{need_t2[k]:.4g})", None, float(short_t2[k]), ""), float(u_mid[k])))
     lim = robot.limits
     if lim.has_position_limits:
@@ -155,7 +181,51 @@ def check_path(robot: Robot, path: Path, mode: str, type2_sign: float,
 
 
 def _sliding_max(x: np.ndarray, half: int) -> np.ndarray:
-    """Largest value of ``x`` (G,) within ``half`` places of each, shape (G,) (NaN-safe)."""
-    pad = np.concatenate([np.full(half, -np.inf), x, np.full(half, -np.inf)])
-    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1)
-    return np.max(win, axis=1)
+    """Largest value of ``x`` (..., G) within ``half`` places of each along the last axis,
+    shape (..., G) (NaN-safe)."""
+    edge = np.full((*x.shape[:-1], half), -np.inf)
+    pad = np.concatenate([edge, x, edge], axis=-1)
+    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1, axis=-1)
+    return np.max(win, axis=-1)
+
+
+def _index_variation(us: np.ndarray, v: np.ndarray, parent: np.ndarray) -> np.ndarray:
+    """Bound on the type-2 index's change over each sub-interval, (M, S, 1): twice its largest
+    change over the sub-intervals within LOCAL_RATE (as on the samples), and at least the
+    parent interval's bound shared out evenly (the steepest neighbour's rate, scaled)."""
+    step = np.abs(np.diff(v[:, :, 0], axis=1))                        # (M, S)
+    local = 2.0 * _sliding_max(step, LOCAL_RATE)
+    return np.maximum(local, parent / step.shape[1])[:, :, None]
+
+
+def refined_shortfall(lo: np.ndarray, hi: np.ndarray, need: np.ndarray, parent: np.ndarray,
+                      values: Callable[[np.ndarray], np.ndarray],
+                      variation: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+                      tol: float) -> np.ndarray:
+    """Largest shortfall of the interval bounds on [lo_k, hi_k], split and checked again.
+
+    Each interval is split into ``REFINE_SPLIT`` sub-intervals with the values at their ends
+    (``values(u)``, (N,) -> (N, C)) and the bound ``(v_j + v_j+1 - variation_j) / 2`` on each
+    (``variation(u_sub (M, S + 1), v_sub (M, S + 1, C), parent (M, C))`` -> (M, S, C), the
+    parent being the interval's own variation); a sub-interval whose bound still falls short
+    of ``need`` (K, C) by more than ``tol`` while its two ends keep it is split again, up to
+    ``REFINE_LEVELS`` times. Returns, per interval and column, the largest ``need - bound``
+    over its final sub-intervals, shape (K, C).
+    """
+    out = np.full(need.shape, -np.inf)
+    owner = np.arange(lo.size)
+    frac = np.linspace(0.0, 1.0, REFINE_SPLIT + 1)
+    for level in range(max(REFINE_LEVELS, 1)):
+        us = lo[:, None] + (hi - lo)[:, None] * frac[None, :]             # (M, S + 1)
+        v = values(us.ravel()).reshape(*us.shape, -1)                    # (M, S + 1, C)
+        var = variation(us, v, parent)                                   # (M, S, C)
+        short = need[:, None, :] - 0.5 * (v[:, 1:] + v[:, :-1] - var)    # (M, S, C)
+        ends_keep = np.all(np.minimum(v[:, 1:], v[:, :-1]) >= need[:, None, :], axis=2)
+        again = np.any(short > tol, axis=2) & ends_keep & (level < REFINE_LEVELS - 1)
+        final = np.where(again[:, :, None], -np.inf, short)
+        np.maximum.at(out, owner, np.max(final, axis=1))
+        m, j = np.nonzero(again)
+        if m.size == 0:
+            break
+        lo, hi, need, parent, owner = us[m, j], us[m, j + 1], need[m], var[m, j], owner[m]
+    return out
