@@ -110,7 +110,6 @@ if TYPE_CHECKING:
 # public name -> module that defines it (the same names as the block above)
 _EXPORTS = {
     **dict.fromkeys(("PathObstacles", "Polygon", "Scene", "SceneRules"), "collision"),
-    **dict.fromkeys(("PathObstacles", "Polygon", "Scene", "SceneRules"), "collision"),
     **dict.fromkeys(("AssemblyError", "CollisionError", "DeadlineError", "InfeasibleError", "InputError", "InsertionError", "MarginError",
                      "NeedlePlanError", "NoFeasibleModeError", "PlanningFailedError", "RobotFileError",
                      "SingularityError", "UnreachableError", "VerificationError", "Violation"), "errors"),

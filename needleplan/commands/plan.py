@@ -136,7 +136,7 @@ def report(result: PlanResult, samples: Samples, rate_hz: float, *, chosen: str,
 
 
 def _objective_line(result: PlanResult) -> str:
-    if result.kept_smooth and any(a.guess == "time objective" and a.status == "deadline" for a in result.attempts):
+    if result.kept_smooth and result.deadline_reached:
         return "  objective time: kept the smooth plan (not tried: the deadline had passed)"
     if result.kept_smooth:
         return "  objective time: kept the smooth plan (no faster path passed every check)"

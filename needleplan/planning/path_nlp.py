@@ -62,6 +62,7 @@ from ..cache import BuildOnce
 from ..collision.formulas import SLOT_WIDTH, slot_residual
 from ..path import DEGREE, basis_matrix, clamped_knots
 from ..robot import Robot
+from ..solver_options import QUIET
 from .guards import HalfPlaneGuard
 
 W_LENGTH = 1.0
@@ -337,7 +338,7 @@ class PathNLP:
         self._n_tie = 3 * ncol
         par = ca.vertcat(par, slot_par)
         opts: dict[str, Any] = {
-            "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+            **QUIET,
             # tol is on the scaled KKT error: 1e-4 ends one iteration earlier than 1e-6 with the
             # same objective to 1e-10 here; feasibility keeps its own, tight tolerance
             "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-4, "ipopt.constr_viol_tol": 1e-7,

@@ -60,7 +60,7 @@ from .path_check import PathCheck, check_path
 from .path_nlp import NLPSolution, PathNLP, get_nlp
 from .recovery import RAMP_SPANS, floors_at
 from .request import Deadline, Request, check_guard_ends, clear_ends, continuous_start
-from .result import Attempt, PlanResult
+from .result import Attempt, PlanResult, describe
 from .search import search_modes
 from .start import resolve_start
 from .time_nlp import get_time_nlp
@@ -239,12 +239,10 @@ class Planner:
         best = search_modes(order, lambda side, settled: self._solutions(req, side, initial_path, attempts,
                                                                         settled),
                             lambda side, sol: self._checked(req, side, sol, attempts), attempts, mode_costs,
-                            self.options.deadline_s)
+                            req.deadline)
         if best is None:
-            tried = "; ".join(f"{a.mode} from {a.guess}: {a.status}{' (' + a.note + ')' if a.note else ''}"
-                              for a in attempts)
             raise PlanningFailedError(f"no feasible path found in working mode(s) "
-                                      f"{', '.join(c.mode for c in candidates)}; tried: {tried}",
+                                      f"{', '.join(c.mode for c in candidates)}; tried: {describe(attempts)}",
                                       attempts=tuple(attempts))
         sol, side, chk = best
         result = self._finish(req, side, sol.control_points, sol.cost, mode_costs, attempts, chk, t0)
@@ -266,8 +264,7 @@ class Planner:
         costs as much as the rest of a plan, and on longer moves the NLP's path is the faster
         (the reference move: benchmarks/bench_objective.py)."""
         if req.deadline.passed():
-            attempts.append(Attempt(side.mode, "straight line", False, "deadline", math.nan, 0, 0.0,
-                                    f"not tried: the {self.options.deadline_s:g} s deadline has passed"))
+            attempts.append(req.deadline.skipped(side.mode, "straight line"))
             return best
         rho = self.robot.platform_rho_mm
         line = straight_control_points(req.start, req.goal, self.options.size.n_ctrl)
@@ -310,8 +307,7 @@ class Planner:
             if best.duration_s <= 0.0:
                 break
             if req.deadline.passed():
-                attempts.append(Attempt(side.mode, "time objective", False, "deadline", math.nan, 0, 0.0,
-                                        f"not tried: the {self.options.deadline_s:g} s deadline has passed"))
+                attempts.append(req.deadline.skipped(side.mode, "time objective"))
                 break
             faster = self._time_round(req, side, best, attempts, t0)
             if faster is None:

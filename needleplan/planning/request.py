@@ -3,6 +3,7 @@ deadline, the start's continuous joint angles, a guard's and the obstacles' hold
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -14,7 +15,7 @@ from ..robot import Robot
 from .diagnosis import ModeSide, fmt_pose
 from .guards import HalfPlaneGuard
 from .recovery import Floors
-from .result import Attempt
+from .result import DEADLINE, Attempt, describe
 from .start import Start
 
 
@@ -33,10 +34,19 @@ class Deadline:
         how the attempts so far went."""
         if not self.passed():
             return
-        tried = "; ".join(f"{a.mode} from {a.guess}: {a.status}{' (' + a.note + ')' if a.note else ''}"
-                          for a in attempts) or "nothing finished"
-        raise DeadlineError(f"no plan within {self.limit_s:g} s (stopped before {doing}); tried: {tried}",
-                            attempts=tuple(attempts))
+        raise DeadlineError(f"no plan within {self.limit_s:g} s (stopped before {doing}); tried: "
+                            f"{describe(attempts) or 'nothing finished'}", attempts=tuple(attempts))
+
+    def skipped(self, mode: str, step: str) -> Attempt:
+        """The record of ``step`` (e.g. "straight line") not tried: the deadline had passed."""
+        return Attempt(mode, step, False, DEADLINE, math.nan, 0, 0.0,
+                       f"not tried: the {self.limit_s:g} s deadline has passed")
+
+    def stopped(self, mode: str, cost: float) -> Attempt:
+        """The record of the search ended by the deadline, its best path (in ``mode``, of
+        objective ``cost``) kept."""
+        return Attempt(mode, "-", False, DEADLINE, cost, 0, 0.0, f"search stopped at the {self.limit_s:g} s "
+                       "deadline; the best checked path so far is timed and returned")
 
 
 class Request:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -13,6 +14,9 @@ from ..robot import Robot
 from ..samples import Samples
 from ..timing import Candidate, Scaling, Trajectory
 from ..verification import VerificationReport
+
+#: ``Attempt.status`` of a step not taken, or a search ended, because the deadline had passed.
+DEADLINE = "deadline"
 
 
 @dataclass(frozen=True)
@@ -42,6 +46,11 @@ class Attempt:
     iterations: int
     solve_ms: float
     note: str = ""
+
+
+def describe(attempts: Sequence[Attempt]) -> str:
+    """What was tried, for a refusal's message: "mode from guess: status (note); ..."."""
+    return "; ".join(f"{a.mode} from {a.guess}: {a.status}{' (' + a.note + ')' if a.note else ''}" for a in attempts)
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,8 +131,9 @@ class PlanResult:
     @property
     def deadline_reached(self) -> bool:
         """True when the planning deadline ended the search before it had tried everything: the
-        plan is verified, but a better path may exist (see ``PlanOptions.deadline_s``)."""
-        return any(a.status == "deadline" for a in self.attempts)
+        plan is verified, but a better path may exist (see ``PlanOptions.deadline_s``). Every
+        later step was skipped too, the time objective's among them."""
+        return any(a.status == DEADLINE for a in self.attempts)
 
     @property
     def mode_differs(self) -> bool:

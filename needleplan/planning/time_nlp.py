@@ -36,6 +36,7 @@ import numpy as np
 from ..cache import BuildOnce
 from ..path import basis_matrix
 from ..robot import Robot
+from ..solver_options import LEAN_LINEAR_SOLVES, QUIET
 from ..timing import Trajectory
 from .path_nlp import NLPSize, casadi_ops, get_nlp, leg_terms
 
@@ -165,17 +166,13 @@ class TimeNLP:
         self._n_kin = int(g_kin.numel())
         x = ca.vertcat(z, lam)
         opts: dict[str, Any] = {
-            "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+            **QUIET, **LEAN_LINEAR_SOLVES,     # each quasi-Newton iteration solves several times
             "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-4, "ipopt.constr_viol_tol": 1e-7,
             "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
             "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-2,
             # the exact Hessian of the jerk rows (third derivatives of the IK) costs far more
             # per iteration than the extra iterations of a quasi-Newton one
             "ipopt.hessian_approximation": "limited-memory",
-            # each quasi-Newton iteration solves with the KKT matrix several times: MUMPS's own
-            # scaling and a refinement step of every solve cost time and change no iterate here
-            # (IPOPT still refines a solve whose residual is too large)
-            "ipopt.mumps_scaling": 0, "ipopt.mumps_permuting_scaling": 0, "ipopt.min_refinement_steps": 0,
         }
         # common subexpressions merged first: the joint-rate rows' Jacobian (fourth derivatives
         # of the IK) repeats many of them, and CasADi builds the Jacobian of the graph it gets

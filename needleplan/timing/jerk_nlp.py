@@ -40,6 +40,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..cache import BuildOnce
+from ..solver_options import LEAN_LINEAR_SOLVES, QUIET
 from .generator import NoProposal
 from .pieces import chain_rule3, piece_state
 
@@ -132,18 +133,15 @@ class MinimumTimeNLP:
         x = ca.vertcat(dt, v, a, j)
         p = ca.vertcat(w, *(ca.vec(s) for s in (e1, e2, e3b, e3a, vel, acc, jerk)))
         opts: dict[str, Any] = {
-            "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": MAX_ITER,
+            **QUIET, **LEAN_LINEAR_SOLVES, "ipopt.max_iter": MAX_ITER,
             "show_eval_warnings": False, "calc_lam_p": False,
             # the first law is feasible, so a small monotone barrier suffices; feasibility is
             # tight so that the pieces join up to rounding (the law is checked to 1e-9)
             "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-4, "ipopt.tol": 1e-4,
             "ipopt.constr_viol_tol": 1e-10,
-            # the problem is solved in O(1) units, so MUMPS's own scaling and permutation for
-            # scaling only cost time: without them each factorisation is cheaper, same iterates;
-            # so do a refinement step of every linear solve (IPOPT still refines one whose
-            # residual is too large) and the least-squares estimate of the first multipliers
-            "ipopt.mumps_scaling": 0, "ipopt.mumps_permuting_scaling": 0,
-            "ipopt.min_refinement_steps": 0, "ipopt.constr_mult_init_max": 0,
+            # solved in O(1) units (LEAN_LINEAR_SOLVES), where the least-squares estimate of the
+            # first multipliers also only costs time
+            "ipopt.constr_mult_init_max": 0,
         }
         self._solver = ca.nlpsol("minimum_time", "ipopt", {"x": x, "p": p, "f": ca.sum1(dt), "g": g}, opts)
         self._lock = threading.Lock()

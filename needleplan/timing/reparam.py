@@ -12,7 +12,7 @@ from functools import cached_property
 
 import numpy as np
 
-from ..path import DEGREE, basis_matrix, span_coefficients, span_eval, span_eval_all
+from ..path import DEGREE, basis_matrix, span_coefficients, span_eval_all
 
 
 @dataclass(frozen=True)
@@ -50,18 +50,15 @@ class Reparam:
 
     def w(self, u: np.ndarray, deriv: int = 0) -> np.ndarray:
         """w or its ``deriv``-th derivative in u at parameters ``u``, shape (G,)."""
-        uu = np.atleast_1d(np.asarray(u, dtype=float))
-        if self.is_identity:
-            return np.clip(uu, 0.0, self.u_end) if deriv == 0 else np.full(uu.shape, 1.0 if deriv == 1 else 0.0)
-        x = uu * self._scale
-        return span_eval(self._coefficients, x, deriv)[:, 0] * self._scale ** deriv
+        return self.w_all(u, deriv)[deriv]
 
     def w_all(self, u: np.ndarray, order: int) -> list[np.ndarray]:
         """w and its derivatives in u up to ``order`` at parameters ``u`` (one span lookup),
         each (G,)."""
         uu = np.atleast_1d(np.asarray(u, dtype=float))
         if self.is_identity:
-            return [self.w(uu, d) for d in range(order + 1)]
+            return [np.clip(uu, 0.0, self.u_end)] + [np.full(uu.shape, 1.0 if d == 1 else 0.0)
+                                                      for d in range(1, order + 1)]
         vals = span_eval_all(self._coefficients, uu * self._scale, order)
         return [v[:, 0] * self._scale ** d for d, v in enumerate(vals)]
 
