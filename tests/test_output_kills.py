@@ -139,10 +139,12 @@ import needleplan.cli as cli
 try:
     with cli._signals_raise():
         import kills_itself          # sends SIGTERM (or SIGINT) to this process while it is imported
-        print("imported", kills_itself.DONE, flush=True)
         time.sleep(5.0)
         print("not interrupted", flush=True)
 except (cli.Terminated, KeyboardInterrupt) as exc:
+    # the signal may come any time after the import is done, so what the import left is read
+    # here: an import that an exception ended leaves no module behind
+    print("imported", getattr(sys.modules.get("kills_itself"), "DONE", False), flush=True)
     print("raised", type(exc).__name__, flush=True)
 """
 
