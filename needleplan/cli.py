@@ -214,7 +214,10 @@ def _one_line(exc: BaseException) -> str:
 
 
 def entry_point() -> None:
-    """Console-script entry."""
+    """Console-script entry (and ``python -m needleplan``)."""
+    from needleplan.commands.common import one_thread_per_process
+
+    one_thread_per_process()           # before numpy is first imported
     sys.exit(main())
 
 

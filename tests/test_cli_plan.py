@@ -317,3 +317,32 @@ def test_success_overwrites_existing_file(tmp_path: Path, capsys: pytest.Capture
     assert rc == 0, err
     assert out_csv.read_text().startswith("t_s,x_mm,y_mm,phi_deg,")
     assert files_in(tmp_path) == ["t.csv"]
+
+
+_THREADS_AFTER_IK = """
+import os, sys
+from needleplan import cli
+sys.argv = ["needleplan", "ik", "60,60,30"]
+try:
+    cli.entry_point()
+except SystemExit:
+    pass
+threads = next(line.split()[1] for line in open("/proc/self/status") if line.startswith("Threads:"))
+print(os.environ.get("OMP_NUM_THREADS"), os.environ.get("OPENBLAS_NUM_THREADS"), os.environ.get("MKL_NUM_THREADS"),
+      threads, file=sys.stderr)
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads the thread count from /proc")
+def test_the_console_script_runs_numpy_on_one_thread_unless_the_caller_chose() -> None:
+    # OpenBLAS would start a pool of one thread per core with every process (the arrays
+    # here are small); a caller's own setting is kept
+    env = {k: v for k, v in __import__("os").environ.items()
+           if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    done = subprocess.run([sys.executable, "-c", _THREADS_AFTER_IK], capture_output=True, text=True, timeout=60,
+                          env={**env, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
+    assert done.stderr.split() == ["1", "1", "1", "1"], done.stderr
+    done = subprocess.run([sys.executable, "-c", _THREADS_AFTER_IK], capture_output=True, text=True, timeout=60,
+                          env={**env, "OPENBLAS_NUM_THREADS": "2",
+                               "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
+    assert done.stderr.split()[:3] == ["1", "2", "1"], done.stderr

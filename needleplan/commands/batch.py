@@ -37,8 +37,6 @@ MAX_FILE_BYTES = 64 * 2**20
 MAX_REQUESTS = 1_000_000
 MAX_WORKERS = 256
 RESULTS = "results.jsonl"
-#: Thread-pool sizes of numpy's BLAS and OpenMP, set to 1 for the worker processes.
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 _CSV_NAME = re.compile(r"^request-\d{5,}\.csv$")
 
 
@@ -276,10 +274,9 @@ def _plan_all(todo: list[BatchRequest], task: PlanTask, workers: int) -> list[di
             _remove_temporaries(out)
             raise
         return out
-    # one thread per worker: the numerical libraries' thread pools would otherwise fight over
-    # the cores the workers share (a caller's own setting is kept)
-    for var in THREAD_VARS:
-        os.environ.setdefault(var, "1")
+    # one thread per worker (the console script has set this already; main() may be called
+    # from Python)
+    common.one_thread_per_process()
     pool = default_executor(min(workers, len(todo)))
     try:
         done = map_ordered(task, todo, pool, on_done=progress.update)

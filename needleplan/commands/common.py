@@ -12,6 +12,18 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from needleplan.robot import Robot
 
+#: Thread-pool sizes of numpy's BLAS and OpenMP (and IPOPT's).
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def one_thread_per_process() -> None:
+    """Set each of :data:`THREAD_VARS` to 1 unless the caller has set it. Call before numpy
+    is imported: the arrays here are small, so one thread is as fast as several, while
+    OpenBLAS starts its pool in every process (a visible share of a short command's time),
+    and parallel workers' pools would fight over the cores."""
+    for var in THREAD_VARS:
+        os.environ.setdefault(var, "1")
+
 
 def numbers(text: str, count: int, what: str, sep: str = ",") -> tuple[float, ...]:
     """Parse ``count`` finite numbers separated by ``sep`` (e.g. "X,Y,PHI").
