@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import signal
+from collections.abc import Iterator
 
 import pytest
 from hypothesis import settings
@@ -14,6 +16,20 @@ from needleplan.robot import Robot
 settings.register_profile("repeatable", derandomize=True, deadline=None, print_blob=True)
 settings.register_profile("explore", deadline=None, print_blob=True)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
+
+
+@pytest.fixture
+def sigint_not_ignored() -> Iterator[None]:
+    """SIGINT raises KeyboardInterrupt in this process during the test, and the processes it
+    starts begin with SIGINT at its default: a shell starts its background jobs with SIGINT
+    ignored (a CI script may run the suite so), and a process keeps an ignored SIGINT
+    ignored, so a test that interrupts would otherwise interrupt nothing. (A Python handler,
+    unlike an ignored signal, is reset to the default by exec.)"""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 @pytest.fixture(scope="session")

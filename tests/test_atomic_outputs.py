@@ -267,6 +267,7 @@ def test_nothing_is_renamed_before_the_commit(tmp_path: Path) -> None:
     assert listing(tmp_path) == {"a.csv": b"new a\n", "b.json": b"new b\n"}   # the set survives the refusal
 
 
+@pytest.mark.usefixtures("sigint_not_ignored")
 def test_a_signal_during_the_renames_waits_until_all_are_done(tmp_path: Path,
                                                               monkeypatch: pytest.MonkeyPatch) -> None:
     """SIGINT arriving after the first rename is delivered after the last: the folder never

@@ -24,9 +24,16 @@ def argv(folder: Path, goal: str) -> list[str]:
             "--animate", str(folder / "a.gif"), "--animate-size", "400x400"]
 
 
-def start(folder: Path, goal: str) -> subprocess.Popen[bytes]:
+def start(folder: Path, goal: str, *, sigint_ignored: bool = False) -> subprocess.Popen[bytes]:
+    """The run, started with SIGINT as this process leaves it to its children, or ignored
+    (as a shell starts a background job)."""
     env = {**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"}
-    return subprocess.Popen(argv(folder, goal), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+
+    def ignore_sigint() -> None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    return subprocess.Popen(argv(folder, goal), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env,
+                            preexec_fn=ignore_sigint if sigint_ignored else None)
 
 
 def contents(folder: Path) -> dict[str, bytes]:
@@ -64,6 +71,7 @@ def seed_with(folder: Path, files: dict[str, bytes]) -> None:
         (folder / n).write_bytes(data)
 
 
+@pytest.mark.usefixtures("sigint_not_ignored")
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_killed_while_writing_leaves_the_previous_set(sig: signal.Signals, tmp_path: Path,
                                                       references: dict[str, dict[str, bytes]]) -> None:
@@ -79,6 +87,19 @@ def test_killed_while_writing_leaves_the_previous_set(sig: signal.Signals, tmp_p
     assert rc == 128 + sig, err
     assert err.strip() in ("needleplan: terminated", "needleplan: interrupted")
     assert contents(tmp_path) == references["A"]                                 # whole, and nothing else
+
+
+def test_a_run_started_with_sigint_ignored_keeps_ignoring_it(tmp_path: Path,
+                                                             references: dict[str, dict[str, bytes]]) -> None:
+    """A background job of a shell starts with SIGINT ignored (so that a Ctrl-C at the
+    terminal does not reach it): the run must not take SIGINT over, and writes its set."""
+    seed_with(tmp_path, references["A"])
+    proc = start(tmp_path, "60,60,30", sigint_ignored=True)
+    wait_for_temporary(tmp_path, "a.gif", proc)
+    proc.send_signal(signal.SIGINT)
+    rc = proc.wait(timeout=120)
+    assert rc == 0, proc.stderr.read().decode() if proc.stderr else ""
+    assert contents(tmp_path) == references["B"]
 
 
 @pytest.mark.parametrize("delay_s", [0.5, 1.2, 1.9, 2.6, 3.3])
@@ -149,6 +170,7 @@ except (cli.Terminated, KeyboardInterrupt) as exc:
 """
 
 
+@pytest.mark.usefixtures("sigint_not_ignored")
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
 def test_a_signal_during_an_import_is_raised_once_the_import_is_done(sig: str, tmp_path: Path) -> None:
     # ruckig, casadi and matplotlib are imported on first use; an exception raised inside an
