@@ -80,17 +80,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (the console script passes it to sys.exit)."""
     args_in = sys.argv[1:] if argv is None else list(argv)
     wants_json = "--json" in args_in
-    with _signals_raise() as pending:
-        try:
-            code = _run(args_in, wants_json)
-            sys.stdout.flush()
-        except BrokenPipeError:
-            # the reader went away (| head): what it wanted was printed; say nothing more
-            # (and keep Python's flush at exit from complaining about the closed pipe)
-            devnull = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(devnull, sys.stdout.fileno())
-            os.close(devnull)
-            return EXIT_OK
+    try:
+        with _signals_raise() as pending:
+            try:
+                code = _run(args_in, wants_json)
+                sys.stdout.flush()
+            except BrokenPipeError:
+                # the reader went away (| head): what it wanted was printed; say nothing more
+                # (and keep Python's flush at exit from complaining about the closed pipe)
+                devnull = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(devnull, sys.stdout.fileno())
+                os.close(devnull)
+                return EXIT_OK
+    except (Terminated, KeyboardInterrupt) as exc:
+        # raised outside _run's handlers: a signal that came during the command's last import
+        # is raised by the alarm after the import, and _run may have returned by then
+        pending = [exc]
     if pending:          # a signal during an import at the very end, not yet raised
         terminated = any(isinstance(e, Terminated) for e in pending)
         sys.stderr.write("needleplan: terminated\n" if terminated else "needleplan: interrupted\n")

@@ -193,6 +193,7 @@ _IMPORT_KILL_AT_END = """
 import sys
 sys.path.insert(0, sys.argv[1])
 import needleplan.cli as cli
+cli._DEFER_S = 60.0       # the alarm that would raise it cannot come before the context ends
 with cli._signals_raise() as pending:
     import kills_itself          # sends SIGTERM while it is imported; the context ends at once
 print("pending", [type(e).__name__ for e in pending], flush=True)
@@ -206,3 +207,27 @@ def test_a_signal_during_a_last_import_is_kept_for_the_caller(tmp_path: Path) ->
                           text=True, timeout=60, env={**os.environ, "PYTHONPATH": str(REPO)})
     assert done.stdout.strip() == "pending ['Terminated']", (done.stdout, done.stderr)
     assert done.returncode == 0
+
+
+_IMPORT_KILL_AFTER_RUN = """
+import sys, time
+sys.path.insert(0, sys.argv[1])
+import needleplan.cli as cli
+
+def run(args, wants_json):
+    import kills_itself          # sends SIGTERM while it is imported
+    time.sleep(5.0)              # outside a command's handlers: the alarm raises it here
+    return 0
+
+cli._run = run
+print("exit", cli.main([]), flush=True)
+"""
+
+
+def test_a_signal_raised_outside_the_commands_handlers_ends_the_run_as_terminated(tmp_path: Path) -> None:
+    # the alarm that raises a signal deferred past the command's last import may come after
+    # the command returned, while main() ends its context: exit 143 and one line, no traceback
+    (tmp_path / "kills_itself.py").write_text("import os, signal\nos.kill(os.getpid(), signal.SIGTERM)\nDONE = True\n")
+    done = subprocess.run([sys.executable, "-c", _IMPORT_KILL_AFTER_RUN, str(tmp_path)], capture_output=True,
+                          text=True, timeout=60, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert (done.stdout, done.stderr) == ("exit 143\n", "needleplan: terminated\n")
