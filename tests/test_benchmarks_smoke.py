@@ -17,12 +17,15 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 from run_all import ROWS  # noqa: E402 - the benchmark scripts are not a package
 
 STATUSES = {"meets", "**misses**", "info", "not measured"}
+#: A guard against a hang, not a speed goal: the quick run is CPU-bound, so on a 2-core
+#: machine shared with other work it takes several times as long as on an idle one.
+TIMEOUT_S = 1200
 
 
 def test_quick_run_writes_the_whole_table(tmp_path: pathlib.Path) -> None:
     out = tmp_path / "results.md"
     done = subprocess.run([sys.executable, "benchmarks/run_all.py", "--quick", "--out", str(out)], cwd=REPO,
-                          capture_output=True, text=True, timeout=240)
+                          capture_output=True, text=True, timeout=TIMEOUT_S)
     assert done.returncode == 0, done.stderr[-3000:]
     md = out.read_text()
     assert md.strip() in done.stdout                       # what is written is what is printed
