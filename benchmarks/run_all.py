@@ -13,7 +13,7 @@ workspace loop, straight line + ruckig, the TOPP-RA optimum, a bare interpreter 
 Markdown table (what, figure, goal, baseline/ratio, status) is printed and written to ``--out``,
 under a header with the UTC date, the machine, the versions and this command. ``--readme`` (repeatable) also
 replaces the block between ``<!-- bench-table:begin -->`` and ``<!-- bench-table:end -->`` in that
-file. ``--quick`` runs small counts for a smoke test (about a minute on the 2-core machine); the figures are then
+file. ``--quick`` runs small counts for a smoke test; the figures are then
 noisier, but the table has the same rows. The peers section (benchmarks/bench_peers.py: OMPL +
 TOPP-RA and the optimal-control reference on the same requests) takes minutes; ``--no-peers``
 skips it, ``--quick`` runs it without the reference, and without the bench extra its OMPL rows
@@ -749,7 +749,7 @@ def table(rows: list[Row]) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="small counts, for a smoke test (about a minute)")
+    ap.add_argument("--quick", action="store_true", help="small counts, for a smoke test")
     ap.add_argument("--out", default=os.path.join("benchmarks", "RESULTS.md"), help="Markdown file to write")
     ap.add_argument("--no-peers", action="store_true",
                     help="skip the peers section (OMPL + TOPP-RA and the optimal-control reference: minutes)")
