@@ -207,11 +207,17 @@ def _signals_raise() -> Iterator[list[BaseException]]:
     try:
         yield pending
     finally:
-        if alarm:
-            signal.setitimer(signal.ITIMER_REAL, 0.0)
-            signal.signal(signal.SIGALRM, alarm[0])
-        for s, h in previous.items():
-            signal.signal(s, h)
+        try:
+            if alarm:
+                signal.setitimer(signal.ITIMER_REAL, 0.0)
+        finally:
+            # the alarm may fire just before it is cancelled and raise the waiting signal
+            # here: the handlers are put back all the same (SIGALRM's first, so that an
+            # alarm already fired is not handled again)
+            if alarm:
+                signal.signal(signal.SIGALRM, alarm[0])
+            for s, h in previous.items():
+                signal.signal(s, h)
 
 
 def _one_line(exc: BaseException) -> str:

@@ -231,3 +231,37 @@ def test_a_signal_raised_outside_the_commands_handlers_ends_the_run_as_terminate
     done = subprocess.run([sys.executable, "-c", _IMPORT_KILL_AFTER_RUN, str(tmp_path)], capture_output=True,
                           text=True, timeout=60, env={**os.environ, "PYTHONPATH": str(REPO)})
     assert (done.stdout, done.stderr) == ("exit 143\n", "needleplan: terminated\n")
+
+
+_ALARM_AT_THE_END = """
+import signal, sys
+sys.path.insert(0, sys.argv[1])
+import needleplan.cli as cli
+cli._DEFER_S = 60.0              # the real alarm never comes; the one below stands for it
+setitimer = signal.setitimer
+
+def alarm_just_before_cancel(which, seconds, interval=0.0):
+    if seconds == 0.0:           # the context is ending: the alarm fires before it is cancelled
+        signal.raise_signal(signal.SIGALRM)
+    return setitimer(which, seconds, interval)
+
+signal.setitimer = alarm_just_before_cancel
+
+def run(args, wants_json):
+    import kills_itself          # sends SIGTERM while it is imported
+    return 0
+
+cli._run = run
+print("exit", cli.main([]), flush=True)
+print("restored", signal.getsignal(signal.SIGTERM) is signal.SIG_DFL,
+      signal.getsignal(signal.SIGALRM) is signal.SIG_DFL, flush=True)
+"""
+
+
+def test_an_alarm_as_the_context_ends_still_restores_the_handlers(tmp_path: Path) -> None:
+    # main() may be called from Python: after it returns, SIGTERM and SIGALRM are the
+    # caller's again even when the deferred signal was raised while the timer was cancelled
+    (tmp_path / "kills_itself.py").write_text("import os, signal\nos.kill(os.getpid(), signal.SIGTERM)\nDONE = True\n")
+    done = subprocess.run([sys.executable, "-c", _ALARM_AT_THE_END, str(tmp_path)], capture_output=True,
+                          text=True, timeout=60, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert (done.stdout, done.stderr) == ("exit 143\nrestored True True\n", "needleplan: terminated\n")
