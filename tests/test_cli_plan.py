@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -337,7 +338,7 @@ print(os.environ.get("OMP_NUM_THREADS"), os.environ.get("OPENBLAS_NUM_THREADS"),
 def test_the_console_script_runs_numpy_on_one_thread_unless_the_caller_chose() -> None:
     # OpenBLAS would start a pool of one thread per core with every process (the arrays
     # here are small); a caller's own setting is kept
-    env = {k: v for k, v in __import__("os").environ.items()
+    env = {k: v for k, v in os.environ.items()
            if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
     done = subprocess.run([sys.executable, "-c", _THREADS_AFTER_IK], capture_output=True, text=True, timeout=60,
                           env={**env, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
