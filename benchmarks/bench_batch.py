@@ -3,7 +3,7 @@
 Run:  python benchmarks/bench_batch.py [--requests 1000]
 
 The same request file (seeded random moves of the coursework robot: start and goal within
-80 mm of the centre, rotations within +-30 deg, working mode auto) is planned by the command
+80 mm of the centre, rotations within +-30 deg, in the robot's own mode) is planned by the command
 line in a fresh process with ``--workers 1`` (plans in that process) and ``--workers 2``
 (a process pool), each writing its CSVs and results.jsonl into a new folder. Throughput is
 requests per second of the whole command's wall time (start-up, the pool, every worker's

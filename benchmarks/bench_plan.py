@@ -50,7 +50,8 @@ def seed_move(robot: npl.Robot, repeats: int, options: npl.PlanOptions | None = 
               cold: bool = True, mode: str | None = None) -> dict[str, float]:
     """Seed move figures: the first plan() (``cold_plan_ms``, NaN unless ``cold``: the
     caller says that this is the first plan() in the process, so that it builds the
-    solvers), then ``repeats`` warm ones; ``mode`` None is auto."""
+    solvers), then ``repeats`` warm ones; ``mode`` None: the robot's own working mode
+    (plan()'s default, as the CLI's), ``"auto"``: plan() chooses."""
     start, goal = npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30)
     t = time.perf_counter()
     r = npl.plan(robot, start, goal, mode, options=options)
@@ -240,7 +241,7 @@ def measure(repeats: int = 30, pairs: int = 60, topp_pairs: int = 20, cli_repeat
     connected-but-not-straight pairs with their baseline, and the TOPP-RA ratio (``None``
     without toppra) over the reference move and the first ``topp_pairs`` pairs."""
     robot = npl.Robot.default()
-    seed = seed_move(robot, repeats)
+    seed = seed_move(robot, repeats, mode="auto")
     cli = cli_runs(cli_repeats, cli_env)
     hard = hard_pairs(robot, pairs)
     hp = run_hard_pairs(robot, hard)

@@ -103,7 +103,7 @@ def topp_samples(robot: npl.Robot, pairs: list[tuple[np.ndarray, np.ndarray, str
 
 
 def short_moves(robot: npl.Robot, count: int, seed: int = 11) -> list[npl.PlanResult]:
-    """Plans (mode auto) of random short moves: a start anywhere in the workspace, the goal
+    """Plans (in the robot's own mode, plan()'s default) of random short moves: a start anywhere in the workspace, the goal
     offset by up to a scale (10 or 40 mm, drawn) in x and in y, the orientation changed by
     up to 0.01 rad per mm of that scale; requests that are refused are skipped."""
     rng = np.random.default_rng(seed)

@@ -264,7 +264,8 @@ def seed_rows(f: dict[str, Any], fixed: dict[str, Any] | None = None) -> list[Ro
         Row(f"{label('Whole plan(), reference move, warm median')} (NLP, timing, verification)", f"{warm:.1f} ms", "≤ 30 ms median",
             f"cold plan {f['cold_plan_ms']:.0f} ms", status(warm, 30.0)),
     ] + ([] if fixed is None else [
-        Row(f"{label('Whole plan(), reference move in its mode, warm median')} ({fixed['mode']} fixed, no auto choice; "
+        Row(f"{label('Whole plan(), reference move in its mode, warm median')} ({fixed['mode']}, the robot's own mode: "
+            "plan()'s and the CLI's default; "
             f"NLP {fixed['warm_nlp_per_plan_ms_median']:.1f} ms of it)", f"{fixed['warm_plan_ms_median']:.1f} ms",
             f"≤ {FIXED_PLAN_GOAL_MS:g} ms median", f"mode auto: {warm:.1f} ms",
             status(fixed["warm_plan_ms_median"], FIXED_PLAN_GOAL_MS))])
@@ -288,7 +289,7 @@ def reference_rows(short: dict[str, Any] | None, floor: dict[str, Any] | None, a
         rows = [Row(label, "not measured", "≤ 1.3", "toppra not installed: pip install -e '.[bench]'",
                     "not measured") for label in (label("Duration / TOPP-RA optimum, short moves"), label("Duration / TOPP-RA optimum, short moves the jerk limits allow under 1.3"))]
     else:
-        rows = [Row(f"{label('Duration / TOPP-RA optimum, short moves')} ({span}, mode auto; {short['paths']} of {short['of']} plans)",
+        rows = [Row(f"{label('Duration / TOPP-RA optimum, short moves')} ({span}, the robot's own mode; {short['paths']} of {short['of']} plans)",
                     f"median {short['median']:.3f}, max {short['max']:.3f}; {short['over_1_3']} of "
                     f"{short['paths']} over 1.3", "≤ 1.3",
                     f"the jerk-limited optimum on the same paths (estimated, benchmarks/jerk_optimum.py): "
@@ -571,12 +572,14 @@ def run(quick: bool, with_peers: bool = True) -> tuple[list[Row], dict[str, Any]
     robot = npl.Robot.default()
 
     def seed() -> list[Row]:
-        f = figures.setdefault("seed_move", bench_plan.seed_move(robot, k["plan_repeats"]))
-        fixed = figures["seed_move_fixed_mode"] = bench_plan.seed_move(robot, k["plan_repeats"], cold=False,
-                                                                       mode=f["mode"])
-        notes.append(f"Reference move in its mode {f['mode']} fixed (no auto choice): plan() warm median "
-                     f"{fixed['warm_plan_ms_median']:.1f} ms, NLP per plan {fixed['warm_nlp_per_plan_ms_median']:.1f} ms "
-                     f"(auto: {f['warm_plan_ms_median']:.1f} and {f['warm_nlp_per_plan_ms_median']:.1f} ms).")
+        f = figures.setdefault("seed_move", bench_plan.seed_move(robot, k["plan_repeats"], mode="auto"))
+        # the robot's own mode: what plan() and the CLI do without a mode
+        fixed = figures["seed_move_fixed_mode"] = bench_plan.seed_move(robot, k["plan_repeats"], cold=False)
+        notes.append(f"Reference move in the robot's own mode {fixed['mode']} (plan()'s and the CLI's default): plan() "
+                     f"warm median {fixed['warm_plan_ms_median']:.1f} ms, NLP per plan "
+                     f"{fixed['warm_nlp_per_plan_ms_median']:.1f} ms; mode auto (chose {f['mode']}, "
+                     f"{f['nlp_solves_per_plan']:.1f} solves per plan): {f['warm_plan_ms_median']:.1f} and "
+                     f"{f['warm_nlp_per_plan_ms_median']:.1f} ms.")
         return seed_rows(f, fixed)
 
     def cli() -> list[Row]:
@@ -651,7 +654,8 @@ def run(quick: bool, with_peers: bool = True) -> tuple[list[Row], dict[str, Any]
             "seed_move": bench_plan.seed_move(robot, k["plan_repeats"], options, cold=False),
             "vs_topp": bench_plan.ratio_summary(bench_plan.retimed(robot, plans, plan_refs, minimum_time=True),
                                                 "duration_s", "topp_s")}
-        default = figures.get("seed_move", {}).get("warm_plan_ms_median")
+        # the option's reference move runs in the robot's own mode: compared with the same
+        default = figures.get("seed_move_fixed_mode", {}).get("warm_plan_ms_median")
         return option_rows(f, default)
 
     def ins() -> list[Row]:
