@@ -169,3 +169,41 @@ def test_the_time_objective_keeps_clear_of_obstacles() -> None:
     smp = timed.sample_rate(2000.0)
     assert check_scene(robot, smp, scene) == []
     assert np.min(col.pose_margins(robot, scene, smp.poses, "+-+", "approach")) >= 0.0
+
+
+@pytest.fixture(scope="module")
+def joint_rates_casadi() -> object:
+    from needleplan.planning.time_nlp import joint_rate_function
+
+    return joint_rate_function(Robot.default())
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_the_time_nlps_joint_rates_are_the_ik_differentiated_along_the_curve(joint_rates_casadi: object,
+                                                                              seed: int) -> None:
+    # independent of the closed form: finite differences of the numpy IK's joint angles along
+    # the pose's third-order Taylor curve, in every working mode
+    robot = Robot.default()
+    rng = np.random.default_rng(seed)
+    q = np.array([rng.uniform(-60, 60), rng.uniform(-60, 60), rng.uniform(-0.6, 0.6)])
+    d1, d2, d3 = (rng.uniform(-1, 1, 3) * s for s in (np.array([80.0, 80.0, 0.8]), np.array([400.0, 400.0, 4.0]),
+                                                      np.array([3000.0, 3000.0, 30.0])))
+    mode = kin.MODES[seed % len(kin.MODES)]
+    if np.min(kin.reach_margins(robot, q)) < 10.0:
+        return
+    h = 1e-3
+    steps = np.arange(-3, 4) * h
+    curve = q + steps[:, None] * d1 + steps[:, None] ** 2 / 2 * d2 + steps[:, None] ** 3 / 6 * d3
+    th = np.unwrap(kin.joint_angles(robot, curve, mode), axis=0)                  # (7, 3)
+    fd1 = (th[4] - th[2]) / (2 * h)
+    fd2 = (th[4] - 2 * th[3] + th[2]) / h ** 2
+    fd3 = (th[0] - 8 * th[1] + 13 * th[2] - 13 * th[4] + 8 * th[5] - th[6]) / (8 * h ** 3)
+    out = joint_rates_casadi(q, d1, d2, d3, kin.parse_mode(mode))                  # type: ignore[operator]
+    got = [np.asarray(o).ravel() for o in out]
+    for g, fd, scale in zip(got, (fd1, fd2, fd3), (1.0, 10.0, 100.0), strict=True):
+        assert np.allclose(g, fd, rtol=1e-4, atol=1e-5 * scale * max(1.0, float(np.max(np.abs(fd))))), (g, fd)
+    # and the numpy time law's derivatives agree to rounding (the same formula)
+    _, n1, n2, n3 = kin.joint_path_derivatives(robot, q, d1, d2, d3, mode)
+    for g, n in zip(got, (n1, n2, n3), strict=True):
+        assert np.allclose(g, n, rtol=1e-9, atol=1e-9)

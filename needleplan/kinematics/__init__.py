@@ -6,7 +6,8 @@ shape ``(..., 3)``. Leg axes come last but one: per-leg arrays have shape ``(N, 
 
 * :mod:`.poses`: poses and working modes;
 * :mod:`.formulas`: the scalar formulas written once for numpy and CasADi (``platform_point``,
-  ``elbow_cosine``, ``proximal_direction``, ``reach_terms``, ``type2_determinant``): the numpy
+  ``elbow_cosine``, ``proximal_direction``, ``reach_terms``, ``type2_determinant``, the joint
+  angle's derivatives along a curve): the numpy
   functions and the path NLP's constraints are built from them, so the two cannot drift apart;
 * :mod:`.inverse`: inverse kinematics, reach margins, joint angles;
 * :mod:`.differential`: Jacobians, joint rates and their derivatives along a curve, the
@@ -33,10 +34,13 @@ from .formulas import (
     cross2,
     elbow_cosine,
     platform_point,
+    platform_point_derivatives,
+    proximal_angle_derivatives,
     proximal_direction,
     reach_margin,
     reach_radii,
     reach_terms,
+    rotation_terms,
     type2_determinant,
 )
 from .forward import Assembly, closure_gaps, fk
@@ -57,7 +61,8 @@ from .poses import MODES, JointState, Pose, PoseLike, as_pose, as_poses, parse_m
 __all__ = [
     "MODES", "NUMPY", "Assembly", "IKResult", "JointState", "Pose", "PoseLike", "as_pose", "as_poses", "closure_gaps", "cross2", "elbow_cosine",
     "elbow_points", "fk", "ik", "jacobians", "joint_angles", "joint_angles_from_points", "joint_path_derivatives",
-    "joint_velocities", "leg_ik", "legs", "parse_mode", "platform_point", "platform_points", "proximal_direction",
-    "reach_margin", "reach_margins", "reach_radii", "reach_terms", "type2_determinant", "type2_index",
+    "joint_velocities", "leg_ik", "legs", "parse_mode", "platform_point", "platform_point_derivatives", "platform_points",
+    "proximal_angle_derivatives", "proximal_direction",
+    "reach_margin", "reach_margins", "reach_radii", "reach_terms", "rotation_terms", "type2_determinant", "type2_index",
     "type2_index_from_points", "type2_indices", "unreachable_legs", "velocity_conditioning", "working_mode_of",
 ]

@@ -9,7 +9,16 @@ from typing import Any
 import numpy as np
 
 from ..robot import Robot
-from .formulas import cross2, elbow_cosine, platform_point, proximal_direction, type2_determinant
+from .formulas import (
+    cross2,
+    elbow_cosine,
+    platform_point,
+    platform_point_derivatives,
+    proximal_angle_derivatives,
+    proximal_direction,
+    rotation_terms,
+    type2_determinant,
+)
 from .inverse import elbow_points, joint_angles_from_points, leg_ik, legs, platform_points
 from .poses import MODES, as_poses, parse_mode
 
@@ -66,21 +75,10 @@ def joint_velocities(robot: Robot, poses: Any, pose_rates: Any, mode: str) -> tu
 
 def joint_path_derivatives(robot: Robot, poses: Any, d1: Any, d2: Any, d3: Any,
                            mode: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Joint angles and their first three derivatives along a pose curve, exactly.
-
-    With t_i = P_i - B_i and e = (cos theta, sin theta), e_perp = (-sin theta, cos theta),
-    every leg keeps ``F = t.t - 2 l1 t.e + l1**2 - l2**2 = 0``. Differentiating F along the
-    curve three times and solving for theta', theta'', theta''' (a = t.e, c = t.e_perp;
-    ``l1 c = -B_ii``, zero at a type-1 singularity)::
-
-        l1 c theta'   = t'.t - l1 t'.e
-        l1 c theta''  = t'.t' + t.t'' - l1 (t''.e + 2 theta' t'.e_perp - theta'**2 a)
-        l1 c theta''' = 3 t'.t'' + t.t''' - l1 (t'''.e + 3 theta' t''.e_perp + 3 theta'' t'.e_perp
-                         - 3 theta'**2 t'.e - 3 theta' theta'' a - theta'**3 c)
-
-    and the platform point's derivatives follow from the pose's with r = Rot(phi) b_i,
-    r_perp = (-r_y, r_x): ``P' = p' + phi' r_perp``, ``P'' = p'' + phi'' r_perp - phi'**2 r``,
-    ``P''' = p''' + phi''' r_perp - 3 phi' phi'' r - phi'**3 r_perp``.
+    """Joint angles and their first three derivatives along a pose curve, exactly: each
+    leg's closure differentiated three times (:func:`.formulas.proximal_angle_derivatives`,
+    with the platform points' derivatives of :func:`.formulas.platform_point_derivatives`;
+    ``l1 c = -B_ii`` there).
 
     Parameters
     ----------
@@ -101,9 +99,8 @@ def joint_path_derivatives(robot: Robot, poses: Any, d1: Any, d2: Any, d3: Any,
     cols = [np.ascontiguousarray(np.asarray(d, dtype=float).reshape(-1, 3).T) for d in (q, d1, d2, d3)]
     (x, y, phi), (x1, y1, f1), (x2, y2, f2), (x3, y3, f3) = cols
     c_phi, s_phi = np.cos(phi), np.sin(phi)
-    f1_sq = f1 * f1
-    k3 = f3 - f1_sq * f1
-    f12 = 3.0 * f1 * f2
+    terms = rotation_terms(f1, f2, f3)
+    lin = (x1, y1, x2, y2, x3, y3)
     sigma = parse_mode(mode)
     out = np.empty((4, 3, x.size))
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -116,21 +113,8 @@ def joint_path_derivatives(robot: Robot, poses: Any, d1: Any, d2: Any, d3: Any,
             cpsi = elbow_cosine(d_sq, l1, l2)
             spsi = sigma[i] * np.sqrt(1.0 - cpsi * cpsi)                 # NaN out of reach
             ex, ey = proximal_direction(tx, ty, cpsi, spsi, l1, l2, d_sq)
-            # platform point derivatives (t' = P', ...)
-            t1x, t1y = x1 - f1 * ry, y1 + f1 * rx
-            t2x, t2y = x2 - f2 * ry - f1_sq * rx, y2 + f2 * rx - f1_sq * ry
-            t3x, t3y = x3 - k3 * ry - f12 * rx, y3 + k3 * rx - f12 * ry
-            a = tx * ex + ty * ey
-            c = ty * ex - tx * ey                                      # t . e_perp
-            den = l1 * c
-            t1e, t1p = t1x * ex + t1y * ey, t1y * ex - t1x * ey
-            t2p = t2y * ex - t2x * ey
-            th1 = (t1x * tx + t1y * ty - l1 * t1e) / den
-            th2 = (t1x * t1x + t1y * t1y + tx * t2x + ty * t2y
-                   - l1 * (t2x * ex + t2y * ey + th1 * (2.0 * t1p - th1 * a))) / den
-            th3 = (3.0 * (t1x * t2x + t1y * t2y) + tx * t3x + ty * t3y
-                   - l1 * (t3x * ex + t3y * ey + 3.0 * (th1 * (t2p - th1 * t1e - th2 * a) + th2 * t1p)
-                           - th1 * th1 * th1 * c)) / den
+            t1 = platform_point_derivatives(rx, ry, lin, f1, f2, terms)     # t' = P', t'', t'''
+            th1, th2, th3 = proximal_angle_derivatives((tx, ty), (ex, ey), t1[0:2], t1[2:4], t1[4:6], l1)
             out[0, i] = np.arctan2(ey, ex)
             out[1, i], out[2, i], out[3, i] = th1, th2, th3
     theta, th1, th2, th3 = (np.ascontiguousarray(o.T).reshape(*shape, 3) for o in out)

@@ -39,6 +39,86 @@ def proximal_direction(tx: Any, ty: Any, cos_psi: Any, sin_psi: Any, l1: Any, l2
     return (k1 * tx + k2 * ty) / d_sq, (k1 * ty - k2 * tx) / d_sq
 
 
+def rotation_terms(f1: Any, f2: Any, f3: Any) -> tuple[Any, Any, Any]:
+    """The rotation's terms in a platform point's derivatives along a pose curve
+    (:func:`platform_point_derivatives`), from phi's first three derivatives f1, f2, f3:
+    ``(phi'**2, phi''' - phi'**3, 3 phi' phi'')``. Shared by the three legs."""
+    f1_sq = f1 * f1
+    return f1_sq, f3 - f1_sq * f1, 3.0 * f1 * f2
+
+
+def platform_point_derivatives(rx: Any, ry: Any, lin: tuple[Any, Any, Any, Any, Any, Any], f1: Any, f2: Any,
+                               terms: tuple[Any, Any, Any]) -> tuple[Any, Any, Any, Any, Any, Any]:
+    """First three derivatives of a platform point P = p + r along a pose curve, r = Rot(phi) b.
+
+    With r_perp = (-r_y, r_x): ``P' = p' + phi' r_perp``, ``P'' = p'' + phi'' r_perp - phi'**2 r``,
+    ``P''' = p''' + (phi''' - phi'**3) r_perp - 3 phi' phi'' r``.
+
+    Parameters
+    ----------
+    rx, ry :
+        r, mm.
+    lin :
+        (x', y', x'', y'', x''', y'''): the pose's position derivatives.
+    f1, f2 :
+        phi', phi''.
+    terms :
+        :func:`rotation_terms` of the curve.
+
+    Returns
+    -------
+    (P'x, P'y, P''x, P''y, P'''x, P'''y), in the units of ``lin``.
+    """
+    x1, y1, x2, y2, x3, y3 = lin
+    f1_sq, k3, f12 = terms
+    return (x1 - f1 * ry, y1 + f1 * rx, x2 - f2 * ry - f1_sq * rx, y2 + f2 * rx - f1_sq * ry,
+            x3 - k3 * ry - f12 * rx, y3 + k3 * rx - f12 * ry)
+
+
+def proximal_angle_derivatives(t: tuple[Any, Any], e: tuple[Any, Any], t1: tuple[Any, Any], t2: tuple[Any, Any],
+                               t3: tuple[Any, Any], l1: Any) -> tuple[Any, Any, Any]:
+    """The active joint angle's first three derivatives along a curve, exactly.
+
+    With t = P - B and e = (cos theta, sin theta), e_perp = (-sin theta, cos theta), the leg
+    keeps ``F = t.t - 2 l1 t.e + l1**2 - l2**2 = 0``. Differentiating F three times and
+    solving for theta', theta'', theta''' (a = t.e, c = t.e_perp; ``l1 c`` is zero at a
+    type-1 singularity)::
+
+        l1 c theta'   = t'.t - l1 t'.e
+        l1 c theta''  = t'.t' + t.t'' - l1 (t''.e + 2 theta' t'.e_perp - theta'**2 a)
+        l1 c theta''' = 3 t'.t'' + t.t''' - l1 (t'''.e + 3 theta' t''.e_perp + 3 theta'' t'.e_perp
+                         - 3 theta'**2 t'.e - 3 theta' theta'' a - theta'**3 c)
+
+    Parameters
+    ----------
+    t, e :
+        (x, y) of P - B (mm) and of the proximal link's unit direction.
+    t1, t2, t3 :
+        (x, y) of t's first three derivatives (:func:`platform_point_derivatives`).
+    l1 :
+        Proximal link length, mm.
+
+    Returns
+    -------
+    theta1, theta2, theta3 :
+        rad per unit of the curve's parameter (squared, cubed); inf or NaN at a type-1
+        singularity.
+    """
+    (tx, ty), (ex, ey), (t1x, t1y), (t2x, t2y), (t3x, t3y) = t, e, t1, t2, t3
+    a = tx * ex + ty * ey
+    c = ty * ex - tx * ey                                      # t . e_perp
+    den = l1 * c
+    t1e, t1p = t1x * ex + t1y * ey, t1y * ex - t1x * ey
+    t2p = t2y * ex - t2x * ey
+    th1 = (t1x * tx + t1y * ty - l1 * t1e) / den
+    th2 = (t1x * t1x + t1y * t1y + tx * t2x + ty * t2y
+           - l1 * (t2x * ex + t2y * ey + th1 * (2.0 * t1p - th1 * a))) / den
+    th3 = (3.0 * (t1x * t2x + t1y * t2y) + tx * t3x + ty * t3y
+           - l1 * (t3x * ex + t3y * ey + 3.0 * (th1 * (t2p - th1 * t1e - th2 * a) + th2 * t1p)
+                   - th1 * th1 * th1 * c)) / den
+    return th1, th2, th3
+
+
 def reach_terms(d: Any, l1: Any, l2: Any, ops: Any = NUMPY) -> tuple[Any, Any]:
     """How far a leg with base-to-platform distance d is inside its outer and its inner reach
     circle, mm: ``(l1 + l2 - d, d - |l1 - l2|)``; a negative term is out of reach."""

@@ -6,15 +6,15 @@ at ``K`` fixed path parameters ``u_k`` (ends included), the parameter's time der
 ``(du, ddu, dddu)``; the new motion runs that law in u ``lam`` times as long, so that at
 ``u_k`` it has ``du / lam``, ``ddu / lam**2``, ``dddu / lam**3``. With the pose's u-derivatives
 at ``u_k`` (constant B-spline basis matrices times the control points) the chain rule gives the
-pose's time derivatives, and CasADi's derivatives of the analytic IK (:func:`.path_nlp.leg_terms`,
-the same expressions the path NLP constrains) along the third-order Taylor curve of the pose
-give the joints' velocities, accelerations and jerks. These are bounded by the (scaled) joint
-limits at the samples, without a back-off: the limits are enforced by the exact time law and its
-certification afterwards, and a back-off only biases the proposal (the samples are dense
-where a rest-to-rest law needs them, see :func:`sample_parameters`). Every row of the path NLP
-(reach margins, type-2 side, joint ranges, step bounds, guard, collision slots) is kept with
-the bounds the planner gives it. Objective: ``lam``, at most :data:`LAM_MAX` (the warm start is feasible up to the
-sampling of its law).
+pose's time derivatives, and each leg's closure differentiated three times on the path NLP's
+analytic IK (:func:`joint_rate_function`) gives the joints' velocities, accelerations and
+jerks. These are bounded by the (scaled) joint limits at the samples, without a back-off:
+the limits are enforced by the exact time law and its certification afterwards, and a
+back-off only biases the proposal (the samples are dense where a rest-to-rest law needs them,
+see :func:`sample_parameters`). Every row of the path NLP (reach margins, type-2 side, joint
+ranges, step bounds, guard, collision slots) is kept with the bounds the planner gives it.
+Objective: ``lam``, at most :data:`LAM_MAX` (the warm start is feasible up to the sampling of
+its law).
 
 The result is only a proposal: the planner times its path with the exact time law, runs the
 dense path check and the independent verification, and keeps it only when it is faster than
@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import kinematics as kin
 from ..cache import BuildOnce
 from ..path import basis_matrix
 from ..robot import Robot
@@ -102,25 +103,25 @@ def sample_parameters(size: NLPSize) -> np.ndarray:
 def joint_rate_function(robot: Robot) -> Any:
     """CasADi function ``(q, dq, ddq, dddq, sigma) -> (dtheta, ddtheta, dddtheta)``: the joint
     angles' first three time derivatives (rad/s**k, each (3,)) for a pose q (mm, rad) and its
-    time derivatives, in the branch signs sigma (the chain rule, by CasADi's derivatives of the
-    IK along the pose's third-order Taylor curve)."""
+    time derivatives, in the branch signs sigma: each leg's closure differentiated three
+    times (:func:`needleplan.kinematics.proximal_angle_derivatives`, the formula the numpy
+    time law uses), on the path NLP's IK (:func:`.path_nlp.leg_terms`)."""
     import casadi as ca
 
     ops = casadi_ops()
-    h = ca.SX.sym("h")
     q, d1, d2, d3, sig = (ca.SX.sym(n, 3) for n in ("q", "dq", "ddq", "dddq", "sigma"))
-    qh = q + d1 * h + d2 * (h * h / 2.0) + d3 * (h * h * h / 6.0)
-    cphi, sphi = ops.cos(qh[2]), ops.sin(qh[2])
-    theta = []
+    cphi, sphi = ops.cos(q[2]), ops.sin(q[2])
+    terms = kin.rotation_terms(d1[2], d2[2], d3[2])
+    lin = (d1[0], d1[1], d2[0], d2[1], d3[0], d3[1])
+    rates: list[list[Any]] = [[], [], []]
     for i in range(3):
-        _, _, _, ux, uy = leg_terms(robot, i, qh[0], qh[1], cphi, sphi, sig[i], ops)
-        theta.append(ops.atan2(uy, ux))
-    th = ca.vertcat(*theta)
-    r1 = ca.jacobian(th, h)
-    r2 = ca.jacobian(r1, h)
-    r3 = ca.jacobian(r2, h)
-    out = ca.substitute([r1, r2, r3], [h], [ca.DM(0.0)])
-    return ca.Function("joint_rates", [q, d1, d2, d3, sig], out)
+        px, py, _, ux, uy = leg_terms(robot, i, q[0], q[1], cphi, sphi, sig[i], ops)
+        t = (px - robot.base_xy[i, 0], py - robot.base_xy[i, 1])
+        dt = kin.platform_point_derivatives(px - q[0], py - q[1], lin, d1[2], d2[2], terms)
+        for k, rate in enumerate(kin.proximal_angle_derivatives(t, (ux, uy), dt[0:2], dt[2:4], dt[4:6],
+                                                                 float(robot.l1[i]))):
+            rates[k].append(rate)
+    return ca.Function("joint_rates", [q, d1, d2, d3, sig], [ca.vertcat(*r) for r in rates])
 
 
 class TimeNLP:
