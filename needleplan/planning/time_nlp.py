@@ -167,16 +167,16 @@ class TimeNLP:
         self._n_kin = int(g_kin.numel())
         x = ca.vertcat(z, lam)
         opts: dict[str, Any] = {
-            **QUIET, **LEAN_LINEAR_SOLVES,     # each quasi-Newton iteration solves several times
+            **QUIET, **LEAN_LINEAR_SOLVES,     # each iteration solves its linear system several times
             "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-4, "ipopt.constr_viol_tol": 1e-7,
             "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
             "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-2,
-            # the exact Hessian of the jerk rows (third derivatives of the IK) costs far more
-            # per iteration than the extra iterations of a quasi-Newton one
-            "ipopt.hessian_approximation": "limited-memory",
+            # the exact Hessian (IPOPT's default): with the joint rates in closed form it costs
+            # little more per iteration than a quasi-Newton update, and within the same
+            # iterations it finds faster paths on hard moves (the benchmark's peers rows)
         }
-        # common subexpressions merged first: the joint-rate rows' Jacobian (fourth derivatives
-        # of the IK) repeats many of them, and CasADi builds the Jacobian of the graph it gets
+        # common subexpressions merged first: the legs' rows and their derivatives share many,
+        # and CasADi differentiates the graph it gets
         g = ca.cse(ca.vertcat(g_path, g_kin))
         self._solver = ca.nlpsol("time_nlp", "ipopt", {"x": x, "p": ca.vertcat(par, ca.vec(law)), "f": lam,
                                                        "g": g}, opts)
