@@ -4,8 +4,7 @@
 own scaling and its permutation for scaling, and a refinement step of every linear solve,
 cost time without changing an iterate (IPOPT still refines a solve whose residual is too
 large). The minimum-time and time-objective NLPs use it; the path NLP, whose time goes to
-its function evaluations, gains nothing from it (benchmarks/RESULTS.md and the issue notes
-give the measurements).
+its function evaluations, gains nothing from it.
 """
 
 from __future__ import annotations

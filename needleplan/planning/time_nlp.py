@@ -171,9 +171,9 @@ class TimeNLP:
             "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-4, "ipopt.constr_viol_tol": 1e-7,
             "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
             "ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-2,
-            # the exact Hessian (IPOPT's default): with the joint rates in closed form it costs
-            # little more per iteration than a quasi-Newton update, and within the same
-            # iterations it finds faster paths on hard moves (the benchmark's peers rows)
+            # the exact Hessian (IPOPT's default): with the joint rates in closed form it is
+            # affordable, and within the same iterations it finds faster paths on hard moves
+            # than a quasi-Newton one (the benchmark's peers and objective rows)
         }
         # common subexpressions merged first: the legs' rows and their derivatives share many,
         # and CasADi differentiates the graph it gets
