@@ -242,6 +242,40 @@ def test_a_failed_minimum_time_nlp_leaves_the_fastest_base_law(monkeypatch: pyte
     assert timing.candidates[-1].status == "no proposal" and "IPOPT" in timing.candidates[-1].reason
 
 
+def test_the_phase_plane_law_is_refined_first_and_the_next_base_law_only_where_that_fails(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    path, mode = PATHS["short move with bending joints"]
+    base = npl.time_parameterize(SEED, path, mode, minimum_time=False)
+    # each base law's duration, or where it was not certified the proposal's (certifying
+    # only slows one down): both are near enough to the fastest to be refined
+    bases = {c.generator: c.proposed_s if math.isnan(c.certified_s) else c.certified_s for c in base.candidates}
+    assert max(bases.values()) <= 1.05 * min(bases.values())
+    timing = npl.time_parameterize(SEED, path, mode, minimum_time=True)
+    refined = [c for c in timing.candidates if c.generator.startswith("minimum-time NLP")]
+    # its refinement beats both base laws, so the sections' law is not refined
+    assert [c.generator for c in refined] == ["minimum-time NLP from phase plane"]
+    assert refined[0].certified_s < min(bases.values())
+    assert_within_limits(SEED, path, mode, timing)
+
+    from needleplan.timing import minimum_time
+
+    def fails_from_the_phase_plane(self: minimum_time.MinimumTime, problem: TimingProblem,
+                                   incumbent: object) -> object:
+        if incumbent.proposal.generator == "phase plane":  # type: ignore[attr-defined]
+            raise NoProposal("failed on purpose")
+        return original(self, problem, incumbent)
+
+    original = minimum_time.MinimumTime.propose
+    monkeypatch.setattr(minimum_time.MinimumTime, "propose", fails_from_the_phase_plane)
+    timing = npl.time_parameterize(SEED, path, mode, minimum_time=True)
+    refined = [c for c in timing.candidates if c.generator.startswith("minimum-time NLP")]
+    assert [(c.generator, c.status) for c in refined] == [
+        ("minimum-time NLP from phase plane", "no proposal"), ("minimum-time NLP from ruckig sections", "certified")]
+    assert timing.generator == "minimum-time NLP from ruckig sections"
+    assert timing.duration_s < min(bases.values())
+    assert_within_limits(SEED, path, mode, timing)
+
+
 @pytest.mark.parametrize("name", ["one span", "doubled end points", "a micrometre", "17 spans"])
 def test_unusual_paths_are_timed_within_the_limits(name: str) -> None:
     a, b = np.array([-11.5, -7.4, -0.58]), np.array([-31.2, 28.9, -0.73])

@@ -1,9 +1,10 @@
 """Time a path: generators propose, one step certifies, the fastest certified law wins.
 
 :func:`time_parameterize` runs the base generators (:class:`~.phase_plane.PhasePlane`,
-:class:`~.sections.RuckigSections`), certifies each proposal
-(:func:`~.certification.certify`), then, for short moves or on request, refines each certified
-base law by the minimum-time NLP (:class:`~.minimum_time.MinimumTime`) and certifies those too. When
+:class:`~.sections.RuckigSections`), certifies the proposals
+(:func:`~.certification.certify`) in the order of their estimates, then, for short moves or on
+request, refines base laws by the minimum-time NLP (:class:`~.minimum_time.MinimumTime`) and
+certifies those too. When
 no generator proposes, one ruckig motion over the whole path
 (:class:`~.sections.SingleSection`) does. The result carries every candidate's outcome.
 
@@ -41,9 +42,9 @@ SHORT_MOVE_S = 1.0
 #: had to be slowed by more than this factor to be certified: its proposal broke a limit
 #: somewhere, and the minimum-time NLP, which keeps the limits at its nodes, gains there.
 REFINE_SLOWDOWN = 1.01
-#: Base laws certified within this share of the fastest are refined too: which start
-#: refines best differs from path to path, but one slower by more seldom refines better
-#: (benchmarks/RESULTS.md, the branch rows).
+#: Base laws within this share of the fastest are refined too (on short moves only where
+#: the phase-plane law's refinement does not beat every base law, see ``_refine``): one
+#: slower by more seldom refines better (benchmarks/RESULTS.md, the branch rows).
 REFINE_WITHIN = 0.05
 #: A proposal estimated within this share of the fastest certified law is certified too
 #: (the estimate reads the derivatives between grid points by interpolation).
@@ -180,8 +181,8 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
     check_rate_hz : float
         Rate of the certify step's samples (returned as ``Timing.samples``).
     minimum_time : bool or None
-        Refine the certified base laws (those within ``REFINE_WITHIN`` of the fastest) by
-        the minimum-time NLP: always (True), never
+        Refine base laws by the minimum-time NLP (the phase-plane law first, see
+        :func:`_refine`): always (True), never
         (False), or (None) for short moves, those whose :func:`cruise_time_s` is at most
         ``SHORT_MOVE_S``, and for moves where a base law within ``REFINE_WITHIN`` of the
         fastest was slowed by more than ``REFINE_SLOWDOWN`` to be certified.
@@ -224,19 +225,7 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
     best = _certify_best(problem, runs, start_theta_rad)
     if best is not None and (minimum_time or (minimum_time is None and (
             cruise_time_s(problem) <= SHORT_MOVE_S or _slowed(runs, best)))):
-        # refined from each base law: the nodes sit in its timing parameter, and which
-        # start refines best differs from path to path
-        for r in runs[:]:
-            if r.status == "proposed":
-                r.certify(problem, start_theta_rad)
-        bases = sorted((r.certified for r in runs if r.certified is not None), key=lambda c: c.duration_s)
-        for base in bases:
-            if base.duration_s > bases[0].duration_s * (1.0 + REFINE_WITHIN):
-                break
-            run = _Run(f"{MinimumTime.name} from {base.proposal.generator}")
-            runs.append(run)
-            run.propose(MinimumTime(), problem, base)
-        best = _certify_best(problem, runs, start_theta_rad)
+        best = _refine(problem, runs, start_theta_rad)
     if best is None:
         run = _Run(SingleSection.name)
         runs.append(run)
@@ -330,6 +319,51 @@ def _certify_best(problem: TimingProblem, runs: list[_Run], start_theta_rad: np.
         if best is not None and nxt.estimate_s >= best.duration_s * (1.0 + ESTIMATE_MARGIN):
             return best
         nxt.certify(problem, start_theta_rad)
+
+
+def _refine(problem: TimingProblem, runs: list[_Run], start_theta_rad: np.ndarray | None) -> Certified | None:
+    """Refine base laws by the minimum-time NLP; the fastest certified law of all.
+
+    Every base law within ``REFINE_WITHIN`` of the fastest is refined, the phase-plane law
+    first. On a short move (:func:`cruise_time_s` at most
+    ``SHORT_MOVE_S``) the refining stops at the first refinement that beats every base law:
+    there the phase-plane law's nodes, spread in the time of the velocity-and-acceleration
+    optimum, start the NLP where it ends fastest, also where another base law is faster,
+    so the others are refined only where its refinement fails or gains nothing, and base
+    laws are certified only when refined. On longer moves which start refines best differs
+    from path to path (by up to 2 % either way on the campaign's refined moves), and all are
+    refined.
+    """
+    def lower_bound(r: _Run) -> float:
+        # certifying only slows a proposal down (by its slowdown factor, at least 1)
+        assert r.proposal is not None
+        return r.certified.duration_s if r.certified is not None else r.proposal.law.duration_s
+
+    short = cruise_time_s(problem) <= SHORT_MOVE_S
+    bases = [r for r in runs if r.proposal is not None and r.status in ("proposed", "certified")]
+    if not short:
+        for r in bases:
+            if r.status == "proposed":
+                r.certify(problem, start_theta_rad)
+        bases = [r for r in bases if r.certified is not None]
+    fastest = min(lower_bound(r) for r in bases)
+    for r in sorted(bases, key=lambda r: (r.name != PhasePlane.name, lower_bound(r))):
+        if lower_bound(r) > fastest * (1.0 + REFINE_WITHIN):
+            continue
+        if r.status == "proposed":
+            r.certify(problem, start_theta_rad)
+        if r.certified is None:
+            continue
+        run = _Run(f"{MinimumTime.name} from {r.name}")
+        runs.append(run)
+        run.propose(MinimumTime(), problem, r.certified)
+        if not short:
+            continue
+        if run.status == "proposed":
+            run.certify(problem, start_theta_rad)
+        if run.certified is not None and run.certified.duration_s < min(lower_bound(b) for b in bases):
+            break
+    return _certify_best(problem, runs, start_theta_rad)
 
 
 def _slowed(runs: list[_Run], best: Certified) -> bool:
