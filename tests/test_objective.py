@@ -77,6 +77,14 @@ def test_the_reference_move_gets_faster_and_keeps_every_guarantee() -> None:
     _check_guarantees(SEED, smooth, timed)
     assert not timed.kept_smooth and timed.duration_s < 0.97 * smooth.duration_s
     assert any(a.guess == "time objective" and a.success for a in timed.attempts)
+    # the new path is timed from the law the NLP planned for: certified, then refined
+    cands = {c.generator: c for c in timed.timing}
+    planned = cands["time NLP's law"]
+    lam = next(a.cost for a in timed.attempts if a.guess == "time objective" and a.success)
+    assert planned.proposed_s == pytest.approx(lam * smooth.duration_s, rel=1e-9)
+    assert planned.status == "certified" and planned.certified_s >= planned.proposed_s
+    assert set(cands) <= {"time NLP's law", "minimum-time NLP from time NLP's law"}
+    assert timed.duration_s == min(c.certified_s for c in cands.values() if c.status == "certified")
 
 
 @settings(max_examples=18, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -39,7 +39,7 @@ from ..errors import (
 from ..kinematics import MODES, JointState, Pose, PoseLike
 from ..path import Path, straight_control_points
 from ..robot import Robot
-from ..timing import time_parameterize
+from ..timing import Generator, time_parameterize
 from ..timing.minimum_time import build_nlp as build_minimum_time_nlp
 from ..timing.parameterize import SHORT_MOVE_S
 from ..verification import check_samples
@@ -63,7 +63,7 @@ from .request import Deadline, Request, check_guard_ends, clear_ends, continuous
 from .result import Attempt, PlanResult, describe
 from .search import search_modes
 from .start import resolve_start
-from .time_nlp import get_time_nlp
+from .time_nlp import PlannedLaw, get_time_nlp
 
 #: After a dense check fails: re-solves with a local buffer around each failure (how many,
 #: and the buffer's width in knot spans), then with every buffer grown by these factors.
@@ -345,7 +345,7 @@ class Planner:
                                req.theta0[mode], sp)
         try:
             timed = self._finish(req, side, sol.control_points, cost, warm.mode_costs, attempts, chk, t0,
-                                 minimum_time=True)
+                                 minimum_time=True, generators=(PlannedLaw(warm.trajectory, sol.lam),))
         except VerificationError as e:    # pragma: no cover - a checked path times and verifies
             attempts.append(Attempt(mode, "time objective", False, "rejected", sol.lam, 0, 0.0, str(e)))
             return None
@@ -487,9 +487,11 @@ class Planner:
 
     def _finish(self, req: Request, side: ModeSide, control_points: np.ndarray, cost: float,
                 mode_costs: dict[str, float], attempts: list[Attempt], chk: PathCheck | None,
-                t0: float, minimum_time: bool | None = None) -> PlanResult:
+                t0: float, minimum_time: bool | None = None,
+                generators: Sequence[Generator] | None = None) -> PlanResult:
         """Time, verify and package a checked path (``minimum_time`` True: refine the time
-        law whatever ``options.minimum_time`` says)."""
+        law whatever ``options.minimum_time`` says; ``generators``: the base generators
+        instead of the time law's own)."""
         robot = self.robot
         path = Path(control_points)
         if chk is None:
@@ -499,7 +501,7 @@ class Planner:
         opt = self.options
         timing = time_parameterize(robot, path, side.mode, check_rate_hz=opt.verify_rate_hz,
                                    minimum_time=minimum_time or opt.minimum_time, start_theta_rad=req.first.theta_rad,
-                                   scaling=opt.scaling)
+                                   scaling=opt.scaling, generators=generators)
         own = side.mode == robot.assembly.working_mode
         report = check_samples(robot, timing.samples, mode=side.mode, start=req.start, goal=req.goal,
                                limits_scaling=opt.scaling, recover_start=req.recovering(side.mode),

@@ -16,8 +16,9 @@ ranges, step bounds, guard, collision slots) is kept with the bounds the planner
 Objective: ``lam``, at most :data:`LAM_MAX` (the warm start is feasible up to the sampling of
 its law).
 
-The result is only a proposal: the planner times its path with the exact time law, runs the
-dense path check and the independent verification, and keeps it only when it is faster than
+The result is only a proposal: the planner runs the dense path check, times the path with
+the law the NLP planned for (:class:`PlannedLaw`, certified and refined by the minimum-time
+NLP) and runs the independent verification, and keeps it only when it is faster than
 the warm start (:meth:`needleplan.planning.Planner.plan`). The law's shape in u stays the warm
 start's, so a path far from it gains less than a free-time optimal-control problem would.
 
@@ -38,7 +39,7 @@ from ..cache import BuildOnce
 from ..path import basis_matrix
 from ..robot import Robot
 from ..solver_options import LEAN_LINEAR_SOLVES, QUIET
-from ..timing import Trajectory
+from ..timing import Generator, Proposal, Trajectory
 from .path_nlp import NLPSize, casadi_ops, get_nlp, leg_terms
 
 #: Samples of the joint rates per knot span (plus one: both ends are sampled).
@@ -232,6 +233,24 @@ class TimeNLP:
         q = np.vstack([q0[0], x[:-1].reshape(-1, 3), q0[-1]])
         return TimeSolution(q, float(x[-1]), ok, str(stats.get("return_status", "unknown")),
                             int(stats.get("iter_count", -1)), ms, viol)
+
+
+class PlannedLaw(Generator):
+    """The time law the NLP planned its path for: the warm start's, run ``lam`` times as long.
+
+    The only base law the planner times the NLP's path with: the certify step checks it
+    exactly like any other proposal and the minimum-time NLP refines it. On the benchmark's
+    peer requests it is as fast as timing the new path afresh with the base generators (the
+    durations within 1 % either way) and takes less time.
+    """
+
+    name = "time NLP's law"
+
+    def __init__(self, warm: Trajectory, lam: float) -> None:
+        self._reparam, self._law = warm.reparam, warm.law.slowed(lam)
+
+    def propose(self, problem: Any, incumbent: Any) -> Proposal:
+        return Proposal(self.name, self._reparam, self._law)
 
 
 _TIME_NLPS: BuildOnce[tuple[Robot, NLPSize, int], TimeNLP] = BuildOnce(lambda key: TimeNLP(*key))
