@@ -324,15 +324,20 @@ def filter_window(law: ConstantAcceleration, d1: np.ndarray, d2: np.ndarray, jer
     fp = np.concatenate([np.zeros((1, jerk.size)), np.stack([acc_start, acc_end], axis=1).reshape(-1, jerk.size),
                          np.zeros((1, jerk.size))])
 
+    columns = [np.ascontiguousarray(fp[:, i]) for i in range(fp.shape[1])]
+
     def acc_at(t: np.ndarray) -> np.ndarray:
         """Accelerations / budget at times t (K,), shape (m, K); zero outside the motion."""
-        return np.stack([np.interp(t, xp, fp[:, i], left=0.0, right=0.0) for i in range(fp.shape[1])])
+        out = np.empty((len(columns), t.size))
+        for i, col in enumerate(columns):
+            out[i] = np.interp(t, xp, col, left=0.0, right=0.0)
+        return out
 
     at_edges = acc_at(edges)
+    both = np.tile(at_edges, 2)                      # the edges' values, for t - tau and t + tau
 
     def fits(tau: float) -> bool:
-        return bool(np.max(np.abs(acc_at(edges - tau) - at_edges)) <= tau
-                    and np.max(np.abs(acc_at(edges + tau) - at_edges)) <= tau)
+        return bool(np.max(np.abs(acc_at(np.concatenate([edges - tau, edges + tau])) - both)) <= tau)
 
     peak = float(np.max(np.abs(at_edges)))
     jump = float(np.max(np.maximum(np.abs(acc_start[0]), np.abs(acc_end[-1]))))
