@@ -17,7 +17,7 @@ from needleplan import kinematics as kin
 from needleplan.cli import main
 from needleplan.errors import InfeasibleError, InputError
 from needleplan.path import Path, straight_control_points
-from needleplan.planning import PlanOptions, check_path, plan
+from needleplan.planning import PlanOptions, check_path, plan, planner
 from needleplan.robot import JointLimits, Robot
 from needleplan.timing import time_parameterize
 from needleplan.verification import verify
@@ -77,13 +77,15 @@ def test_the_reference_move_gets_faster_and_keeps_every_guarantee() -> None:
     _check_guarantees(SEED, smooth, timed)
     assert not timed.kept_smooth and timed.duration_s < 0.97 * smooth.duration_s
     assert any(a.guess == "time objective" and a.success for a in timed.attempts)
-    # the new path is timed from the law the NLP planned for: certified, then refined
+    # the new path is timed from the law the NLP planned for (one round, from the smooth
+    # plan): certified, then refined
+    assert planner.TIME_ROUNDS == 1
     cands = {c.generator: c for c in timed.timing}
+    assert set(cands) == {"time NLP's law", "minimum-time NLP from time NLP's law"}
     planned = cands["time NLP's law"]
     lam = next(a.cost for a in timed.attempts if a.guess == "time objective" and a.success)
     assert planned.proposed_s == pytest.approx(lam * smooth.duration_s, rel=1e-9)
     assert planned.status == "certified" and planned.certified_s >= planned.proposed_s
-    assert set(cands) <= {"time NLP's law", "minimum-time NLP from time NLP's law"}
     assert timed.duration_s == min(c.certified_s for c in cands.values() if c.status == "certified")
 
 
@@ -103,15 +105,23 @@ def test_the_time_objective_keeps_every_guarantee_and_is_never_slower(
     _check_guarantees(robot, smooth, plan(robot, start, goal, options=TIME))
 
 
-def test_the_time_objective_keeps_speed_scaling() -> None:
-    slow = PlanOptions(objective="time", velocity_scaling=0.5, acceleration_scaling=0.5, jerk_scaling=0.5)
-    r = plan(SEED, (0.0, 0.0, 0.0), (40.0, 30.0, 0.3), options=slow)
-    smooth = plan(SEED, (0.0, 0.0, 0.0), (40.0, 30.0, 0.3), options=dataclasses.replace(slow, objective="smooth"))
-    assert r.duration_s <= smooth.duration_s
+@pytest.mark.parametrize("factors", [(0.5, 0.5, 0.5), (0.5, 0.25, 0.125)])
+def test_the_time_objective_keeps_speed_scaling(factors: tuple[float, float, float]) -> None:
+    # a scaling of each limit, and a uniform one (the full-speed motion run twice as long)
+    v, a, j = factors
+    slow = PlanOptions(objective="time", velocity_scaling=v, acceleration_scaling=a, jerk_scaling=j)
+    start, goal = npl.Pose.from_deg(0, 0, 0), npl.Pose.from_deg(60, 60, 30)
+    r = plan(SEED, start, goal, "+++", options=slow)
+    smooth = plan(SEED, start, goal, "+++", options=dataclasses.replace(slow, objective="smooth"))
+    assert r.duration_s < 0.97 * smooth.duration_s and not r.kept_smooth      # 0.9 unscaled
+    # a scaled warm start's law is not the full-speed law a scaled timing starts from: the
+    # NLP's path is timed by the time law's own generators
+    assert not any(c.generator.endswith("time NLP's law") for c in r.timing)
     rep = verify(SEED, r.sample_rate(1000.0), mode=r.mode, start=r.start, goal=r.goal, limits_scaling=r.scaling)
     assert rep.ok, rep.reasons
     full = verify(SEED, r.sample_rate(1000.0), mode=r.mode, start=r.start, goal=r.goal)
-    assert np.max(full.peak_velocity_ratio) <= 0.5 + 1e-6 and np.max(full.peak_jerk_ratio) <= 0.5 + 1e-6
+    for peak, share in ((full.peak_velocity_ratio, v), (full.peak_acceleration_ratio, a), (full.peak_jerk_ratio, j)):
+        assert np.max(peak) <= share + 1e-6
 
 
 def _clear_short_moves(count: int) -> list[tuple[np.ndarray, np.ndarray]]:

@@ -18,7 +18,7 @@ from ruckig import Trajectory as RuckigTrajectory
 import needleplan as npl
 from needleplan import kinematics as kin
 from needleplan.path import Path, polyline_control_points, straight_control_points
-from needleplan.timing import Generator, NoProposal, jerk_nlp, phase_plane
+from needleplan.timing import Generator, NoProposal, Proposal, jerk_nlp, phase_plane
 from needleplan.timing.derivatives import TimingProblem, path_joint_derivatives
 
 SEED = npl.Robot.default()
@@ -265,15 +265,23 @@ def test_the_phase_plane_law_is_refined_first_and_the_next_base_law_only_where_t
             raise NoProposal("failed on purpose")
         return original(self, problem, incumbent)
 
+    def slower_from_the_phase_plane(self: minimum_time.MinimumTime, problem: TimingProblem,
+                                    incumbent: object) -> object:
+        if incumbent.proposal.generator == "phase plane":  # type: ignore[attr-defined]
+            traj = incumbent.trajectory  # type: ignore[attr-defined]
+            return Proposal(self.name, traj.reparam, traj.law.slowed(1.1))   # certified, but slower
+        return original(self, problem, incumbent)
+
     original = minimum_time.MinimumTime.propose
-    monkeypatch.setattr(minimum_time.MinimumTime, "propose", fails_from_the_phase_plane)
-    timing = npl.time_parameterize(SEED, path, mode, minimum_time=True)
-    refined = [c for c in timing.candidates if c.generator.startswith("minimum-time NLP")]
-    assert [(c.generator, c.status) for c in refined] == [
-        ("minimum-time NLP from phase plane", "no proposal"), ("minimum-time NLP from ruckig sections", "certified")]
-    assert timing.generator == "minimum-time NLP from ruckig sections"
-    assert timing.duration_s < min(bases.values())
-    assert_within_limits(SEED, path, mode, timing)
+    for patched, status in ((fails_from_the_phase_plane, "no proposal"), (slower_from_the_phase_plane, "certified")):
+        monkeypatch.setattr(minimum_time.MinimumTime, "propose", patched)
+        timing = npl.time_parameterize(SEED, path, mode, minimum_time=True)
+        refined = [c for c in timing.candidates if c.generator.startswith("minimum-time NLP")]
+        assert [(c.generator, c.status) for c in refined] == [
+            ("minimum-time NLP from phase plane", status), ("minimum-time NLP from ruckig sections", "certified")]
+        assert timing.generator == "minimum-time NLP from ruckig sections"
+        assert timing.duration_s < min(bases.values())
+        assert_within_limits(SEED, path, mode, timing)
 
 
 @pytest.mark.parametrize("name", ["one span", "doubled end points", "a micrometre", "17 spans"])
@@ -385,7 +393,12 @@ def test_a_long_move_whose_base_laws_needed_slowing_is_refined_by_default() -> N
     # a campaign move (benchmarks/campaign.py, seed 2, request 8275) on an irregular robot: it
     # would cruise for over SHORT_MOVE_S, but both base laws had to be slowed by over
     # REFINE_SLOWDOWN to be certified, so the minimum-time NLP refines them by default
-    from needleplan.timing.parameterize import REFINE_SLOWDOWN, SHORT_MOVE_S, cruise_time_s
+    from needleplan.timing.parameterize import (
+        REFINE_SLOWDOWN,
+        REFINE_WITHIN,
+        SHORT_MOVE_S,
+        cruise_time_s,
+    )
 
     robot = npl.Robot(base_points_mm=((240.0, -160.0), (-265.0, -120.0), (20.0, 300.0)),
                       platform_points_mm=((105.0, -70.0), (-120.0, -55.0), (10.0, 125.0)),
@@ -398,4 +411,11 @@ def test_a_long_move_whose_base_laws_needed_slowing_is_refined_by_default() -> N
     default = npl.time_parameterize(robot, res.path, "++-")
     assert default.generator.startswith("minimum-time NLP from ")
     assert default.duration_s < 0.97 * base.duration_s
+    # a longer move refines every certified base law within REFINE_WITHIN of the fastest,
+    # whether or not the first refinement beats them all
+    near = [c.generator for c in base.candidates if c.status == "certified"
+            and c.certified_s <= (1.0 + REFINE_WITHIN) * base.duration_s]
+    assert len(near) == 2
+    assert sorted(c.generator for c in default.candidates if c.generator.startswith("minimum-time NLP")) == sorted(
+        f"minimum-time NLP from {g}" for g in near)
     assert res.duration_s == pytest.approx(default.duration_s, rel=1e-9)

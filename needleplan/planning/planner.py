@@ -344,8 +344,9 @@ class Planner:
         _, cost = nlp.evaluate(sol.control_points, req.start, req.goal, sigma, side.sign, req.guard,
                                req.theta0[mode], sp)
         try:
+            planned = (PlannedLaw(warm.trajectory, sol.lam),) if self.options.scaling.is_identity else None
             timed = self._finish(req, side, sol.control_points, cost, warm.mode_costs, attempts, chk, t0,
-                                 minimum_time=True, generators=(PlannedLaw(warm.trajectory, sol.lam),))
+                                 minimum_time=True, generators=planned)
         except VerificationError as e:    # pragma: no cover - a checked path times and verifies
             attempts.append(Attempt(mode, "time objective", False, "rejected", sol.lam, 0, 0.0, str(e)))
             return None

@@ -39,7 +39,7 @@ from ..cache import BuildOnce
 from ..path import basis_matrix
 from ..robot import Robot
 from ..solver_options import LEAN_LINEAR_SOLVES, QUIET
-from ..timing import Generator, Proposal, Trajectory
+from ..timing import Certified, Generator, NoProposal, Proposal, TimingProblem, Trajectory
 from .path_nlp import NLPSize, casadi_ops, get_nlp, leg_terms
 
 #: Samples of the joint rates per knot span (plus one: both ends are sampled).
@@ -238,10 +238,10 @@ class TimeNLP:
 class PlannedLaw(Generator):
     """The time law the NLP planned its path for: the warm start's, run ``lam`` times as long.
 
-    The only base law the planner times the NLP's path with: the certify step checks it
-    exactly like any other proposal and the minimum-time NLP refines it. On the benchmark's
-    peer requests it is as fast as timing the new path afresh with the base generators (the
-    durations within 1 % either way) and takes less time.
+    The planner times the NLP's path with it alone when no speed scaling applies (a scaled
+    warm start's law is not the full-speed one that a scaled timing starts from): the
+    certify step checks it exactly like any other proposal and the minimum-time NLP
+    refines it.
     """
 
     name = "time NLP's law"
@@ -249,7 +249,10 @@ class PlannedLaw(Generator):
     def __init__(self, warm: Trajectory, lam: float) -> None:
         self._reparam, self._law = warm.reparam, warm.law.slowed(lam)
 
-    def propose(self, problem: Any, incumbent: Any) -> Proposal:
+    def propose(self, problem: TimingProblem, incumbent: Certified | None) -> Proposal:
+        if abs(self._reparam.u_end - problem.path.spans) > 1e-9 * problem.path.spans:
+            raise NoProposal(f"{self.name}: planned for a path of {self._reparam.u_end:g} knot spans, "
+                             f"not {problem.path.spans}")
         return Proposal(self.name, self._reparam, self._law)
 
 

@@ -192,7 +192,8 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
     start_theta_rad : ndarray, shape (3,), optional
         Continuous joint angles at the start (turns included) for the trajectory.
     generators : sequence of Generator, optional
-        Base generators instead of :func:`base_generators` (for measurements).
+        Base generators instead of :func:`base_generators`: for measurements, and for a
+        law planned elsewhere (the time objective's :class:`~needleplan.planning.time_nlp.PlannedLaw`).
     scaling : Scaling, optional
         Speed scaling of every limit. A uniform one (1/c, 1/c**2, 1/c**3) gives the
         full-speed law run exactly c times slower; any other is timed under the scaled
@@ -325,19 +326,22 @@ def _refine(problem: TimingProblem, runs: list[_Run], start_theta_rad: np.ndarra
     """Refine base laws by the minimum-time NLP; the fastest certified law of all.
 
     Every base law within ``REFINE_WITHIN`` of the fastest is refined, the phase-plane law
-    first. On a short move (:func:`cruise_time_s` at most
-    ``SHORT_MOVE_S``) the refining stops at the first refinement that beats every base law:
-    there the phase-plane law's nodes, spread in the time of the velocity-and-acceleration
-    optimum, start the NLP where it ends fastest, also where another base law is faster,
-    so the others are refined only where its refinement fails or gains nothing, and base
-    laws are certified only when refined. On longer moves which start refines best differs
-    from path to path (by up to 2 % either way on the campaign's refined moves), and all are
-    refined.
+    first. A base law's duration is its certified one, or before it is certified its
+    proposal's (certifying can only lengthen a law); one that cannot be certified drops out.
+    On a short move (:func:`cruise_time_s` at most ``SHORT_MOVE_S``) the refining stops as
+    soon as a refinement is faster than every base law: there the phase-plane law's nodes,
+    spread in the time of the velocity-and-acceleration optimum, start the NLP where it
+    ends fastest, also where another base law is faster, so the others are refined (and
+    certified for it) only where its refinement fails or is not faster than all of them. On
+    longer moves which start refines best differs from path to path, and all are refined.
     """
     def lower_bound(r: _Run) -> float:
         # certifying only slows a proposal down (by its slowdown factor, at least 1)
         assert r.proposal is not None
         return r.certified.duration_s if r.certified is not None else r.proposal.law.duration_s
+
+    def live() -> list[_Run]:
+        return [b for b in bases if b.status in ("proposed", "certified")]
 
     short = cruise_time_s(problem) <= SHORT_MOVE_S
     bases = [r for r in runs if r.proposal is not None and r.status in ("proposed", "certified")]
@@ -345,10 +349,9 @@ def _refine(problem: TimingProblem, runs: list[_Run], start_theta_rad: np.ndarra
         for r in bases:
             if r.status == "proposed":
                 r.certify(problem, start_theta_rad)
-        bases = [r for r in bases if r.certified is not None]
-    fastest = min(lower_bound(r) for r in bases)
     for r in sorted(bases, key=lambda r: (r.name != PhasePlane.name, lower_bound(r))):
-        if lower_bound(r) > fastest * (1.0 + REFINE_WITHIN):
+        near = live()
+        if r not in near or lower_bound(r) > min(lower_bound(b) for b in near) * (1.0 + REFINE_WITHIN):
             continue
         if r.status == "proposed":
             r.certify(problem, start_theta_rad)
@@ -361,7 +364,7 @@ def _refine(problem: TimingProblem, runs: list[_Run], start_theta_rad: np.ndarra
             continue
         if run.status == "proposed":
             run.certify(problem, start_theta_rad)
-        if run.certified is not None and run.certified.duration_s < min(lower_bound(b) for b in bases):
+        if run.certified is not None and run.certified.duration_s < min(lower_bound(b) for b in live()):
             break
     return _certify_best(problem, runs, start_theta_rad)
 
