@@ -3,8 +3,9 @@
 ``QUIET``: no output. ``LEAN_LINEAR_SOLVES``: for an NLP posed in well-scaled units, MUMPS's
 own scaling and its permutation for scaling, and a refinement step of every linear solve,
 cost time without changing an iterate (IPOPT still refines a solve whose residual is too
-large). The minimum-time and time-objective NLPs use it; the path NLP, whose time goes to
-its function evaluations, gains nothing from it.
+large). The minimum-time and time-objective NLPs use it. The path NLP does not: its quick
+solves get a little faster without MUMPS's scaling, but the long, failing ones (up to its
+iteration limit, the planning-time tail) get slower.
 """
 
 from __future__ import annotations

@@ -7,8 +7,8 @@ shape ``(..., 3)``. Leg axes come last but one: per-leg arrays have shape ``(N, 
 * :mod:`.poses`: poses and working modes;
 * :mod:`.formulas`: the scalar formulas written once for numpy and CasADi (``platform_point``,
   ``elbow_cosine``, ``proximal_direction``, ``reach_terms``, ``type2_determinant``, the joint
-  angle's derivatives along a curve): the numpy
-  functions and the path NLP's constraints are built from them, so the two cannot drift apart;
+  angle's derivatives along a curve): the numpy functions and the NLPs' constraints are built
+  from them, so the two cannot drift apart;
 * :mod:`.inverse`: inverse kinematics, reach margins, joint angles;
 * :mod:`.differential`: Jacobians, joint rates and their derivatives along a curve, the
   type-2 index;

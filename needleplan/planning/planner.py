@@ -343,8 +343,8 @@ class Planner:
             return None
         _, cost = nlp.evaluate(sol.control_points, req.start, req.goal, sigma, side.sign, req.guard,
                                req.theta0[mode], sp)
+        planned = (PlannedLaw(warm.trajectory, sol.lam),) if self.options.scaling.is_identity else None
         try:
-            planned = (PlannedLaw(warm.trajectory, sol.lam),) if self.options.scaling.is_identity else None
             timed = self._finish(req, side, sol.control_points, cost, warm.mode_costs, attempts, chk, t0,
                                  minimum_time=True, generators=planned)
         except VerificationError as e:    # pragma: no cover - a checked path times and verifies

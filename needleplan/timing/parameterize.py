@@ -224,9 +224,9 @@ def time_parameterize(robot: Robot, path: Path, mode: str, *, extra: Sequence[Ex
         runs.append(_Run(gen.name))
         runs[-1].propose(gen, problem, None)
     best = _certify_best(problem, runs, start_theta_rad)
-    if best is not None and (minimum_time or (minimum_time is None and (
-            cruise_time_s(problem) <= SHORT_MOVE_S or _slowed(runs, best)))):
-        best = _refine(problem, runs, start_theta_rad)
+    short = cruise_time_s(problem) <= SHORT_MOVE_S
+    if best is not None and (minimum_time or (minimum_time is None and (short or _slowed(runs, best)))):
+        best = _refine(problem, runs, start_theta_rad, short)
     if best is None:
         run = _Run(SingleSection.name)
         runs.append(run)
@@ -322,13 +322,14 @@ def _certify_best(problem: TimingProblem, runs: list[_Run], start_theta_rad: np.
         nxt.certify(problem, start_theta_rad)
 
 
-def _refine(problem: TimingProblem, runs: list[_Run], start_theta_rad: np.ndarray | None) -> Certified | None:
+def _refine(problem: TimingProblem, runs: list[_Run], start_theta_rad: np.ndarray | None,
+            short: bool) -> Certified | None:
     """Refine base laws by the minimum-time NLP; the fastest certified law of all.
 
     Every base law within ``REFINE_WITHIN`` of the fastest is refined, the phase-plane law
     first. A base law's duration is its certified one, or before it is certified its
     proposal's (certifying can only lengthen a law); one that cannot be certified drops out.
-    On a short move (:func:`cruise_time_s` at most ``SHORT_MOVE_S``) the refining stops as
+    On a ``short`` move (:func:`cruise_time_s` at most ``SHORT_MOVE_S``) the refining stops as
     soon as a refinement is faster than every base law: there the phase-plane law's nodes,
     spread in the time of the velocity-and-acceleration optimum, start the NLP where it
     ends fastest, also where another base law is faster, so the others are refined (and
@@ -343,7 +344,6 @@ def _refine(problem: TimingProblem, runs: list[_Run], start_theta_rad: np.ndarra
     def live() -> list[_Run]:
         return [b for b in bases if b.status in ("proposed", "certified")]
 
-    short = cruise_time_s(problem) <= SHORT_MOVE_S
     bases = [r for r in runs if r.proposal is not None and r.status in ("proposed", "certified")]
     if not short:
         for r in bases:

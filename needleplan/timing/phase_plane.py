@@ -324,11 +324,11 @@ def filter_window(law: ConstantAcceleration, d1: np.ndarray, d2: np.ndarray, jer
     fp = np.concatenate([np.zeros((1, jerk.size)), np.stack([acc_start, acc_end], axis=1).reshape(-1, jerk.size),
                          np.zeros((1, jerk.size))])
 
-    columns = [np.ascontiguousarray(fp[:, i]) for i in range(fp.shape[1])]
+    columns = np.ascontiguousarray(fp.T)             # one polyline per row, as np.interp reads it
 
     def acc_at(t: np.ndarray) -> np.ndarray:
         """Accelerations / budget at times t (K,), shape (m, K); zero outside the motion."""
-        out = np.empty((len(columns), t.size))
+        out = np.empty((columns.shape[0], t.size))
         for i, col in enumerate(columns):
             out[i] = np.interp(t, xp, col, left=0.0, right=0.0)
         return out
