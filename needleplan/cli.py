@@ -80,10 +80,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (the console script passes it to sys.exit)."""
     args_in = sys.argv[1:] if argv is None else list(argv)
     wants_json = "--json" in args_in
+    raised: list[BaseException] = []
     try:
-        with _signals_raise() as pending:
+        with _signals_raise(raised) as pending:
             try:
-                code = _run(args_in, wants_json)
+                code = _run(args_in, wants_json, raised)
                 sys.stdout.flush()
             except BrokenPipeError:
                 # the reader went away (| head): what it wanted was printed; say nothing more
@@ -97,13 +98,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         # is raised by the alarm after the import, and _run may have returned by then
         pending = [exc]
     if pending:          # a signal during an import at the very end, not yet raised
-        terminated = any(isinstance(e, Terminated) for e in pending)
-        sys.stderr.write("needleplan: terminated\n" if terminated else "needleplan: interrupted\n")
-        return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
+        return _signal_exit(next((e for e in pending if isinstance(e, Terminated)), pending[-1]))
     return code
 
 
-def _run(args_in: list[str], wants_json: bool) -> int:
+def _signal_exit(exc: BaseException) -> int:
+    """Report the signal that ended the run (Terminated or KeyboardInterrupt); its exit code."""
+    terminated = isinstance(exc, Terminated)
+    sys.stderr.write("needleplan: terminated\n" if terminated else "needleplan: interrupted\n")
+    return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
+
+
+def _run(args_in: list[str], wants_json: bool, raised: Sequence[BaseException] = ()) -> int:
+    """Run one command; its exit code. ``raised``: the signals raised so far (filled in by
+    :func:`_signals_raise` meanwhile)."""
     parser = build_parser()
     try:
         args = parser.parse_args(protect_negative_values(args_in))
@@ -127,15 +135,16 @@ def _run(args_in: list[str], wants_json: bool) -> int:
         if json_out and not getattr(args, "json_emitted", False):
             _json_error("refused", args.command, type(exc).__name__, _one_line(exc), exc.violations)
         return EXIT_INFEASIBLE
-    except KeyboardInterrupt:
-        sys.stderr.write("needleplan: interrupted\n")
-        return EXIT_INTERRUPTED
-    except Terminated:
-        sys.stderr.write("needleplan: terminated\n")
-        return EXIT_TERMINATED
+    except (KeyboardInterrupt, Terminated) as exc:
+        return _signal_exit(exc)
     except BrokenPipeError:
         raise
     except Exception as exc:  # noqa: BLE001 - last line of defence: never a traceback
+        if raised:
+            # the signal's exception, raised inside a library's callback, came out as another
+            # (matplotlib's C++ drawing code turns it into "ValueError: Invalid affine
+            # transformation matrix"): the run was ended by the signal, not by a fault
+            return _signal_exit(raised[-1])
         sys.stderr.write(f"needleplan {args.command}: internal error: {type(exc).__name__}: {_one_line(exc)}\n")
         return EXIT_INTERNAL
 
@@ -167,14 +176,15 @@ def _importing(frame: Any) -> bool:
 
 
 @contextmanager
-def _signals_raise() -> Iterator[list[BaseException]]:
+def _signals_raise(raised: list[BaseException] | None = None) -> Iterator[list[BaseException]]:
     """SIGTERM raises :class:`Terminated` and SIGINT KeyboardInterrupt while the CLI runs
     (main thread only), each once no module is being imported: an exception raised inside
     an extension module's initialisation (ruckig, casadi and matplotlib are imported on
     first use) fails the import ("initialization failed") or aborts the process. A signal
     that comes during an import is raised when the import is done (SIGALRM looks again
     every ``_DEFER_S``; SIGALRM and its timer are taken only then). The yielded list holds
-    a signal still waiting when the context ends (the caller reports it)."""
+    a signal still waiting when the context ends (the caller reports it); ``raised``, when
+    given, gets every signal's exception as it is raised."""
     pending: list[BaseException] = []
     if threading.current_thread() is not threading.main_thread():
         yield pending
@@ -190,6 +200,8 @@ def _signals_raise() -> Iterator[list[BaseException]]:
         # SIGTERM first: two signals during one import end the run as terminated
         exc = next((e for e in pending if isinstance(e, Terminated)), pending[-1])
         pending.clear()
+        if raised is not None:
+            raised.append(exc)
         raise exc
 
     def on_signal(signum: int, frame: Any) -> None:

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from needleplan import cli
+
 REPO = Path(__file__).resolve().parents[1]
 NAMES = ("t.csv", "t.json", "a.gif")
 
@@ -214,7 +216,7 @@ import sys, time
 sys.path.insert(0, sys.argv[1])
 import needleplan.cli as cli
 
-def run(args, wants_json):
+def run(args, wants_json, raised=()):
     import kills_itself          # sends SIGTERM while it is imported
     time.sleep(5.0)              # outside a command's handlers: the alarm raises it here
     return 0
@@ -247,7 +249,7 @@ def alarm_just_before_cancel(which, seconds, interval=0.0):
 
 signal.setitimer = alarm_just_before_cancel
 
-def run(args, wants_json):
+def run(args, wants_json, raised=()):
     import kills_itself          # sends SIGTERM while it is imported
     return 0
 
@@ -265,3 +267,26 @@ def test_an_alarm_as_the_context_ends_still_restores_the_handlers(tmp_path: Path
     done = subprocess.run([sys.executable, "-c", _ALARM_AT_THE_END, str(tmp_path)], capture_output=True,
                           text=True, timeout=60, env={**os.environ, "PYTHONPATH": str(REPO)})
     assert (done.stdout, done.stderr) == ("exit 143\nrestored True True\n", "needleplan: terminated\n")
+
+
+def test_a_signal_that_a_library_turns_into_another_error_still_ends_the_run_as_terminated(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    # matplotlib's C++ drawing code turned the Terminated raised in its callback into
+    # "ValueError: Invalid affine transformation matrix": the CLI said "internal error", exit 1
+    from needleplan.commands import ik
+
+    def converts(args: object) -> int:
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5.0)                      # the handler raises Terminated in here
+        except BaseException:                    # noqa: BLE001 - as the library does
+            raise ValueError("Invalid affine transformation matrix") from None
+        return 0
+
+    monkeypatch.setattr(ik, "run", converts)
+    assert cli.main(["ik", "60,60,30"]) == 128 + signal.SIGTERM
+    assert capsys.readouterr().err == "needleplan: terminated\n"
+    # a fault with no signal behind it is still an internal error
+    monkeypatch.setattr(ik, "run", lambda args: int("not a number"))
+    assert cli.main(["ik", "60,60,30"]) == 1
+    assert "internal error: ValueError" in capsys.readouterr().err
